@@ -1,0 +1,67 @@
+cmake_minimum_required(VERSION 3.20)
+project(rcm VERSION 0.1.0 LANGUAGES CXX)
+
+# rcm: a C++ implementation of RCM (Lu & Du, ECCV 2024).
+# Layers, bottom to top:
+#   rcm_util                      (no dependencies)
+#   rcm_core   = io + model + train + core matching   (LibTorch only; builds against CUDA LibTorch)
+#   rcm_cv     = image io, OpenCV matchers, geometry, eval, viz (OpenCV on top of rcm_core)
+#   tools/     = the `rcm` command line
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(RCM_WITH_OPENCV "Build the OpenCV layer (image io, geometry, eval) and the CLI" ON)
+option(RCM_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(RCM_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+endif()
+
+find_package(Torch REQUIRED)
+if(RCM_WITH_OPENCV)
+  find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+  find_package(CLI11 REQUIRED)
+endif()
+find_package(nlohmann_json REQUIRED)
+find_package(Threads REQUIRED)
+
+if(RCM_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+
+set(RCM_WARNINGS -Wall -Wextra)
+
+# rcm_add_test(module name SOURCES... LIBS...): a GoogleTest executable named
+# module_name_test; its tests are registered as module/name_test.<Suite>.<Test>.
+function(rcm_add_test module name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+  if(NOT RCM_BUILD_TESTS)
+    return()
+  endif()
+  set(target ${module}_${name}_test)
+  add_executable(${target} ${ARG_SOURCES})
+  target_link_libraries(${target} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  target_compile_options(${target} PRIVATE ${RCM_WARNINGS})
+  gtest_discover_tests(${target} TEST_PREFIX "${module}/${name}_test." DISCOVERY_TIMEOUT 120
+                       PROPERTIES ENVIRONMENT "RCM_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+endfunction()
+
+add_subdirectory(src/rcm)
+if(RCM_WITH_OPENCV)
+  add_subdirectory(tools)
+endif()
+if(RCM_BUILD_BENCHMARKS)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND)
+    add_subdirectory(bench)
+  endif()
+endif()

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs everything rcm needs to build, test and run, from Debian's archive.
+# Idempotent; run as root (or with sudo) on Debian 12.
+set -euo pipefail
+SUDO=""
+if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
+PACKAGES=(
+  build-essential cmake ccache pkg-config
+  libtorch-dev            # LibTorch 1.13 (network, training)
+  libopenblas0-openmp     # fast BLAS for LibTorch (the reference BLAS is ~30x slower)
+  libopencv-dev           # images, drawing, geometry
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libcli11-dev nlohmann-json3-dev
+  python3-torch python3-numpy   # checkpoint converter (scripts/convert_checkpoint.py)
+  opencv-doc              # real sample pairs (graf, box) for the README's first command
+)
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi

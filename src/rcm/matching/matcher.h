@@ -1,0 +1,64 @@
+// One interface for every matcher the tools offer (RCM, RCM-Lite, SIFT, ORB,
+// AKAZE), and one factory that builds them from options.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "rcm/matching/matches.h"
+
+namespace rcm {
+
+enum class MatcherMethod { kRcm, kRcmLite, kSift, kOrb, kAkaze };
+
+// "rcm", "rcm-lite", "sift", "orb", "akaze"; throws rcm::Error on anything else.
+MatcherMethod ParseMatcherMethod(const std::string& name);
+std::string MatcherMethodName(MatcherMethod method);
+
+struct MatcherOptions {
+  // Which matcher to build.
+  MatcherMethod method = MatcherMethod::kRcm;
+
+  // --- RCM / RCM-Lite ---
+  // Weights file (safetensors). Empty: the shipped default model for the method.
+  std::string weights;
+  // "cpu" or "cuda" / "cuda:N".
+  std::string device = "cpu";
+  // Intra-op threads for LibTorch; 0 leaves LibTorch's setting unchanged.
+  int threads = 0;
+  // Source keypoints kept (the authors' test setting).
+  int max_keypoints = 2048;
+  // Coarse match probability threshold (paper: 0.2).
+  float match_threshold = 0.2f;
+  // Detector score threshold (SuperPoint: 0.005).
+  float keypoint_threshold = 0.005f;
+  // Resize so that the long side is this many pixels (aspect kept, rounded to
+  // the coarse stride); 0 keeps the given size (padded to the stride).
+  int resize_long_side = 0;
+
+  // --- SIFT / ORB / AKAZE (OpenCV) ---
+  // Most features per image (SIFT, ORB; AKAZE keeps what it finds).
+  int max_features = 4096;
+  // Lowe's ratio test threshold on the two nearest neighbours.
+  float ratio = 0.8f;
+
+  // Throws rcm::Error naming the first bad field.
+  void Check() const;
+};
+
+class Matcher {
+ public:
+  virtual ~Matcher() = default;
+  // Matches two 8-bit images (grayscale or BGR; converted internally).
+  // Throws rcm::Error on an empty image or one smaller than the method needs.
+  virtual Matches Match(const cv::Mat& image0, const cv::Mat& image1) = 0;
+  virtual std::string Name() const = 0;
+};
+
+// Builds the matcher `options.method` names. Loads weights for RCM methods
+// (throws rcm::Error on a missing or mismatched file).
+std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options);
+
+}  // namespace rcm

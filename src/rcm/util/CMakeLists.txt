@@ -1,0 +1,1 @@
+# header-only for now
