@@ -1,1 +1,5 @@
-# geometry
+# geometry/: robust estimation and errors (OpenCV only, no LibTorch).
+target_sources(rcm_geometry PRIVATE ransac.cc homography.cc epipolar.cc pose_error.cc)
+rcm_add_test(geometry homography SOURCES homography_test.cc LIBS rcm_geometry)
+rcm_add_test(geometry epipolar SOURCES epipolar_test.cc LIBS rcm_geometry)
+rcm_add_test(geometry pose_error SOURCES pose_error_test.cc LIBS rcm_geometry)
