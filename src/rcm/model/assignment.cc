@@ -1,0 +1,31 @@
+#include "rcm/model/assignment.h"
+
+namespace rcm {
+
+AssignAttnImpl::AssignAttnImpl() {
+  proj = register_module("proj", PointConv(256, 256));
+  temp = register_parameter("temp", torch::ones({}));
+}
+
+AssignmentImpl::AssignmentImpl() { assign_attn = register_module("assign_attn", AssignAttn()); }
+
+torch::Tensor AssignmentImpl::forward(const torch::Tensor& desc0, const torch::Tensor& desc1,
+                                      const torch::Tensor& dustbin, const torch::Tensor& mask1) {
+  const auto d = torch::cat({desc1, dustbin.expand({desc1.size(0), -1, -1})}, 2);
+  auto proj = assign_attn->proj;
+  auto s = torch::bmm(proj(desc0).transpose(1, 2), proj(d)) / 16 / assign_attn->temp;
+  if (mask1.defined()) {
+    // Padding cells can never be chosen (the dustbin column stays valid).
+    const auto valid = torch::cat({mask1, torch::ones({mask1.size(0), 1}, mask1.options())}, 1);
+    s = s.masked_fill(valid.logical_not().unsqueeze(1), -1e4);
+  }
+  return torch::softmax(s, -1);
+}
+
+AssignmentSummary SummarizeAssignment(const torch::Tensor& P) {
+  const int64_t m = P.size(-1) - 1;
+  auto best = P.narrow(-1, 0, m).max(-1);
+  return {std::get<1>(best), std::get<0>(best), P.select(-1, m), P.sum(-1)};
+}
+
+}  // namespace rcm

@@ -1,0 +1,35 @@
+// Many-to-one coarse matching with a dustbin (spec §7).
+#pragma once
+
+#include <torch/torch.h>
+
+#include "rcm/model/layers.h"
+
+namespace rcm {
+
+struct AssignAttnImpl : torch::nn::Module {
+  AssignAttnImpl();
+  torch::nn::Conv1d proj{nullptr};
+  torch::Tensor temp;  // learnable temperature (scalar)
+};
+TORCH_MODULE(AssignAttn);
+
+struct AssignmentImpl : torch::nn::Module {
+  AssignmentImpl();
+  // desc0 [B, 256, N], desc1 [B, 256, M], dustbin [1, 256, 1], mask1 [B, M]
+  // (true = valid) or undefined. Returns P [B, N, M+1]: a softmax over the M
+  // grid cells and the dustbin (last column) for each source point.
+  torch::Tensor forward(const torch::Tensor& desc0, const torch::Tensor& desc1,
+                        const torch::Tensor& dustbin, const torch::Tensor& mask1);
+  AssignAttn assign_attn{nullptr};
+};
+TORCH_MODULE(Assignment);
+
+// Per source point: the best grid cell j (dustbin left out), its probability,
+// the dustbin probability and the row sum, each [B, N].
+struct AssignmentSummary {
+  torch::Tensor best_j, best_p, dustbin_p, row_sum;
+};
+AssignmentSummary SummarizeAssignment(const torch::Tensor& P);
+
+}  // namespace rcm

@@ -1,0 +1,22 @@
+#include "rcm/model/config.h"
+
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+std::string VariantName(Variant variant) {
+  return variant == Variant::kRcmLite ? "rcm-lite" : "rcm";
+}
+
+void InferenceOptions::Check() const {
+  RCM_CHECK(max_keypoints > 0, "max_keypoints must be positive, got ", max_keypoints);
+  RCM_CHECK(keypoint_threshold >= 0 && keypoint_threshold < 1,
+            "keypoint_threshold must be in [0, 1), got ", keypoint_threshold);
+  RCM_CHECK(nms_radius >= 0, "nms_radius must be >= 0, got ", nms_radius);
+  RCM_CHECK(remove_borders >= 0, "remove_borders must be >= 0, got ", remove_borders);
+  RCM_CHECK(match_threshold >= 0 && match_threshold < 1, "match_threshold must be in [0, 1), got ",
+            match_threshold);
+  RCM_CHECK(attention_block_elements >= 0, "attention_block_elements must be >= 0");
+}
+
+}  // namespace rcm

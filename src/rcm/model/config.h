@@ -1,0 +1,49 @@
+// Model variants and inference settings (rcm-spec.md; defaults are the
+// authors' test settings).
+#pragma once
+
+#include <string>
+
+namespace rcm {
+
+enum class Variant {
+  kRcm,      // coarse stride 8, fine window 5
+  kRcmLite,  // coarse stride 16, fine window 9, extra 1/16 decoder level
+};
+
+std::string VariantName(Variant variant);  // "rcm" / "rcm-lite"
+
+struct ModelConfig {
+  Variant variant = Variant::kRcm;
+
+  explicit ModelConfig(Variant v = Variant::kRcm) : variant(v) {}
+  bool lite() const { return variant == Variant::kRcmLite; }
+  // c: the stride of the dense (target) grid and the coarse matches.
+  int coarse_stride() const { return lite() ? 16 : 8; }
+  // w: side of the fine window, in stride-2 pixels.
+  int fine_window() const { return lite() ? 9 : 5; }
+  // Image sizes must be multiples of this (pooling depth of the U-Net).
+  int size_multiple() const { return coarse_stride(); }
+};
+
+struct InferenceOptions {
+  // Source keypoints kept, by score (2048 at test, 1024 in training).
+  int max_keypoints = 2048;
+  // Detector score threshold (strict >).
+  float keypoint_threshold = 0.005f;
+  // Non-maximum suppression radius in pixels.
+  int nms_radius = 4;
+  // Keypoints this close to the image border are dropped.
+  int remove_borders = 4;
+  // Coarse match probability threshold (strict >).
+  float match_threshold = 0.2f;
+  // Attention is computed in query blocks so that one block's score matrix
+  // holds at most this many floats (exact: softmax rows are independent).
+  // 0 computes each attention in one piece.
+  long attention_block_elements = 32L << 20;
+
+  // Throws rcm::Error naming the first bad field.
+  void Check() const;
+};
+
+}  // namespace rcm

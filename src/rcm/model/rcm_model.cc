@@ -1,0 +1,222 @@
+#include "rcm/model/rcm_model.h"
+
+#include <fstream>
+
+#include "rcm/io/safetensors.h"
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+namespace nn = torch::nn;
+
+RcmModelImpl::RcmModelImpl(const ModelConfig& cfg) : config(cfg) {
+  extractor = register_module("extractor", Extractor(config));
+  kenc = register_module("kenc", KeypointEncoder());
+  gnn = register_module("gnn", AttentionGnn());
+  assign = register_module("assign", Assignment());
+  gnn_fine = register_module("gnn_fine", FineGnn());
+  dustbin = register_parameter("dustbin", torch::zeros({1, 256, 1}));
+  down_proj = register_module("down_proj", nn::Linear(256, 64));
+  merge_feat = register_module("merge_feat", nn::Linear(128, 64));
+}
+
+std::pair<torch::Tensor, torch::Tensor> RcmModelImpl::Attend(
+    const torch::Tensor& desc0, const torch::Tensor& kpts0, const torch::Tensor& scores0,
+    ImageSize size0, const torch::Tensor& desc1, const torch::Tensor& kpts1,
+    const torch::Tensor& scores1, ImageSize size1, const torch::Tensor& mask1,
+    const InferenceOptions& options,
+    std::vector<std::pair<torch::Tensor, torch::Tensor>>* all_layers) {
+  const auto d0 = desc0 + kenc(kpts0, scores0, size0.height, size0.width);
+  const auto d1 = desc1 + kenc(kpts1, scores1, size1.height, size1.width);
+  return gnn(d0, d1, torch::Tensor(), mask1, options.attention_block_elements, all_layers);
+}
+
+torch::Tensor RcmModelImpl::Refine(const torch::Tensor& feat_f_source,
+                                   const torch::Tensor& feat_f_target, const torch::Tensor& desc0,
+                                   const torch::Tensor& desc1, const torch::Tensor& keypoints0,
+                                   const torch::Tensor& i_ids, const torch::Tensor& j_ids,
+                                   int64_t grid_w) {
+  const int64_t w = config.fine_window();
+  const int64_t r = config.coarse_stride() / 2;  // grid step in fine pixels
+  const auto k0 = keypoints0.index({i_ids});
+  // Source: the stride-2 feature under the keypoint.
+  const auto sy = torch::floor(k0.select(1, 1) / 2).to(torch::kLong);
+  const auto sx = torch::floor(k0.select(1, 0) / 2).to(torch::kLong);
+  auto f_s = feat_f_source.select(0, 0).index({torch::indexing::Slice(), sy, sx}).t();  // [M, 64]
+  // Target: the w×w window around the grid point.
+  auto f_t = GatherWindows(feat_f_target, torch::div(j_ids, grid_w, "floor") * r,
+                           torch::remainder(j_ids, grid_w) * r, w);  // [M, w², 64]
+  const auto c0 = down_proj(desc0.select(0, 0).t().index({i_ids}));
+  const auto c1 = down_proj(desc1.select(0, 0).t().index({j_ids}));
+  f_s = merge_feat(torch::cat({f_s, c0}, -1));
+  f_t = merge_feat(torch::cat({f_t, c1.unsqueeze(1).expand({-1, w * w, -1})}, -1));
+  std::tie(f_s, f_t) = gnn_fine(f_s, f_t, w);
+  return FineExpectation(f_s, f_t, w);
+}
+
+namespace {
+// Output tensors of a pair without matches (zero keypoints or none assigned).
+void SetEmptyMatches(PairOutput& out, const torch::TensorOptions& float_options) {
+  const auto long_options = float_options.dtype(torch::kLong);
+  out.i_ids = torch::empty({0}, long_options);
+  out.j_ids = torch::empty({0}, long_options);
+  out.mconf = torch::empty({0}, float_options);
+  out.mkpts0_c = out.mkpts1_c = out.mkpts0_f = out.mkpts1_f = torch::empty({0, 2}, float_options);
+  out.expec_f = torch::empty({0, 3}, float_options);
+}
+}  // namespace
+
+PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatures& f1,
+                                       const torch::Tensor& switch_probs, ImageSize valid0,
+                                       ImageSize valid1, const InferenceOptions& options) {
+  PairOutput out;
+  out.switch_probs = switch_probs;
+  out.switched = switch_probs[0].item<float>() > 0.5f;
+  const ImageFeatures& src = out.switched ? f1 : f0;
+  const ImageFeatures& tgt = out.switched ? f0 : f1;
+  const ImageSize valid_s = out.switched ? valid1 : valid0;
+  const ImageSize valid_t = out.switched ? valid0 : valid1;
+  const ImageSize size_s{src.scores.size(1), src.scores.size(2)};
+  const ImageSize size_t{tgt.scores.size(1), tgt.scores.size(2)};
+  const int64_t c = config.coarse_stride();
+  const auto fopts = src.scores.options();
+
+  // §4 sparse branch.
+  const Keypoints kp = SelectKeypoints(src.scores.select(0, 0), valid_s.height, valid_s.width,
+                                       options);
+  out.keypoints0 = kp.xy;
+  out.scores0 = kp.scores;
+  // §5 dense branch: the grid of the target, its scores and padding mask.
+  const int64_t hc = size_t.height / c, wc = size_t.width / c;
+  const auto gy = torch::arange(hc, fopts.dtype(torch::kLong)).mul(c);
+  const auto gx = torch::arange(wc, fopts.dtype(torch::kLong)).mul(c);
+  const auto yy = gy.view({-1, 1}).expand({hc, wc}).reshape({-1});
+  const auto xx = gx.view({1, -1}).expand({hc, wc}).reshape({-1});
+  out.keypoints1 = torch::stack({xx, yy}, 1).to(fopts.dtype());
+  out.scores1 = tgt.scores.select(0, 0).index({yy, xx});
+  torch::Tensor mask1;
+  if (valid_t.height < size_t.height || valid_t.width < size_t.width) {
+    out.grid_mask = (yy < valid_t.height) & (xx < valid_t.width);
+    mask1 = out.grid_mask.unsqueeze(0);
+  }
+  const auto desc1 = extractor->DenseDescriptors(tgt);
+  out.descriptors1 = desc1.select(0, 0);
+  if (kp.xy.size(0) == 0) {
+    out.descriptors0 = torch::empty({256, 0}, fopts);
+    SetEmptyMatches(out, fopts);
+    return out;
+  }
+  const auto desc0 = extractor->SparseDescriptors(src, kp.xy);
+  out.descriptors0 = desc0.select(0, 0);
+
+  // §6 attention, §7 assignment.
+  torch::Tensor d0, d1;
+  std::tie(d0, d1) = Attend(desc0, kp.xy, kp.scores, size_s, desc1, out.keypoints1, out.scores1,
+                            size_t, mask1, options);
+  out.desc0 = d0.select(0, 0);
+  out.desc1 = d1.select(0, 0);
+  const auto P = assign(d0, d1, dustbin, mask1);
+  const auto summary = SummarizeAssignment(P);
+  out.assignment = {summary.best_j[0], summary.best_p[0], summary.dustbin_p[0],
+                    summary.row_sum[0]};
+  out.i_ids = torch::nonzero(out.assignment.best_p > options.match_threshold).select(1, 0);
+  if (out.i_ids.size(0) == 0) {
+    SetEmptyMatches(out, fopts);
+    return out;
+  }
+  out.j_ids = out.assignment.best_j.index({out.i_ids});
+  out.mconf = out.assignment.best_p.index({out.i_ids});
+  out.mkpts0_c = kp.xy.index({out.i_ids});
+  out.mkpts1_c = out.keypoints1.index({out.j_ids});
+
+  // §8 fine refinement, then back to the caller's frame.
+  out.expec_f = Refine(src.feat_f, tgt.feat_f, d0, d1, kp.xy, out.i_ids, out.j_ids, wc);
+  const double reach = (config.fine_window() / 2) * 2;
+  const auto target = out.mkpts1_c + out.expec_f.narrow(1, 0, 2) * reach;
+  out.mkpts0_f = out.switched ? target : out.mkpts0_c;
+  out.mkpts1_f = out.switched ? out.mkpts0_c : target;
+  return out;
+}
+
+std::vector<PairOutput> RcmModelImpl::Match(const torch::Tensor& images0,
+                                            const torch::Tensor& images1,
+                                            const InferenceOptions& options,
+                                            const std::vector<ImageSize>& valid0,
+                                            const std::vector<ImageSize>& valid1) {
+  options.Check();
+  RCM_CHECK(images0.dim() == 4 && images0.sizes() == images1.sizes(),
+            "image batches must be [B, 1, H, W] of one size, got ", images0.sizes(), " and ",
+            images1.sizes());
+  const int64_t b = images0.size(0);
+  RCM_CHECK(valid0.empty() || static_cast<int64_t>(valid0.size()) == b, "valid0 needs ", b,
+            " sizes");
+  RCM_CHECK(valid1.empty() || static_cast<int64_t>(valid1.size()) == b, "valid1 needs ", b,
+            " sizes");
+  // Both images of every pair go through the shared extractor in one batch.
+  const auto f = extractor->Forward(torch::cat({images0, images1}, 0), options.nms_radius);
+  const auto probs =
+      extractor->EstimateScale(f.cDa.narrow(0, 0, b), f.cDa.narrow(0, b, b));
+  const ImageSize full{images0.size(2), images0.size(3)};
+  std::vector<PairOutput> outputs;
+  for (int64_t i = 0; i < b; ++i) {
+    outputs.push_back(MatchFeatures(f.Slice(i), f.Slice(b + i), probs[i],
+                                    valid0.empty() ? full : valid0[i],
+                                    valid1.empty() ? full : valid1[i], options));
+  }
+  return outputs;
+}
+
+PairOutput RcmModelImpl::MatchPair(const torch::Tensor& image0, const torch::Tensor& image1,
+                                   const InferenceOptions& options, ImageSize valid0,
+                                   ImageSize valid1) {
+  options.Check();
+  RCM_CHECK(image0.dim() == 4 && image0.size(0) == 1 && image1.dim() == 4 && image1.size(0) == 1,
+            "MatchPair takes [1, 1, H, W] images, got ", image0.sizes(), " and ", image1.sizes());
+  if (valid0.height == 0) valid0 = {image0.size(2), image0.size(3)};
+  if (valid1.height == 0) valid1 = {image1.size(2), image1.size(3)};
+  if (image0.sizes() == image1.sizes()) return Match(image0, image1, options, {valid0}, {valid1})[0];
+  const auto f0 = extractor->Forward(image0, options.nms_radius);
+  const auto f1 = extractor->Forward(image1, options.nms_radius);
+  const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
+  return MatchFeatures(f0, f1, probs[0], valid0, valid1, options);
+}
+
+Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights) {
+  return weights.count("extractor.conv5a.weight") ? Variant::kRcmLite : Variant::kRcm;
+}
+
+RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
+                       const std::string& source_name) {
+  RCM_CHECK(!weights.empty(), "no tensors in ", source_name);
+  const std::string prefix = "matcher.";
+  bool prefixed = true;
+  for (const auto& kv : weights) prefixed = prefixed && kv.first.rfind(prefix, 0) == 0;
+  if (prefixed) {
+    std::map<std::string, torch::Tensor> stripped;
+    for (auto& kv : weights) stripped[kv.first.substr(prefix.size())] = kv.second;
+    weights = std::move(stripped);
+  }
+  RcmModel model(ModelConfig(DetectVariant(weights)));
+  LoadStateDict(*model, weights, source_name);
+  model->eval();
+  return model;
+}
+
+RcmModel LoadRcmModel(const std::string& path, const torch::Device& device) {
+  {
+    std::ifstream in(path, std::ios::binary);
+    RCM_CHECK(in.good(), "cannot open weights file ", path);
+    char magic[2] = {0, 0};
+    in.read(magic, 2);
+    if (magic[0] == 'P' && magic[1] == 'K') {
+      RCM_THROW(path, " is a PyTorch checkpoint (zip), not safetensors: convert it with "
+                      "scripts/convert_checkpoint.py");
+    }
+  }
+  auto file = ReadSafetensors(path);
+  auto model = BuildRcmModel(std::move(file.tensors), path);
+  model->to(device);
+  return model;
+}
+
+}  // namespace rcm

@@ -1,0 +1,109 @@
+// The whole RCM / RCM-Lite network (rcm-spec.md): extraction, view switching,
+// semi-sparse attention, many-to-one assignment and fine refinement, with the
+// authors' parameter names, plus strict loading from safetensors.
+#pragma once
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "rcm/model/assignment.h"
+#include "rcm/model/attention.h"
+#include "rcm/model/config.h"
+#include "rcm/model/extractor.h"
+#include "rcm/model/fine.h"
+
+namespace rcm {
+
+struct ImageSize {
+  int64_t height = 0;
+  int64_t width = 0;
+};
+
+// Everything the network computes for one pair. "Source"/"target" tensors are
+// in the frame after the view switch (source = the sparse image, image 1 of
+// the caller when `switched`); mkpts*_f are in the caller's frame.
+struct PairOutput {
+  bool switched = false;
+  torch::Tensor switch_probs;  // [2]: p[0] = "switch" (image 1 has the larger scale)
+
+  torch::Tensor keypoints0, scores0;  // source keypoints (x, y) [N, 2] and scores [N]
+  torch::Tensor keypoints1, scores1;  // target grid points [h_c·w_c, 2] and scores
+  torch::Tensor grid_mask;            // [h_c·w_c] bool (false = padding), or undefined
+  torch::Tensor descriptors0;         // [256, N] sparse branch, before attention
+  torch::Tensor descriptors1;         // [256, h_c·w_c] dense branch, before attention
+  torch::Tensor desc0, desc1;         // after the 5 attention layers
+  AssignmentSummary assignment;       // per source point, [N] each
+
+  torch::Tensor i_ids, j_ids, mconf;  // coarse matches [M]
+  torch::Tensor mkpts0_c, mkpts1_c;   // [M, 2] keypoint and grid point (source/target frame)
+  torch::Tensor expec_f;              // [M, 3] (x̂, ŷ, std)
+  torch::Tensor mkpts0_f, mkpts1_f;   // [M, 2] final matches in image 0 and image 1
+};
+
+struct RcmModelImpl : torch::nn::Module {
+  explicit RcmModelImpl(const ModelConfig& config);
+
+  // Matches a batch of pairs of equal-sized images [B, 1, H, W] (grayscale in
+  // [0, 1], H and W multiples of config.size_multiple()). `valid0/1`, when
+  // given (one per pair), mark the unpadded top-left region of each image.
+  std::vector<PairOutput> Match(const torch::Tensor& images0, const torch::Tensor& images1,
+                                const InferenceOptions& options,
+                                const std::vector<ImageSize>& valid0 = {},
+                                const std::vector<ImageSize>& valid1 = {});
+
+  // One pair whose images may differ in size ([1, 1, H, W] each).
+  PairOutput MatchPair(const torch::Tensor& image0, const torch::Tensor& image1,
+                       const InferenceOptions& options, ImageSize valid0 = {},
+                       ImageSize valid1 = {});
+
+  // §6: position encoding and attention. desc* [1, 256, N*], keypoints [N*, 2],
+  // scores [N*], image sizes for normalisation, mask1 [1, N1] or undefined.
+  std::pair<torch::Tensor, torch::Tensor> Attend(
+      const torch::Tensor& desc0, const torch::Tensor& kpts0, const torch::Tensor& scores0,
+      ImageSize size0, const torch::Tensor& desc1, const torch::Tensor& kpts1,
+      const torch::Tensor& scores1, ImageSize size1, const torch::Tensor& mask1,
+      const InferenceOptions& options,
+      std::vector<std::pair<torch::Tensor, torch::Tensor>>* all_layers = nullptr);
+
+  // §8: refines coarse matches (i_ids into the source keypoints, j_ids into
+  // the target grid of width grid_w). Returns expec_f [M, 3]; the target point
+  // is grid point + expec_f[:, :2]·(w/2)·2.
+  torch::Tensor Refine(const torch::Tensor& feat_f_source, const torch::Tensor& feat_f_target,
+                       const torch::Tensor& desc0, const torch::Tensor& desc1,
+                       const torch::Tensor& keypoints0, const torch::Tensor& i_ids,
+                       const torch::Tensor& j_ids, int64_t grid_w);
+
+  const ModelConfig config;
+  Extractor extractor{nullptr};
+  KeypointEncoder kenc{nullptr};
+  AttentionGnn gnn{nullptr};
+  Assignment assign{nullptr};
+  FineGnn gnn_fine{nullptr};
+  torch::Tensor dustbin;  // [1, 256, 1]
+  torch::nn::Linear down_proj{nullptr}, merge_feat{nullptr};
+
+ private:
+  PairOutput MatchFeatures(const ImageFeatures& f0, const ImageFeatures& f1,
+                           const torch::Tensor& switch_probs, ImageSize valid0, ImageSize valid1,
+                           const InferenceOptions& options);
+};
+TORCH_MODULE(RcmModel);
+
+// The variant a set of weights belongs to, from its keys (RCM-Lite has the
+// 1/16 decoder level `extractor.conv5a`).
+Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights);
+
+// Builds the model the weights describe and loads them strictly (a missing,
+// unexpected or wrongly shaped tensor is an error naming it). Keys prefixed
+// `matcher.` (the authors' Lightning checkpoints) are accepted. F16/BF16 are
+// upcast to float32. `source_name` names the weights in errors.
+RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights, const std::string& source_name);
+
+// Reads a safetensors file and builds the model (see BuildRcmModel), in eval
+// mode on `device`.
+RcmModel LoadRcmModel(const std::string& path, const torch::Device& device = torch::kCPU);
+
+}  // namespace rcm
