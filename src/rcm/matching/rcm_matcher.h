@@ -1,15 +1,40 @@
 // The RCM / RCM-Lite matcher behind the Matcher interface: converts OpenCV
-// images to tensors, resizes or pads them, runs the network, maps points back.
+// images to tensors, resizes or pads them to the coarse stride, runs the
+// network and maps the matches back to the given images' pixels.
 #pragma once
 
 #include <memory>
 
+#include <opencv2/core.hpp>
+#include <torch/torch.h>
+
 #include "rcm/matching/matcher.h"
+#include "rcm/model/config.h"
 
 namespace rcm {
 
-// options.method must be kRcm or kRcmLite. Throws rcm::Error when the weights
-// are missing, corrupt, or of the other variant.
+// An image prepared for the network: [1, 1, H, W] in [0, 1], H and W
+// multiples of the stride, the unpadded region, and the factors that map
+// network pixels back to the caller's pixels (x_caller = x_net · scale).
+struct NetworkImage {
+  torch::Tensor tensor;
+  int64_t valid_height = 0;
+  int64_t valid_width = 0;
+  double scale_x = 1.0;
+  double scale_y = 1.0;
+};
+
+// Converts an 8-bit image (gray or colour) for the network. resize_long_side
+// > 0 resizes so the long side has that many pixels (each side rounded to a
+// multiple of `stride`); 0 keeps the size and zero-pads bottom/right to the
+// next multiple. Throws rcm::Error on an empty image or one smaller than the
+// stride.
+NetworkImage PrepareImage(const cv::Mat& image, int stride, int resize_long_side,
+                          const torch::Device& device);
+
+// options.method must be kRcm or kRcmLite; options.weights a safetensors file
+// (the variant is taken from its keys). Throws rcm::Error when the weights are
+// missing, corrupt or mismatched, or the device is unavailable.
 std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options);
 
 }  // namespace rcm

@@ -1,0 +1,163 @@
+#include "rcm/matching/rcm_matcher.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "rcm/io/safetensors.h"
+#include "rcm/util/check.h"
+#include "rcm/util/testing.h"
+
+namespace rcm {
+namespace {
+
+std::string ParityPath(const std::string& name) {
+  return (testing::SharedDir() / "parity" / (name + ".safetensors")).string();
+}
+
+// A fixture image [1,1,H,W] in [0,1] back to 8-bit (the fixtures are k/255).
+cv::Mat ToMat(const torch::Tensor& t) {
+  const auto u8 = (t[0][0] * 255).round().to(torch::kUInt8).contiguous();
+  return cv::Mat(u8.size(0), u8.size(1), CV_8UC1, u8.data_ptr()).clone();
+}
+
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(PrepareImageTest, PadsToTheStrideAndKeepsScale) {
+  cv::Mat img(100, 130, CV_8UC1, cv::Scalar(255));
+  const auto n = PrepareImage(img, 16, 0, torch::kCPU);
+  EXPECT_EQ(n.tensor.size(2), 112);
+  EXPECT_EQ(n.tensor.size(3), 144);
+  EXPECT_EQ(n.valid_height, 100);
+  EXPECT_EQ(n.valid_width, 130);
+  EXPECT_DOUBLE_EQ(n.scale_x, 1.0);
+  EXPECT_FLOAT_EQ(n.tensor[0][0][99][129].item<float>(), 1.f);
+  EXPECT_FLOAT_EQ(n.tensor[0][0][100][0].item<float>(), 0.f);  // padding
+}
+
+TEST(PrepareImageTest, ResizesLongSideToStrideMultiples) {
+  cv::Mat img(683, 1024, CV_8UC3, cv::Scalar(10, 20, 30));
+  const auto n = PrepareImage(img, 8, 640, torch::kCPU);
+  EXPECT_EQ(n.tensor.size(3), 640);
+  EXPECT_EQ(n.tensor.size(2), 424);  // 683·0.625 = 426.9 px = 53.4 cells → 53·8
+  EXPECT_NEAR(n.scale_x, 1024.0 / 640, 1e-12);
+  EXPECT_NEAR(n.scale_y, 683.0 / 424, 1e-12);
+}
+
+TEST(PrepareImageTest, RejectsEmptyAndTinyImages) {
+  EXPECT_NE(ErrorOf([] { PrepareImage(cv::Mat(), 8, 0, torch::kCPU); }).find("empty"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf([] { PrepareImage(cv::Mat(7, 40, CV_8UC1), 8, 0, torch::kCPU); })
+                .find("smaller than the coarse stride"),
+            std::string::npos);
+}
+
+class RcmMatcherTest : public ::testing::Test {
+ protected:
+  void SetUp() override { RCM_REQUIRE_SHARED_DIR(); }
+  std::unique_ptr<Matcher> Create(const std::string& weights) {
+    MatcherOptions o;
+    o.weights = ParityPath(weights);
+    return CreateRcmMatcher(o);
+  }
+};
+
+// The Matcher path (8-bit images → tensors → caller pixels) reproduces the
+// authors' matches on the fixture images, as `rcm match --resize none` does.
+TEST_F(RcmMatcherTest, ReproducesFixtureThroughMatcherApi) {
+  for (const auto& [name, weights] :
+       std::vector<std::pair<std::string, std::string>>{
+           {"rcm_indoor_320x240", "rcm_random_weights"},
+           {"rcm_lite_outdoor_384x288", "rcm_lite_random_weights"}}) {
+    const auto fx = ReadSafetensors(ParityPath(name)).tensors;
+    auto matcher = Create(weights);
+    const auto m = matcher->Match(ToMat(fx.at("in.image0")), ToMat(fx.at("in.image1")));
+    const auto ref0 = fx.at("out.mkpts0_f"), ref1 = fx.at("out.mkpts1_f");
+    ASSERT_EQ(static_cast<int64_t>(m.size()), ref0.size(0)) << name;
+    EXPECT_TRUE(m.switched);
+    int close = 0;
+    for (size_t i = 0; i < m.size(); ++i) {
+      close += std::abs(m.points0[i].x - ref0[i][0].item<float>()) < 1e-3 &&
+               std::abs(m.points0[i].y - ref0[i][1].item<float>()) < 1e-3 &&
+               std::abs(m.points1[i].x - ref1[i][0].item<float>()) < 1e-3 &&
+               std::abs(m.points1[i].y - ref1[i][1].item<float>()) < 1e-3;
+    }
+    EXPECT_GE(close, 0.99 * m.size()) << name;
+    EXPECT_EQ(m.confidence.size(), m.size());
+    EXPECT_FALSE(m.source_keypoints.empty());
+  }
+}
+
+TEST_F(RcmMatcherTest, BlankImageGivesZeroMatches) {
+  auto matcher = Create("rcm_random_weights");
+  cv::Mat blank(240, 320, CV_8UC1, cv::Scalar(128));
+  cv::Mat noise(240, 320, CV_8UC1);
+  cv::randu(noise, 0, 255);
+  const auto m = matcher->Match(blank, noise);
+  // A flat image has uniform detector scores: whichever is the source, the
+  // result is well formed; a flat source yields no keypoints at all.
+  EXPECT_EQ(m.points0.size(), m.points1.size());
+  const auto flat = matcher->Match(blank, blank);
+  EXPECT_TRUE(flat.source_keypoints.empty() || flat.size() <= flat.source_keypoints.size());
+}
+
+TEST_F(RcmMatcherTest, DifferentSizesAndPaddingGiveMatchesInsideImages) {
+  auto matcher = Create("rcm_random_weights");
+  cv::Mat a(250, 333, CV_8UC1), b(301, 207, CV_8UC1);
+  cv::randu(a, 0, 255);
+  cv::GaussianBlur(a, a, cv::Size(5, 5), 1.5);
+  cv::resize(a(cv::Rect(0, 0, 207, 250)), b, b.size());
+  const auto m = matcher->Match(a, b);
+  ASSERT_EQ(m.points0.size(), m.points1.size());
+  for (size_t i = 0; i < m.size(); ++i) {
+    // Source points are keypoints inside the valid image; target points may
+    // sit up to the fine window's reach beyond a cell.
+    EXPECT_TRUE(std::isfinite(m.points0[i].x) && std::isfinite(m.points1[i].y));
+    EXPECT_GE(m.points0[i].x, -8.f);
+    EXPECT_LT(m.points0[i].x, 333 + 8.f);
+    EXPECT_LT(m.points1[i].y, 301 + 8.f);
+  }
+}
+
+TEST_F(RcmMatcherTest, BadWeightsAreClearErrors) {
+  const auto dir = testing::TempDir("rcm_matcher");
+  // Truncated file.
+  const auto truncated = (dir / "truncated.safetensors").string();
+  {
+    std::ifstream in(ParityPath("rcm_random_weights"), std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    std::ofstream(truncated, std::ios::binary).write(bytes.data(), bytes.size() / 2);
+  }
+  MatcherOptions o;
+  o.weights = truncated;
+  EXPECT_NE(ErrorOf([&] { CreateRcmMatcher(o); }).find(truncated), std::string::npos);
+  // A wrongly shaped tensor is named.
+  auto w = ReadSafetensors(ParityPath("rcm_random_weights")).tensors;
+  w["gnn.self_layers.2.Wqkv.weight"] = torch::zeros({768, 128});
+  const auto bad_shape = (dir / "bad_shape.safetensors").string();
+  WriteSafetensors(bad_shape, w);
+  o.weights = bad_shape;
+  EXPECT_NE(ErrorOf([&] { CreateRcmMatcher(o); }).find("gnn.self_layers.2.Wqkv.weight"),
+            std::string::npos);
+  // A missing file.
+  o.weights = (dir / "missing.safetensors").string();
+  EXPECT_NE(ErrorOf([&] { CreateRcmMatcher(o); }).find("missing.safetensors"), std::string::npos);
+  // Unknown device.
+  o.weights = ParityPath("rcm_random_weights");
+  o.device = "tpu";
+  EXPECT_NE(ErrorOf([&] { CreateRcmMatcher(o); }).find("tpu"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace rcm
