@@ -1,3 +1,56 @@
-add_executable(rcm rcm.cc)
+# tools: the `rcm` command line. One file per subcommand (see commands.h).
+add_executable(rcm
+  rcm.cc
+  match_command.cc
+  eval_command.cc
+  # train_command.cc (rcm train)
+)
+target_include_directories(rcm PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(rcm PRIVATE rcm_cv CLI11::CLI11)
+target_compile_definitions(rcm PRIVATE RCM_VERSION="${PROJECT_VERSION}")
 target_compile_options(rcm PRIVATE ${RCM_WARNINGS})
+
+# Command-line tests: tools/rcm_<name>, run through expect_run.cmake, which
+# checks the exit status, the output and the files written.
+if(RCM_BUILD_TESTS)
+  set(RCM_EXPECT_RUN ${CMAKE_CURRENT_SOURCE_DIR}/expect_run.cmake)
+  set(out ${CMAKE_CURRENT_BINARY_DIR}/cli_test)
+  file(MAKE_DIRECTORY ${out})
+  # rcm_cli_test(name rc regex [FILES f...] COMMAND args...)
+  function(rcm_cli_test name rc regex)
+    cmake_parse_arguments(ARG "" "" "FILES;COMMAND" ${ARGN})
+    add_test(NAME tools/rcm_${name}
+             COMMAND ${CMAKE_COMMAND} -DEXPECT_RC=${rc} "-DEXPECT_OUTPUT=${regex}"
+                     "-DEXPECT_FILES=${ARG_FILES}" -P ${RCM_EXPECT_RUN} $<TARGET_FILE:rcm>
+                     ${ARG_COMMAND})
+  endfunction()
+
+  rcm_cli_test(help 0 "match" COMMAND --help)
+  rcm_cli_test(match_help 0 "--method.*--viz" COMMAND match --help)
+  rcm_cli_test(missing_image 1 "rcm: error: .*no_such_image\\.png does not exist"
+               COMMAND match --method sift ${out}/no_such_image.png ${out}/no_such_image.png)
+  rcm_cli_test(bad_method nonzero "--method" COMMAND match --method surf a.png b.png)
+  file(WRITE ${out}/corrupt.png "not an image")
+  rcm_cli_test(corrupt_image 1 "rcm: error: .*corrupt\\.png is corrupt"
+               COMMAND match --method sift ${out}/corrupt.png ${out}/corrupt.png)
+  rcm_cli_test(bad_resize 1 "--resize takes" COMMAND match --method sift --resize big a.png b.png)
+
+  set(RCM_SAMPLES /usr/share/doc/opencv-doc/examples/data)
+  if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
+    rcm_cli_test(match_sift 0 "sift: [0-9]+ matches, [0-9]+ source keypoints.*switched: no"
+                 FILES ${out}/graf_sift.txt ${out}/graf_sift.png
+                 COMMAND match --method sift ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
+                         --output ${out}/graf_sift.txt --viz ${out}/graf_sift.png)
+    rcm_cli_test(match_orb_json 0 "orb: [0-9]+ matches" FILES ${out}/graf_orb.json
+                 COMMAND match --method orb --threads 1 --resize 640 ${RCM_SAMPLES}/graf1.png
+                         ${RCM_SAMPLES}/graf3.png --output ${out}/graf_orb.json)
+    # Refuses to write over an input image (a copy, so a bug cannot harm the original).
+    configure_file(${RCM_SAMPLES}/graf1.png ${out}/input_copy.png COPYONLY)
+    rcm_cli_test(output_is_input 1 "refusing to write --output .*input_copy\\.png"
+                 COMMAND match --method sift ${out}/input_copy.png ${RCM_SAMPLES}/graf3.png
+                         --output ${out}/../cli_test/input_copy.png)
+    rcm_cli_test(viz_folder_missing 1 "folder .*no_such_folder does not exist"
+                 COMMAND match --method sift ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
+                         --viz ${out}/no_such_folder/x.png)
+  endif()
+endif()

@@ -5,3 +5,11 @@
 target_sources(rcm_core PRIVATE safetensors.cc)
 rcm_add_test(io safetensors SOURCES safetensors_test.cc LIBS rcm_core)
 rcm_add_test(io convert_checkpoint SOURCES convert_checkpoint_test.cc LIBS rcm_core)
+
+# Images, match files and match pictures (OpenCV layer; rcm match / rcm eval).
+if(RCM_WITH_OPENCV)
+  target_sources(rcm_cv PRIVATE image.cc match_io.cc draw_matches.cc)
+  rcm_add_test(io image SOURCES image_test.cc LIBS rcm_cv)
+  rcm_add_test(io match_io SOURCES match_io_test.cc LIBS rcm_cv)
+  rcm_add_test(io draw_matches SOURCES draw_matches_test.cc LIBS rcm_cv)
+endif()

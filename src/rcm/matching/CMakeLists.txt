@@ -1,4 +1,15 @@
 # matching/: the Matcher interface and factory (OpenCV layer) and the RCM pipeline.
 if(RCM_WITH_OPENCV)
   target_sources(rcm_cv PRIVATE rcm_matcher.cc)
+  rcm_add_test(matching rcm_matcher SOURCES rcm_matcher_test.cc LIBS rcm_cv)
+endif()
+
+# The factory and the classical baselines (SIFT, ORB, AKAZE + ratio test).
+if(RCM_WITH_OPENCV)
+  target_sources(rcm_cv PRIVATE matcher.cc feature_matcher.cc)
+  # Where DefaultWeightsPath looks first for models/rcm.safetensors.
+  set_source_files_properties(matcher.cc TARGET_DIRECTORY rcm_cv PROPERTIES
+                              COMPILE_DEFINITIONS "RCM_MODELS_DIR=\"${PROJECT_SOURCE_DIR}/models\"")
+  rcm_add_test(matching matcher SOURCES matcher_test.cc LIBS rcm_cv)
+  rcm_add_test(matching feature_matcher SOURCES feature_matcher_test.cc LIBS rcm_cv)
 endif()

@@ -17,6 +17,13 @@ enum class MatcherMethod { kRcm, kRcmLite, kSift, kOrb, kAkaze };
 MatcherMethod ParseMatcherMethod(const std::string& name);
 std::string MatcherMethodName(MatcherMethod method);
 
+// The shipped weights of kRcm ("rcm.safetensors") or kRcmLite
+// ("rcm_lite.safetensors"): the first that exists in $RCM_MODELS_DIR (when
+// set), the source tree's models/ folder, and <executable dir>/../models.
+// Throws rcm::Error ("no trained weights shipped yet; pass --weights FILE",
+// listing the folders searched) when none does. "" for the other methods.
+std::string DefaultWeightsPath(MatcherMethod method);
+
 struct MatcherOptions {
   // Which matcher to build.
   MatcherMethod method = MatcherMethod::kRcm;

@@ -1,0 +1,36 @@
+// Reading images for matching, with errors that name the file: OpenCV's
+// imread returns an empty matrix on any failure, and decodes truncated files
+// partially, so both cases are checked here.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+
+namespace rcm {
+
+// Reads `path` as an 8-bit single-channel image (CV_8UC1). Colour images are
+// converted with OpenCV's BGR->gray weights (ToGray), 16-bit ones scaled to
+// 8 bits. Throws rcm::Error naming the path when the file is missing, is not a
+// regular file, is empty, is truncated (PNG without IEND, JPEG without EOI),
+// or cannot be decoded.
+cv::Mat ReadGrayImage(const std::string& path);
+
+// Reads `path` as an 8-bit 3-channel BGR image (CV_8UC3); grey files are
+// replicated into three channels. Same checks and errors as ReadGrayImage.
+cv::Mat ReadColorImage(const std::string& path);
+
+// Converts an image with 1, 3 (BGR) or 4 (BGRA) channels of 8 or 16 bits to
+// 8-bit grey (16-bit values are divided by 257, so 65535 maps to 255). An 8-bit
+// grey image is returned as is (shared data, not a copy). Throws rcm::Error on
+// an empty image or an unsupported depth or channel count.
+cv::Mat ToGray(const cv::Mat& image);
+
+// Converts like ToGray but to 8-bit BGR (CV_8UC3), for drawing.
+cv::Mat ToBgr(const cv::Mat& image);
+
+// Writes `image` to `path`; the format follows the extension (.png, .jpg,
+// .jpeg). Throws rcm::Error naming the path when the folder does not exist,
+// the extension is not one of those, or writing fails.
+void WriteImage(const std::string& path, const cv::Mat& image);
+
+}  // namespace rcm

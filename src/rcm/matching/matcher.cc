@@ -1,0 +1,122 @@
+#include "rcm/matching/matcher.h"
+
+#include <cstdlib>
+#include <filesystem>
+#include <vector>
+
+#include "rcm/matching/feature_matcher.h"
+#include "rcm/matching/rcm_matcher.h"
+#include "rcm/util/check.h"
+
+#ifndef RCM_MODELS_DIR
+#define RCM_MODELS_DIR ""
+#endif
+
+namespace rcm {
+namespace {
+
+namespace fs = std::filesystem;
+
+bool IsRcm(MatcherMethod method) {
+  return method == MatcherMethod::kRcm || method == MatcherMethod::kRcmLite;
+}
+
+bool IsDevice(const std::string& device) {
+  if (device == "cpu" || device == "cuda") return true;
+  if (device.rfind("cuda:", 0) != 0 || device.size() == 5) return false;
+  for (std::size_t i = 5; i < device.size(); ++i) {
+    if (device[i] < '0' || device[i] > '9') return false;
+  }
+  return true;
+}
+
+// Folders searched for shipped weights, in order.
+std::vector<fs::path> ModelDirs() {
+  std::vector<fs::path> dirs;
+  if (const char* env = std::getenv("RCM_MODELS_DIR"); env != nullptr && *env != '\0') {
+    dirs.emplace_back(env);
+  }
+  if (*RCM_MODELS_DIR != '\0') dirs.emplace_back(RCM_MODELS_DIR);
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec && exe.has_parent_path()) dirs.push_back(exe.parent_path().parent_path() / "models");
+  return dirs;
+}
+
+}  // namespace
+
+MatcherMethod ParseMatcherMethod(const std::string& name) {
+  if (name == "rcm") return MatcherMethod::kRcm;
+  if (name == "rcm-lite") return MatcherMethod::kRcmLite;
+  if (name == "sift") return MatcherMethod::kSift;
+  if (name == "orb") return MatcherMethod::kOrb;
+  if (name == "akaze") return MatcherMethod::kAkaze;
+  RCM_THROW("unknown matcher method '", name, "' (expected rcm, rcm-lite, sift, orb or akaze)");
+}
+
+std::string MatcherMethodName(MatcherMethod method) {
+  switch (method) {
+    case MatcherMethod::kRcm:
+      return "rcm";
+    case MatcherMethod::kRcmLite:
+      return "rcm-lite";
+    case MatcherMethod::kSift:
+      return "sift";
+    case MatcherMethod::kOrb:
+      return "orb";
+    case MatcherMethod::kAkaze:
+      return "akaze";
+  }
+  RCM_THROW("invalid MatcherMethod value ", static_cast<int>(method));
+}
+
+void MatcherOptions::Check() const {
+  MatcherMethodName(method);  // throws on an out-of-range enum
+  if (!IsDevice(device)) {
+    RCM_THROW("MatcherOptions.device must be cpu, cuda or cuda:N, got '", device, "'");
+  }
+  if (threads < 0) RCM_THROW("MatcherOptions.threads must be >= 0, got ", threads);
+  if (max_keypoints <= 0) {
+    RCM_THROW("MatcherOptions.max_keypoints must be > 0, got ", max_keypoints);
+  }
+  if (!(match_threshold >= 0.f && match_threshold <= 1.f)) {
+    RCM_THROW("MatcherOptions.match_threshold must be in [0, 1], got ", match_threshold);
+  }
+  if (!(keypoint_threshold >= 0.f)) {
+    RCM_THROW("MatcherOptions.keypoint_threshold must be >= 0, got ", keypoint_threshold);
+  }
+  if (resize_long_side < 0 || (resize_long_side > 0 && resize_long_side < 32)) {
+    RCM_THROW("MatcherOptions.resize_long_side must be 0 (keep the size) or >= 32, got ",
+              resize_long_side);
+  }
+  if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
+  if (!(ratio > 0.f && ratio <= 1.f)) {
+    RCM_THROW("MatcherOptions.ratio must be in (0, 1], got ", ratio);
+  }
+}
+
+std::string DefaultWeightsPath(MatcherMethod method) {
+  if (!IsRcm(method)) return "";
+  const char* file = method == MatcherMethod::kRcm ? "rcm.safetensors" : "rcm_lite.safetensors";
+  std::string searched;
+  for (const fs::path& dir : ModelDirs()) {
+    const fs::path path = dir / file;
+    std::error_code ec;
+    if (fs::is_regular_file(path, ec)) return path.string();
+    searched += (searched.empty() ? "" : ", ") + dir.string();
+  }
+  RCM_THROW("no trained weights shipped yet; pass --weights FILE (no ", file, " in ", searched,
+            ")");
+}
+
+std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
+  options.Check();
+  if (IsRcm(options.method)) {
+    MatcherOptions rcm_options = options;
+    if (rcm_options.weights.empty()) rcm_options.weights = DefaultWeightsPath(options.method);
+    return CreateRcmMatcher(rcm_options);
+  }
+  return CreateFeatureMatcher(options);
+}
+
+}  // namespace rcm

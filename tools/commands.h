@@ -1,0 +1,19 @@
+// The `rcm` subcommands. Each lives in its own file and registers itself on
+// the app with its options and callback; tools/rcm.cc calls them in turn.
+#pragma once
+
+namespace CLI {
+class App;
+}
+
+namespace rcm {
+
+// `rcm match IMG0 IMG1 ...` (tools/match_command.cc).
+void AddMatchCommand(CLI::App& app);
+
+// `rcm eval homography|pose ...` (tools/eval_command.cc).
+void AddEvalCommand(CLI::App& app);
+
+// `rcm train ...` is declared here by its author when it lands.
+
+}  // namespace rcm

@@ -1,0 +1,139 @@
+// `rcm match IMG0 IMG1`: matches two images with RCM, RCM-Lite or a classical
+// baseline, prints a one-line summary, and optionally writes the matches
+// (--output, .txt or .json, see rcm/io/match_io.h) and a picture (--viz).
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "rcm/io/draw_matches.h"
+#include "rcm/io/image.h"
+#include "rcm/io/match_io.h"
+#include "rcm/matching/matcher.h"
+#include "rcm/util/check.h"
+#include "tools/commands.h"
+
+namespace rcm {
+namespace {
+
+struct MatchCommandOptions {
+  std::string image0;
+  std::string image1;
+  std::string method = "rcm";
+  std::string resize = "none";
+  std::string output;
+  std::string viz;
+  MatcherOptions matcher;
+};
+
+// "none" -> 0, else a positive whole number of pixels.
+int ParseResize(const std::string& value) {
+  if (value == "none") return 0;
+  std::size_t used = 0;
+  int n = 0;
+  try {
+    n = std::stoi(value, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != value.size() || n <= 0) {
+    RCM_THROW("--resize takes a long side in pixels or 'none', got '", value, "'");
+  }
+  return n;
+}
+
+// Fails before the (possibly slow) matching when an output cannot be written.
+void CheckOutput(const std::string& path, const char* flag, const MatchCommandOptions& o) {
+  if (path.empty()) return;
+  CheckOutputIsNotInput(path, {o.image0, o.image1}, flag);
+  const std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::error_code ec;
+  if (!dir.empty() && !std::filesystem::is_directory(dir, ec)) {
+    RCM_THROW("cannot write ", flag, " ", path, ": folder ", dir.string(), " does not exist");
+  }
+}
+
+void RunMatch(MatchCommandOptions o) {
+  o.matcher.method = ParseMatcherMethod(o.method);
+  o.matcher.resize_long_side = ParseResize(o.resize);
+  o.matcher.Check();
+  CheckOutput(o.output, "--output", o);
+  CheckOutput(o.viz, "--viz", o);
+  if (o.matcher.threads > 0) cv::setNumThreads(o.matcher.threads);
+
+  const cv::Mat image0 = ReadGrayImage(o.image0);
+  const cv::Mat image1 = ReadGrayImage(o.image1);
+  std::unique_ptr<Matcher> matcher = CreateMatcher(o.matcher);
+
+  const auto start = std::chrono::steady_clock::now();
+  const Matches matches = matcher->Match(image0, image1);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  char summary[256];
+  std::snprintf(summary, sizeof(summary),
+                "%s: %zu matches, %zu source keypoints, %.3f s, switched: %s",
+                matcher->Name().c_str(), matches.size(), matches.source_keypoints.size(), seconds,
+                matches.switched ? "yes" : "no");
+  std::cout << summary << std::endl;
+
+  if (!o.output.empty()) {
+    MatchFileInfo info;
+    info.method = matcher->Name();
+    info.image0 = o.image0;
+    info.image1 = o.image1;
+    info.size0 = {image0.cols, image0.rows};
+    info.size1 = {image1.cols, image1.rows};
+    WriteMatches(o.output, matches, info);
+    std::cout << "wrote " << o.output << std::endl;
+  }
+  if (!o.viz.empty()) {
+    DrawMatchesOptions draw;
+    draw.title = matcher->Name();
+    const cv::Mat picture =
+        DrawMatches(ReadColorImage(o.image0), ReadColorImage(o.image1), matches, draw);
+    WriteImage(o.viz, picture);
+    std::cout << "wrote " << o.viz << std::endl;
+  }
+}
+
+}  // namespace
+
+void AddMatchCommand(CLI::App& app) {
+  auto o = std::make_shared<MatchCommandOptions>();
+  CLI::App* cmd = app.add_subcommand("match", "Match two images and print a summary");
+  cmd->add_option("image0", o->image0, "First image")->required();
+  cmd->add_option("image1", o->image1, "Second image")->required();
+  cmd->add_option("--method", o->method, "Matcher")
+      ->check(CLI::IsMember({"rcm", "rcm-lite", "sift", "orb", "akaze"}))
+      ->capture_default_str();
+  cmd->add_option("--weights", o->matcher.weights,
+                  "RCM weights (safetensors); default: models/rcm.safetensors or "
+                  "models/rcm_lite.safetensors");
+  cmd->add_option("--max-keypoints", o->matcher.max_keypoints, "RCM: source keypoints kept")
+      ->capture_default_str();
+  cmd->add_option("--match-threshold", o->matcher.match_threshold,
+                  "RCM: coarse match probability threshold")
+      ->capture_default_str();
+  cmd->add_option("--resize", o->resize,
+                  "Resize so the long side has this many pixels, or 'none' (matches are "
+                  "reported in the given images' pixels)")
+      ->capture_default_str();
+  cmd->add_option("--threads", o->matcher.threads, "CPU threads (0: library default)")
+      ->capture_default_str();
+  cmd->add_option("--device", o->matcher.device, "RCM: cpu, cuda or cuda:N")->capture_default_str();
+  cmd->add_option("--max-features", o->matcher.max_features, "SIFT/ORB: features per image")
+      ->capture_default_str();
+  cmd->add_option("--ratio", o->matcher.ratio, "SIFT/ORB/AKAZE: Lowe's ratio test threshold")
+      ->capture_default_str();
+  cmd->add_option("--output", o->output,
+                  "Write the matches: FILE.json, or text (x0 y0 x1 y1 confidence per line)");
+  cmd->add_option("--viz", o->viz, "Write a picture of the matches (FILE.png)");
+  cmd->callback([o] { RunMatch(*o); });
+}
+
+}  // namespace rcm
