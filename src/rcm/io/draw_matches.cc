@@ -171,7 +171,7 @@ cv::Mat DrawMatches(const cv::Mat& image0, const cv::Mat& image1, const Matches&
   items.push_back({count, kText});
   items.push_back(
       {Count(matches.source_keypoints.size(), "source keypoint", "source keypoints"), kDim});
-  items.push_back({std::string("switched: ") + (matches.switched ? "yes" : "no"),
+  items.push_back({std::string("switched: ") + (matches.switched ? "yes (source: image 1)" : "no"),
                    matches.switched ? cv::Scalar(80, 200, 255) : kDim});
   items.push_back({"confidence 0", kDim, /*legend=*/true});
   const int banner = LayoutBanner(items, width, style, nullptr);
