@@ -68,7 +68,7 @@ void PlotOptions::Check() const {
   RCM_CHECK(x_tick >= 0 && y_tick >= 0, "PlotOptions: ticks must be >= 0");
   RCM_CHECK(width >= 200 && height >= 150, "PlotOptions: picture ", width, "x", height,
             " is too small (at least 200x150)");
-  RCM_CHECK(legend == "bottom-right" || legend == "top-left" || legend == "top-right" ||
+  RCM_CHECK(legend == "auto" || legend == "bottom-right" || legend == "top-left" || legend == "top-right" ||
                 legend == "bottom-left",
             "PlotOptions.legend '", legend, "' is not a corner");
 }
@@ -173,11 +173,40 @@ cv::Mat RenderLinePlot(const std::vector<PlotSeries>& series, const PlotOptions&
     for (const PlotSeries& s : series) w = std::max(w, TextSize(s.label, scale, 1).width);
     const int row = text_h + 10;
     const int box_w = w + 50, box_h = static_cast<int>(series.size()) * row + 10;
-    const bool at_right = o.legend.find("right") != std::string::npos;
-    const bool at_bottom = o.legend.find("bottom") != std::string::npos;
-    const int bx = at_right ? area.x + area.width - box_w - 10 : area.x + 10;
-    const int by = at_bottom ? area.y + area.height - box_h - 10 : area.y + 10;
-    const cv::Rect box(bx, by, box_w, box_h);
+    auto corner_box = [&](const std::string& corner) {
+      const bool at_right = corner.find("right") != std::string::npos;
+      const bool at_bottom = corner.find("bottom") != std::string::npos;
+      return cv::Rect(at_right ? area.x + area.width - box_w - 10 : area.x + 10,
+                      at_bottom ? area.y + area.height - box_h - 10 : area.y + 10, box_w, box_h);
+    };
+    cv::Rect box = corner_box(o.legend);
+    if (o.legend == "auto") {
+      // Count the data (points and points along the lines) each corner would hide.
+      int best = -1;
+      for (const char* corner : {"bottom-right", "top-left", "top-right", "bottom-left"}) {
+        const cv::Rect candidate = corner_box(corner);
+        int hidden = 0;
+        for (const PlotSeries& s : series) {
+          for (std::size_t j = 0; j < s.x.size(); ++j) {
+            const int steps = j == 0 ? 1 : 20;
+            for (int k = 0; k < steps; ++k) {
+              const double f = static_cast<double>(k) / steps;
+              const double x = j == 0 ? s.x[0] : s.x[j - 1] + f * (s.x[j] - s.x[j - 1]);
+              const double y = j == 0 ? s.y[0] : s.y[j - 1] + f * (s.y[j] - s.y[j - 1]);
+              if (std::isfinite(x) && std::isfinite(y)) {
+                hidden += candidate.contains(cv::Point(static_cast<int>(px(x)),
+                                                       static_cast<int>(py(y))));
+              }
+            }
+          }
+        }
+        if (best < 0 || hidden < best) {
+          best = hidden;
+          box = candidate;
+        }
+      }
+    }
+    const int bx = box.x, by = box.y;
     cv::rectangle(img, box, kWhite, -1);
     cv::rectangle(img, box, kGrey, 1);
     for (std::size_t i = 0; i < series.size(); ++i) {

@@ -28,8 +28,9 @@ struct PlotOptions {
   double x_tick = 0.0, y_tick = 0.0;
   // Picture size in pixels.
   int width = 640, height = 480;
-  // Where the legend goes: "bottom-right", "top-left", "top-right", "bottom-left".
-  std::string legend = "bottom-right";
+  // Where the legend goes: "auto" (the corner that hides the fewest data
+  // points), "bottom-right", "top-left", "top-right" or "bottom-left".
+  std::string legend = "auto";
 
   // Throws rcm::Error naming the first bad field.
   void Check() const;

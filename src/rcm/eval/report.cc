@@ -54,6 +54,27 @@ std::string SubsetSuffix(HomographySubset subset) {
   return "";
 }
 
+// The empirical CDF of `errors` as a step curve on [0, x_max]: the share of
+// all errors (infinite ones included) that are <= x.
+PlotSeries StepCurve(const std::string& label, std::vector<double> errors, double x_max) {
+  PlotSeries p;
+  p.label = label;
+  p.markers = false;
+  std::sort(errors.begin(), errors.end());
+  const double n = static_cast<double>(std::max<std::size_t>(errors.size(), 1));
+  p.x.push_back(0);
+  p.y.push_back(0);
+  for (std::size_t i = 0; i < errors.size() && errors[i] <= x_max; ++i) {
+    p.x.push_back(errors[i]);
+    p.y.push_back(p.y.back());
+    p.x.push_back(errors[i]);
+    p.y.push_back((i + 1) / n);
+  }
+  p.x.push_back(x_max);
+  p.y.push_back(p.y.back());
+  return p;
+}
+
 }  // namespace
 
 std::vector<HomographySubset> PresentSubsets(const std::vector<HomographyRow>& rows) {
@@ -154,7 +175,7 @@ cv::Mat PlotMma(const std::vector<HomographyRow>& rows) {
     for (const HomographyRow& row : rows) {
       const HomographySummary s = SummarizeHomography(row.results, subset);
       PlotSeries p;
-      p.label = row.method;
+      p.label = row.method + Format("  (MMA@3 %.2f)", s.mma[2]);
       for (int t = 1; t <= kMmaMaxThreshold; ++t) {
         p.x.push_back(t);
         p.y.push_back(s.mma[t - 1]);
@@ -176,36 +197,28 @@ cv::Mat PlotMma(const std::vector<HomographyRow>& rows) {
     o.x_max = kMmaMaxThreshold;
     o.x_tick = 1;
     o.y_tick = 0.1;
-    o.legend = "bottom-right";
     panels.push_back(RenderLinePlot(series, o));
   }
   return ConcatenatePlots(panels);
 }
 
 cv::Mat PlotHomographyAccuracy(const std::vector<HomographyRow>& rows) {
+  constexpr double kMax = 10.0;
   std::vector<PlotSeries> series;
   for (const HomographyRow& row : rows) {
-    PlotSeries p;
-    p.label = row.method;
-    p.markers = false;
-    const double n = std::max<std::size_t>(row.results.size(), 1);
-    for (int i = 0; i <= 100; ++i) {
-      const double t = i / 10.0;
-      const auto k = std::count_if(row.results.begin(), row.results.end(),
-                                   [t](const HomographyPairResult& r) { return r.corner_error < t; });
-      p.x.push_back(t);
-      p.y.push_back(k / n);
-    }
-    series.push_back(p);
+    std::vector<double> e;
+    for (const HomographyPairResult& r : row.results) e.push_back(r.corner_error);
+    const HomographySummary s = SummarizeHomography(row.results);
+    series.push_back(StepCurve(row.method + Format("  (acc@3 %.2f)", s.accuracy[1]), e, kMax));
   }
   PlotOptions o;
-  o.title = "Homography accuracy";
+  o.title = "Homography accuracy (" +
+            std::to_string(rows.empty() ? 0 : rows.front().results.size()) + " pairs)";
   o.x_label = "mean corner error threshold [px]";
   o.y_label = "share of pairs";
-  o.x_max = 10;
+  o.x_max = kMax;
   o.x_tick = 1;
   o.y_tick = 0.1;
-  o.legend = "top-left";
   return RenderLinePlot(series, o);
 }
 
@@ -213,24 +226,10 @@ cv::Mat PlotPoseErrorCdf(const std::vector<PoseRow>& rows) {
   constexpr double kMax = 30.0;
   std::vector<PlotSeries> series;
   for (const PoseRow& row : rows) {
-    PlotSeries p;
-    p.label = row.method;
-    p.markers = false;
     std::vector<double> e;
     for (const PosePairResult& r : row.results) e.push_back(r.pose_error());
-    std::sort(e.begin(), e.end());
-    const double n = std::max<std::size_t>(e.size(), 1);
-    p.x.push_back(0);
-    p.y.push_back(0);
-    for (std::size_t i = 0; i < e.size() && e[i] <= kMax; ++i) {  // a step curve
-      p.x.push_back(e[i]);
-      p.y.push_back(i / n);
-      p.x.push_back(e[i]);
-      p.y.push_back((i + 1) / n);
-    }
-    p.x.push_back(kMax);
-    p.y.push_back(p.y.back());
-    series.push_back(p);
+    const PoseSummary s = SummarizePose(row.results);
+    series.push_back(StepCurve(row.method + Format("  (AUC@10 %.1f)", s.auc[1]), e, kMax));
   }
   PlotOptions o;
   o.title = "Relative pose error (" +
@@ -240,7 +239,6 @@ cv::Mat PlotPoseErrorCdf(const std::vector<PoseRow>& rows) {
   o.x_max = kMax;
   o.x_tick = 5;
   o.y_tick = 0.1;
-  o.legend = "bottom-right";
   return RenderLinePlot(series, o);
 }
 

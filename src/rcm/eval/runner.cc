@@ -40,12 +40,19 @@ std::string FormatSeconds(double s) {
   return buf;
 }
 
+// Match pictures colour each match by correctness: confidence 1 (green)
+// when `correct[i]`, else 0 (red); `what` says what correct means.
 void WritePicture(const RunOptions& run, Progress& progress, const std::string& pair,
-                  const cv::Mat& image0,
-                  const cv::Mat& image1, const Matches& matches) {
+                  const cv::Mat& image0, const cv::Mat& image1, Matches matches,
+                  const std::vector<char>& correct, const std::string& what) {
   try {
+    int n_correct = 0;
+    for (std::size_t i = 0; i < matches.size(); ++i) n_correct += correct[i] != 0;
+    matches.confidence.assign(matches.size(), 0.f);
+    for (std::size_t i = 0; i < matches.size(); ++i) matches.confidence[i] = correct[i] ? 1.f : 0.f;
     DrawMatchesOptions draw;
-    draw.title = run.label + "  " + pair;
+    draw.title = run.label + "  " + pair + "  " + std::to_string(n_correct) + " correct (green: " +
+                 what + ")";
     const cv::Mat picture = DrawMatches(image0, image1, matches, draw);
     fs::create_directories(run.picture_dir);
     WriteImage((run.picture_dir / (SafeFileName(pair) + ".png")).string(), picture);
@@ -79,7 +86,7 @@ void Progress::Step(bool failed, bool skipped) {
   skipped_ += skipped;
   const auto now = Clock::now();
   const double since = std::chrono::duration<double>(now - last_print_).count();
-  if (done_ == total_ || since >= (tty_ ? 0.2 : 5.0) || done_ == 1) Print(false);
+  if (done_ < total_ && (since >= (tty_ ? 0.2 : 5.0) || done_ == 1)) Print(false);
 }
 
 void Progress::Finish() { Print(true); }
@@ -285,6 +292,11 @@ std::vector<HomographyPairResult> RunHomographyEval(Matcher& matcher,
       r = EvaluateHomographyPair(pair, matches, image0.size(), homography);
       r.seconds = seconds;
       if (i < run.picture_pairs && !run.picture_dir.empty()) {
+        std::vector<char> correct(matches.size(), 0);
+        for (std::size_t m = 0; m < matches.size(); ++m) {
+          const cv::Point2d w = WarpPoint(pair.H, {matches.points0[m].x, matches.points0[m].y});
+          correct[m] = std::hypot(w.x - matches.points1[m].x, w.y - matches.points1[m].y) <= 3.0;
+        }
         cv::Mat color0, color1;
         try {
           color0 = ReadColorImage(pair.image0.string());
@@ -293,7 +305,7 @@ std::vector<HomographyPairResult> RunHomographyEval(Matcher& matcher,
           color0 = image0;
           color1 = image1;
         }
-        WritePicture(run, progress, name, color0, color1, matches);
+        WritePicture(run, progress, name, color0, color1, matches, correct, "within 3 px of H_gt");
       }
     } catch (const std::exception& e) {
       r = FailedHomographyPair(pair, e.what());
@@ -339,7 +351,21 @@ std::vector<PosePairResult> RunPoseEval(Matcher& matcher, const std::vector<Pose
       r = EvaluatePosePair(name, matches, view0.K, view1.K, T, eval);
       r.seconds = seconds;
       if (i < run.picture_pairs && !run.picture_dir.empty()) {
-        WritePicture(run, progress, name, view0.image, view1.image, matches);
+        std::vector<cv::Point2d> p0, p1;
+        for (std::size_t m = 0; m < matches.size(); ++m) {
+          p0.emplace_back(matches.points0[m].x, matches.points0[m].y);
+          p1.emplace_back(matches.points1[m].x, matches.points1[m].y);
+        }
+        const std::vector<double> errors = SymmetricEpipolarErrors(
+            NormalizePoints(p0, view0.K), NormalizePoints(p1, view1.K),
+            EssentialFromPose(T.get_minor<3, 3>(0, 0), cv::Vec3d(T(0, 3), T(1, 3), T(2, 3))));
+        std::vector<char> correct(errors.size());
+        for (std::size_t m = 0; m < errors.size(); ++m) {
+          correct[m] = errors[m] < eval.epipolar_threshold;
+        }
+        char what[64];
+        std::snprintf(what, sizeof(what), "epipolar error < %g", eval.epipolar_threshold);
+        WritePicture(run, progress, name, view0.image, view1.image, matches, correct, what);
       }
     } catch (const std::exception& e) {
       r = FailedPosePair(name, e.what());

@@ -37,11 +37,13 @@ FundamentalResult EstimateFundamental(const std::vector<cv::Point2d>& points0,
   FundamentalResult result;
   if (points0.size() < 8) return result;
 
+  const std::vector<int> order = internal::SeededOrder(points0.size(), options.ransac.seed);
   cv::setRNGSeed(options.ransac.seed);
   cv::Mat mask;
   cv::Mat F;
   try {
-    F = cv::findFundamentalMat(points0, points1, internal::OpenCvMethodFlag(options.ransac.method),
+    F = cv::findFundamentalMat(internal::Reorder(points0, order), internal::Reorder(points1, order),
+                               internal::OpenCvMethodFlag(options.ransac.method),
                                options.ransac.threshold, options.ransac.confidence,
                                options.ransac.max_iterations, mask);
   } catch (const cv::Exception&) {
@@ -51,7 +53,7 @@ FundamentalResult EstimateFundamental(const std::vector<cv::Point2d>& points0,
   if (candidates.empty()) return result;
   result.success = true;
   result.F = candidates.front();
-  result.inliers = internal::MaskToVector(mask, points0.size());
+  result.inliers = internal::MaskInOriginalOrder(mask, order);
   for (char c : result.inliers) result.num_inliers += c != 0;
   return result;
 }
@@ -71,11 +73,13 @@ EssentialResult EstimateEssential(const std::vector<cv::Point2d>& points0,
   // SuperGlue's normalisation of the threshold: mean of fx0 and fy1.
   const double threshold = options.ransac.threshold / ((K0(0, 0) + K1(1, 1)) / 2.0);
 
+  const std::vector<int> order = internal::SeededOrder(points0.size(), options.ransac.seed);
   cv::setRNGSeed(options.ransac.seed);
   cv::Mat mask;
   cv::Mat E;
   try {
-    E = cv::findEssentialMat(x0, x1, cv::Mat::eye(3, 3, CV_64F),
+    E = cv::findEssentialMat(internal::Reorder(x0, order), internal::Reorder(x1, order),
+                             cv::Mat::eye(3, 3, CV_64F),
                              internal::OpenCvMethodFlag(options.ransac.method),
                              options.ransac.confidence, threshold, options.ransac.max_iterations,
                              mask);
@@ -85,7 +89,7 @@ EssentialResult EstimateEssential(const std::vector<cv::Point2d>& points0,
   result.candidates = SplitStack(E);
   if (result.candidates.empty()) return result;
   result.success = true;
-  result.inliers = internal::MaskToVector(mask, points0.size());
+  result.inliers = internal::MaskInOriginalOrder(mask, order);
   for (char c : result.inliers) result.num_inliers += c != 0;
   return result;
 }

@@ -85,6 +85,16 @@ TEST(RelativePose, NoiseAndOutliersGiveSmallError) {
   const RelativePoseResult again = EstimateRelativePose(s.p0, s.p1, kK0, kK1, options);
   EXPECT_EQ(cv::norm(again.R - r.R), 0.0);  // seeded: repeatable
 
+  options.ransac.seed = 3;  // other samples, as good a pose, mask in the caller's order
+  const RelativePoseResult seeded = EstimateRelativePose(s.p0, s.p1, kK0, kK1, options);
+  ASSERT_TRUE(seeded.success);
+  EXPECT_LT(ComputePoseError(s.R, s.t, seeded.R, seeded.t).max(), 2.0);
+  EXPECT_GT(cv::norm(seeded.E - r.E), 0.0);
+  int seeded_outliers = 0;
+  for (int i = 400; i < 500; ++i) seeded_outliers += seeded.inliers[i];
+  EXPECT_LT(seeded_outliers, 10);
+  options.ransac.seed = 0;
+
   options.ransac.method = RobustMethod::kMagsac;
   const RelativePoseResult magsac = EstimateRelativePose(s.p0, s.p1, kK0, kK1, options);
   ASSERT_TRUE(magsac.success);

@@ -19,11 +19,13 @@ HomographyResult EstimateHomography(const std::vector<cv::Point2d>& points0,
   HomographyResult result;
   if (points0.size() < 4) return result;
 
+  const std::vector<int> order = internal::SeededOrder(points0.size(), options.ransac.seed);
   cv::setRNGSeed(options.ransac.seed);
   cv::Mat mask;
   cv::Mat H;
   try {
-    H = cv::findHomography(points0, points1, internal::OpenCvMethodFlag(options.ransac.method),
+    H = cv::findHomography(internal::Reorder(points0, order), internal::Reorder(points1, order),
+                           internal::OpenCvMethodFlag(options.ransac.method),
                            options.ransac.threshold, mask, options.ransac.max_iterations,
                            options.ransac.confidence);
   } catch (const cv::Exception&) {
@@ -35,7 +37,7 @@ HomographyResult EstimateHomography(const std::vector<cv::Point2d>& points0,
 
   result.success = true;
   result.H = cv::Matx33d(H);
-  result.inliers = internal::MaskToVector(mask, points0.size());
+  result.inliers = internal::MaskInOriginalOrder(mask, order);
   for (char c : result.inliers) result.num_inliers += c != 0;
   return result;
 }

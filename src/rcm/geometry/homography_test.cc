@@ -60,6 +60,21 @@ TEST(Homography, NoiseAndOutliersGiveSmallError) {
   const HomographyResult again = EstimateHomography(p0, p1, options);
   EXPECT_EQ(cv::norm(again.H - r.H), 0.0);
 
+  // Other seeds shuffle the samples: a different but as good model, repeatably,
+  // with the inlier mask still in the caller's order.
+  options.ransac.seed = 7;
+  const HomographyResult seeded = EstimateHomography(p0, p1, options);
+  ASSERT_TRUE(seeded.success);
+  EXPECT_GT(cv::norm(seeded.H - r.H), 0.0);
+  EXPECT_EQ(cv::norm(EstimateHomography(p0, p1, options).H - seeded.H), 0.0);
+  EXPECT_LT(CornerError(kH, seeded.H, 800, 640), 1.0);
+  int outliers_kept = 0;
+  for (std::size_t i = 300; i < p0.size(); ++i) outliers_kept += seeded.inliers[i];
+  EXPECT_LT(outliers_kept, 10);
+  options.ransac.seed = -1;
+  EXPECT_THROW(EstimateHomography(p0, p1, options), Error);
+  options.ransac.seed = 0;
+
   options.ransac.method = RobustMethod::kMagsac;
   const HomographyResult magsac = EstimateHomography(p0, p1, options);
   ASSERT_TRUE(magsac.success);

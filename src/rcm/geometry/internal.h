@@ -1,8 +1,11 @@
 // Helpers shared by the geometry sources (not part of the public API).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <numeric>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -43,6 +46,34 @@ inline void CheckCameraMatrix(const cv::Matx33d& K, const char* name) {
             K(0, 0), " fy=", K(1, 1));
   RCM_CHECK(K(2, 0) == 0 && K(2, 1) == 0 && K(2, 2) == 1, name,
             " must have last row (0, 0, 1)");
+}
+
+// The order in which correspondences go to OpenCV for RansacOptions::seed:
+// identity for 0, else a permutation drawn from std::mt19937(seed).
+inline std::vector<int> SeededOrder(std::size_t n, int seed) {
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  if (seed != 0) {
+    std::mt19937 rng(static_cast<std::mt19937::result_type>(seed));
+    std::shuffle(order.begin(), order.end(), rng);
+  }
+  return order;
+}
+
+// points[order[i]] for each i.
+inline std::vector<cv::Point2d> Reorder(const std::vector<cv::Point2d>& points,
+                                        const std::vector<int>& order) {
+  std::vector<cv::Point2d> out(order.size());
+  for (std::size_t i = 0; i < order.size(); ++i) out[i] = points[order[i]];
+  return out;
+}
+
+// A mask over reordered correspondences, back in the original order.
+inline std::vector<char> MaskInOriginalOrder(const cv::Mat& mask, const std::vector<int>& order) {
+  const std::vector<char> shuffled = MaskToVector(mask, order.size());
+  std::vector<char> out(order.size(), 0);
+  for (std::size_t i = 0; i < order.size(); ++i) out[order[i]] = shuffled[i];
+  return out;
 }
 
 }  // namespace rcm::internal

@@ -32,6 +32,7 @@ void RansacOptions::Check() const {
   RCM_CHECK(confidence > 0 && confidence < 1, "RansacOptions.confidence must be in (0, 1), got ",
             confidence);
   RCM_CHECK(max_iterations > 0, "RansacOptions.max_iterations must be > 0, got ", max_iterations);
+  RCM_CHECK(seed >= 0, "RansacOptions.seed must be >= 0, got ", seed);
 }
 
 namespace internal {

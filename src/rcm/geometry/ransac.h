@@ -25,8 +25,15 @@ struct RansacOptions {
   double confidence = 0.995;
   // Most iterations.
   int max_iterations = 2000;
-  // Seed of OpenCV's RNG (cv::setRNGSeed is called with it before each
-  // estimation), so that repeated runs give the same model.
+  // Seed of the estimation; the same seed gives the same model. OpenCV 4's
+  // RANSAC and USAC draw their samples from a fixed internal seed (they ignore
+  // cv::setRNGSeed), so the seed acts on the input instead:
+  //   0      the correspondences go to OpenCV in the order given (the same
+  //          result as a plain cv::find* call on them);
+  //   k > 0  they are first shuffled by a permutation drawn from
+  //          std::mt19937(k), which changes RANSAC's samples: run several
+  //          seeds to measure RANSAC noise.
+  // cv::setRNGSeed(seed) is called before each estimation as well.
   int seed = 0;
 
   // Throws rcm::Error naming the first bad field.
