@@ -53,4 +53,5 @@ if(RCM_BUILD_TESTS)
                  COMMAND match --method sift ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
                          --viz ${out}/no_such_folder/x.png)
   endif()
+  include(eval_cli_tests.cmake)  # rcm eval
 endif()

@@ -53,6 +53,7 @@ struct EvalCommonOptions {
 
 struct HomographyCommandOptions {
   std::vector<std::string> dirs;
+  std::string resize = "none";  // given to the matcher: points come back in original pixels
   EvalCommonOptions common;
 };
 
@@ -218,6 +219,11 @@ void PrintFailures(const std::vector<Row>& rows) {
 void RunHomographyCommand(const HomographyCommandOptions& o) {
   const EvalCommonOptions& c = o.common;
   std::vector<MethodRow> rows = MakeRows(c);
+  const int resize = ParseResize(o.resize);
+  for (MethodRow& row : rows) {
+    row.options.resize_long_side = resize;
+    row.settings += " resize=" + std::to_string(resize);
+  }
   HomographyOptions homography;
   homography.ransac = MakeRansac(c, homography.ransac);
   const std::string log_path = PrepareOutputs(c);
@@ -236,7 +242,8 @@ void RunHomographyCommand(const HomographyCommandOptions& o) {
   const int n = c.max_pairs > 0 ? std::min<int>(c.max_pairs, pairs.size()) : pairs.size();
   std::cerr << "homography: " << n << " pairs from " << sequences.size()
             << " sequence(s); H by " << RobustMethodName(homography.ransac.method) << " at "
-            << homography.ransac.threshold << " px, seed " << homography.ransac.seed << std::endl;
+            << homography.ransac.threshold << " px, seed " << homography.ransac.seed
+            << "; matcher resize " << (resize ? std::to_string(resize) : "none") << std::endl;
   if (log != nullptr && log->resumed() > 0) {
     std::cerr << "resuming: " << log->resumed() << " records in " << log_path << std::endl;
   }
@@ -389,6 +396,10 @@ void AddEvalCommand(CLI::App& app) {
       "acc@1/3/5 px (mean corner error, H by RANSAC), MMA@1..10 px and matches");
   hcmd->add_option("dirs", h->dirs, "Sequence folders, or folders of sequence folders")
       ->required();
+  hcmd->add_option("--resize", h->resize,
+                   "Let the matcher resize both images to this long side, or 'none' (as rcm "
+                   "match --resize: matches and errors stay in the original pixels)")
+      ->capture_default_str();
   AddCommonOptions(hcmd, h->common, "RANSAC reprojection threshold in px (default 3)");
   hcmd->callback([h] { RunHomographyCommand(*h); });
 

@@ -92,8 +92,13 @@ void Progress::Step(bool failed, bool skipped) {
 void Progress::Finish() { Print(true); }
 
 void Progress::Warn(const std::string& message) {
-  if (out_ == nullptr) return;
-  *out_ << (tty_ ? "\r\033[K" : "") << "[" << label_ << "] " << message << std::endl;
+  constexpr int kMaxWarnings = 10;
+  if (out_ == nullptr || warnings_ > kMaxWarnings) return;
+  *out_ << (tty_ ? "\r\033[K" : "") << "[" << label_ << "] "
+        << (warnings_ < kMaxWarnings ? message
+                                     : "more warnings not shown (the results log has them)")
+        << std::endl;
+  ++warnings_;
 }
 
 void Progress::Print(bool final) {

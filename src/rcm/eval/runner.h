@@ -32,6 +32,7 @@ class Progress {
   // Writes the final line.
   void Finish();
   // A warning on its own line (e.g. a failed pair), keeping the progress line.
+  // After 10, one more line says that further warnings are not shown.
   void Warn(const std::string& message);
 
  private:
@@ -40,6 +41,7 @@ class Progress {
   int total_ = 0, done_ = 0, failed_ = 0, skipped_ = 0;
   std::ostream* out_ = nullptr;
   bool tty_ = false;
+  int warnings_ = 0;
   std::chrono::steady_clock::time_point start_, last_print_;
 };
 
