@@ -57,13 +57,14 @@ SelfBlockImpl::SelfBlockImpl() {
 }
 
 torch::Tensor SelfBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& mask,
-                                     long block_elements) {
+                                     long block_elements, AttentionWorkspace* workspace) {
   const int64_t b = x.size(0), n = x.size(1);
   const auto qkv = Wqkv(x).reshape({b, n, kHeads, kHeadDim, 3}).transpose(1, 2);
   const auto q = qkv.select(-1, 0).contiguous();
   const auto k = ApplyMask(qkv.select(-1, 1), mask).contiguous();
   const auto v = ApplyMask(qkv.select(-1, 2), mask).contiguous();
-  const auto m = out_proj(MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, block_elements)));
+  const auto m =
+      out_proj(MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, block_elements, workspace)));
   return x + ffn->forward(torch::cat({x, m}, -1));
 }
 
@@ -74,18 +75,18 @@ CrossBlockImpl::CrossBlockImpl() {
   ffn = register_module("ffn", FeedForward(2 * kDim, kDim));
 }
 
-std::pair<torch::Tensor, torch::Tensor> CrossBlockImpl::forward(const torch::Tensor& x0,
-                                                                const torch::Tensor& x1,
-                                                                const torch::Tensor& mask0,
-                                                                const torch::Tensor& mask1,
-                                                                long block_elements) {
+std::pair<torch::Tensor, torch::Tensor> CrossBlockImpl::forward(
+    const torch::Tensor& x0, const torch::Tensor& x1, const torch::Tensor& mask0,
+    const torch::Tensor& mask1, long block_elements, AttentionWorkspace* workspace) {
   const auto qk0 = SplitHeads(to_qk(x0)), qk1 = SplitHeads(to_qk(x1));
   const auto v0 = ApplyMask(SplitHeads(to_v(x0)), mask0).contiguous();
   const auto v1 = ApplyMask(SplitHeads(to_v(x1)), mask1).contiguous();
   const auto k0 = ApplyMask(qk0, mask0).contiguous(), k1 = ApplyMask(qk1, mask1).contiguous();
   // m0 = softmax_rows(S)·v1 and m1 = softmax_rows(Sᵀ)·v0 with S = qk0·qk1ᵀ/8.
-  const auto m0 = to_out(MergeHeads(BlockedAttention(qk0.contiguous(), k1, v1, 1.0 / 8, block_elements)));
-  const auto m1 = to_out(MergeHeads(BlockedAttention(qk1.contiguous(), k0, v0, 1.0 / 8, block_elements)));
+  const auto m0 =
+      to_out(MergeHeads(BlockedAttention(qk0, k1, v1, 1.0 / 8, block_elements, workspace)));
+  const auto m1 =
+      to_out(MergeHeads(BlockedAttention(qk1, k0, v0, 1.0 / 8, block_elements, workspace)));
   return {x0 + ffn->forward(torch::cat({x0, m0}, -1)), x1 + ffn->forward(torch::cat({x1, m1}, -1))};
 }
 
@@ -106,10 +107,10 @@ std::pair<torch::Tensor, torch::Tensor> AttentionGnnImpl::forward(
   auto x1 = desc1.transpose(1, 2).contiguous();
   for (int i = 0; i < kLayers; ++i) {
     auto self = self_layers->ptr<SelfBlockImpl>(i);
-    x0 = self->forward(x0, mask0, block_elements);
-    x1 = self->forward(x1, mask1, block_elements);
-    std::tie(x0, x1) =
-        cross_layers->ptr<CrossBlockImpl>(i)->forward(x0, x1, mask0, mask1, block_elements);
+    x0 = self->forward(x0, mask0, block_elements, &workspace);
+    x1 = self->forward(x1, mask1, block_elements, &workspace);
+    std::tie(x0, x1) = cross_layers->ptr<CrossBlockImpl>(i)->forward(x0, x1, mask0, mask1,
+                                                                     block_elements, &workspace);
     if (all_layers != nullptr) all_layers->emplace_back(x0.transpose(1, 2), x1.transpose(1, 2));
   }
   return {x0.transpose(1, 2), x1.transpose(1, 2)};

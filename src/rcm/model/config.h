@@ -40,7 +40,7 @@ struct InferenceOptions {
   // Attention is computed in query blocks so that one block's score matrix
   // holds at most this many floats (exact: softmax rows are independent).
   // 0 computes each attention in one piece.
-  long attention_block_elements = 32L << 20;
+  long attention_block_elements = 16L << 20;
 
   // Throws rcm::Error naming the first bad field.
   void Check() const;

@@ -94,8 +94,10 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius) {
   const auto logits = convPb(relu(convPa(x3)));
   auto s = torch::softmax(logits, 1).narrow(1, 0, 64);
   const int64_t b = s.size(0), h = s.size(2), w = s.size(3);
-  s = s.permute({0, 2, 3, 1}).reshape({b, h, w, 8, 8}).permute({0, 1, 3, 2, 4}).reshape(
-      {b, h * 8, w * 8});
+  s = s.permute({0, 2, 3, 1})
+          .reshape({b, h, w, 8, 8})
+          .permute({0, 1, 3, 2, 4})
+          .reshape({b, h * 8, w * 8});
   f.scores = SimpleNms(s, nms_radius);
 
   f.cDa = convDb(relu(convDa(x3)));

@@ -30,9 +30,9 @@ torch::Tensor FineSparseLayerImpl::forward(const torch::Tensor& f_s, const torch
 
 FineDenseLayerImpl::FineDenseLayerImpl() {
   lin = register_module("lin", PointConv(kDim, kDim));
-  mlp_dense = register_module("mlp_dense", nn::Sequential(Conv(2 * kDim, kDim, 1),
-                                                          ChannelLayerNorm(kDim), nn::GELU(),
-                                                          Conv(kDim, kDim, 3)));
+  mlp_dense =
+      register_module("mlp_dense", nn::Sequential(Conv(2 * kDim, kDim, 1), ChannelLayerNorm(kDim),
+                                                  nn::GELU(), Conv(kDim, kDim, 3)));
 }
 
 torch::Tensor FineDenseLayerImpl::forward(const torch::Tensor& f_t, const torch::Tensor& f_s,
@@ -66,7 +66,8 @@ std::pair<torch::Tensor, torch::Tensor> FineGnnImpl::forward(torch::Tensor f_s, 
 torch::Tensor GatherWindows(const torch::Tensor& feat, const torch::Tensor& cy,
                             const torch::Tensor& cx, int64_t window) {
   const int64_t p = window / 2;
-  const auto padded = F::pad(feat.select(0, 0), F::PadFuncOptions({p, p, p, p}));  // [C, h+2p, w+2p]
+  const auto padded =
+      F::pad(feat.select(0, 0), F::PadFuncOptions({p, p, p, p}));  // [C, h+2p, w+2p]
   const auto offs = torch::arange(window, cy.options());
   // In padded coordinates the window of centre c starts at c (c - p + p).
   const auto ys = (cy.view({-1, 1, 1}) + offs.view({1, -1, 1})).expand({-1, window, window});

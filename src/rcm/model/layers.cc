@@ -38,21 +38,54 @@ nn::Sequential FeedForward(int64_t in, int64_t out) {
                         nn::Linear(in, out));
 }
 
-torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
-                               const torch::Tensor& v, double scale, long block_elements) {
-  const int64_t nq = q.size(-2);
-  const int64_t nk = k.size(-2);
-  const int64_t batch_heads = q.numel() / std::max<int64_t>(1, nq * q.size(-1));
-  const auto kt = k.transpose(-1, -2);
-  const int64_t per_row = std::max<int64_t>(1, nk * batch_heads);
-  const int64_t rows = block_elements <= 0 ? nq : std::max<int64_t>(1, block_elements / per_row);
-  if (rows >= nq) return torch::softmax(torch::matmul(q, kt) * scale, -1).matmul(v);
-  std::vector<torch::Tensor> out;
-  for (int64_t start = 0; start < nq; start += rows) {
-    const auto qb = q.narrow(-2, start, std::min(rows, nq - start));
-    out.push_back(torch::softmax(torch::matmul(qb, kt) * scale, -1).matmul(v));
+torch::Tensor AttentionWorkspace::Scores(int64_t rows, int64_t cols,
+                                         const torch::TensorOptions& options) {
+  const int64_t n = rows * cols;
+  if (!scores.defined() || scores.numel() < n || scores.dtype() != options.dtype() ||
+      scores.device() != options.device()) {
+    scores = torch::empty({n}, options);
   }
-  return torch::cat(out, -2);
+  return scores.narrow(0, 0, n).view({rows, cols});
+}
+
+torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
+                               const torch::Tensor& v, double scale, long block_elements,
+                               AttentionWorkspace* workspace) {
+  const int64_t nq = q.size(-2), nk = k.size(-2), d = q.size(-1), dv = v.size(-1);
+  std::vector<int64_t> out_shape(q.sizes().begin(), q.sizes().end());
+  out_shape.back() = dv;
+  if (nq == 0 || nk == 0) return torch::zeros(out_shape, q.options());
+  // Autograd needs the plain expression (the in-place softmax below is not
+  // differentiable); training sizes are small enough for it.
+  if (torch::GradMode::is_enabled() &&
+      (q.requires_grad() || k.requires_grad() || v.requires_grad())) {
+    return torch::softmax(torch::matmul(q, k.transpose(-1, -2)) * scale, -1).matmul(v);
+  }
+  const auto q3 = q.reshape({-1, nq, d}).contiguous();
+  const auto k3 = k.reshape({-1, nk, d}).contiguous();
+  const auto v3 = v.reshape({-1, nk, dv}).contiguous();
+  const int64_t heads = q3.size(0);
+  auto out = torch::empty({heads, nq, dv}, q.options());
+  const int64_t rows =
+      block_elements <= 0 ? nq : std::min(nq, std::max<int64_t>(1, block_elements / nk));
+  AttentionWorkspace local;
+  AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
+  const auto buffer = ws.Scores(rows, nk, q.options());
+  for (int64_t h = 0; h < heads; ++h) {
+    const auto kt = k3[h].t();
+    for (int64_t start = 0; start < nq; start += rows) {
+      const int64_t n = std::min(rows, nq - start);
+      auto s = buffer.narrow(0, 0, n);
+      torch::mm_out(s, q3[h].narrow(0, start, n), kt);
+      // Softmax in place: exp(x·scale − max) / Σ.
+      s.mul_(scale);
+      s.sub_(std::get<0>(s.max(-1, true))).exp_();
+      s.div_(s.sum(-1, true));
+      auto o = out[h].narrow(0, start, n);
+      torch::mm_out(o, s, v3[h]);
+    }
+  }
+  return out.view(out_shape);
 }
 
 }  // namespace rcm

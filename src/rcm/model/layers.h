@@ -30,10 +30,21 @@ torch::nn::Conv1d PointConv(int64_t in, int64_t out);
 // The attention feed-forward: [0] Linear in→in, [1] LayerNorm, [2] GELU, [3] Linear in→out.
 torch::nn::Sequential FeedForward(int64_t in, int64_t out);
 
-// softmax(q·kᵀ·scale)·v for q [.., Nq, d], k, v [.., Nk, d], computed in query
-// blocks of at most `block_elements` scores. Keys and values are expected to
-// be masked (zeroed) by the caller where needed.
+// Reusable scratch memory for attention scores. Fresh multi-megabyte
+// allocations are expensive (every page faults on first touch), so one buffer
+// is kept and grown as needed; not shared between concurrent calls.
+struct AttentionWorkspace {
+  torch::Tensor scores;
+  // A [rows, cols] view of the buffer, grown when too small.
+  torch::Tensor Scores(int64_t rows, int64_t cols, const torch::TensorOptions& options);
+};
+
+// softmax(q·kᵀ·scale)·v for q [.., Nq, d], k, v [.., Nk, d], computed per
+// head in query blocks of at most `block_elements` scores (exact: softmax rows
+// are independent). Keys and values are masked (zeroed) by the caller where
+// needed. `workspace` may be null (a temporary buffer is used).
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
-                               const torch::Tensor& v, double scale, long block_elements);
+                               const torch::Tensor& v, double scale, long block_elements,
+                               AttentionWorkspace* workspace = nullptr);
 
 }  // namespace rcm

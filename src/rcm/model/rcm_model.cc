@@ -82,8 +82,8 @@ PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatu
   const auto fopts = src.scores.options();
 
   // §4 sparse branch.
-  const Keypoints kp = SelectKeypoints(src.scores.select(0, 0), valid_s.height, valid_s.width,
-                                       options);
+  const Keypoints kp =
+      SelectKeypoints(src.scores.select(0, 0), valid_s.height, valid_s.width, options);
   out.keypoints0 = kp.xy;
   out.scores0 = kp.scores;
   // §5 dense branch: the grid of the target, its scores and padding mask.
@@ -117,8 +117,7 @@ PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatu
   out.desc1 = d1.select(0, 0);
   const auto P = assign(d0, d1, dustbin, mask1);
   const auto summary = SummarizeAssignment(P);
-  out.assignment = {summary.best_j[0], summary.best_p[0], summary.dustbin_p[0],
-                    summary.row_sum[0]};
+  out.assignment = {summary.best_j[0], summary.best_p[0], summary.dustbin_p[0], summary.row_sum[0]};
   out.i_ids = torch::nonzero(out.assignment.best_p > options.match_threshold).select(1, 0);
   if (out.i_ids.size(0) == 0) {
     SetEmptyMatches(out, fopts);
@@ -154,8 +153,7 @@ std::vector<PairOutput> RcmModelImpl::Match(const torch::Tensor& images0,
             " sizes");
   // Both images of every pair go through the shared extractor in one batch.
   const auto f = extractor->Forward(torch::cat({images0, images1}, 0), options.nms_radius);
-  const auto probs =
-      extractor->EstimateScale(f.cDa.narrow(0, 0, b), f.cDa.narrow(0, b, b));
+  const auto probs = extractor->EstimateScale(f.cDa.narrow(0, 0, b), f.cDa.narrow(0, b, b));
   const ImageSize full{images0.size(2), images0.size(3)};
   std::vector<PairOutput> outputs;
   for (int64_t i = 0; i < b; ++i) {
@@ -174,7 +172,8 @@ PairOutput RcmModelImpl::MatchPair(const torch::Tensor& image0, const torch::Ten
             "MatchPair takes [1, 1, H, W] images, got ", image0.sizes(), " and ", image1.sizes());
   if (valid0.height == 0) valid0 = {image0.size(2), image0.size(3)};
   if (valid1.height == 0) valid1 = {image1.size(2), image1.size(3)};
-  if (image0.sizes() == image1.sizes()) return Match(image0, image1, options, {valid0}, {valid1})[0];
+  if (image0.sizes() == image1.sizes())
+    return Match(image0, image1, options, {valid0}, {valid1})[0];
   const auto f0 = extractor->Forward(image0, options.nms_radius);
   const auto f1 = extractor->Forward(image1, options.nms_radius);
   const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
@@ -209,8 +208,9 @@ RcmModel LoadRcmModel(const std::string& path, const torch::Device& device) {
     char magic[2] = {0, 0};
     in.read(magic, 2);
     if (magic[0] == 'P' && magic[1] == 'K') {
-      RCM_THROW(path, " is a PyTorch checkpoint (zip), not safetensors: convert it with "
-                      "scripts/convert_checkpoint.py");
+      RCM_THROW(path,
+                " is a PyTorch checkpoint (zip), not safetensors: convert it with "
+                "scripts/convert_checkpoint.py");
     }
   }
   auto file = ReadSafetensors(path);

@@ -3,11 +3,11 @@
 // authors' parameter names, plus strict loading from safetensors.
 #pragma once
 
+#include <torch/torch.h>
+
 #include <map>
 #include <string>
 #include <vector>
-
-#include <torch/torch.h>
 
 #include "rcm/model/assignment.h"
 #include "rcm/model/attention.h"
@@ -100,7 +100,8 @@ Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights);
 // unexpected or wrongly shaped tensor is an error naming it). Keys prefixed
 // `matcher.` (the authors' Lightning checkpoints) are accepted. F16/BF16 are
 // upcast to float32. `source_name` names the weights in errors.
-RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights, const std::string& source_name);
+RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
+                       const std::string& source_name);
 
 // Reads a safetensors file and builds the model (see BuildRcmModel), in eval
 // mode on `device`.
