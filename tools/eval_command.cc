@@ -259,7 +259,7 @@ void RunHomographyCommand(const HomographyCommandOptions& o) {
 
   std::cout << HomographyTable(results);
   PrintFailures(results);
-  const nlohmann::json json = HomographyJson(results);
+  const auto json = HomographyJson(results);
   if (!c.json.empty()) {
     WriteJsonFile(c.json, json);
     std::cout << "wrote " << c.json << "\n";
@@ -319,7 +319,7 @@ void RunPoseCommand(const PoseCommandOptions& o) {
 
   std::cout << PoseTable(results);
   PrintFailures(results);
-  const nlohmann::json json = PoseJson(results);
+  const auto json = PoseJson(results);
   if (!c.json.empty()) {
     WriteJsonFile(c.json, json);
     std::cout << "wrote " << c.json << "\n";

@@ -122,8 +122,8 @@ std::string PoseTable(const std::vector<PoseRow>& rows) {
   return RenderTable(cells);
 }
 
-nlohmann::json ToJson(const HomographySummary& s) {
-  nlohmann::json j;
+nlohmann::ordered_json ToJson(const HomographySummary& s) {
+  nlohmann::ordered_json j;
   j["pairs"] = s.pairs;
   j["failed"] = s.failed;
   for (std::size_t i = 0; i < s.accuracy.size(); ++i) {
@@ -135,8 +135,8 @@ nlohmann::json ToJson(const HomographySummary& s) {
   return j;
 }
 
-nlohmann::json ToJson(const PoseSummary& s) {
-  nlohmann::json j;
+nlohmann::ordered_json ToJson(const PoseSummary& s) {
+  nlohmann::ordered_json j;
   j["pairs"] = s.pairs;
   j["failed"] = s.failed;
   for (std::size_t i = 0; i < s.auc.size(); ++i) {
@@ -148,11 +148,11 @@ nlohmann::json ToJson(const PoseSummary& s) {
   return j;
 }
 
-nlohmann::json HomographyJson(const std::vector<HomographyRow>& rows) {
-  nlohmann::json out = nlohmann::json::object();
+nlohmann::ordered_json HomographyJson(const std::vector<HomographyRow>& rows) {
+  nlohmann::ordered_json out = nlohmann::ordered_json::object();
   const std::vector<HomographySubset> subsets = PresentSubsets(rows);
   for (const HomographyRow& row : rows) {
-    nlohmann::json j = ToJson(SummarizeHomography(row.results));
+    nlohmann::ordered_json j = ToJson(SummarizeHomography(row.results));
     for (HomographySubset subset : subsets) {
       if (subset == HomographySubset::kAll) continue;
       j[HomographySubsetName(subset)] = ToJson(SummarizeHomography(row.results, subset));
@@ -162,8 +162,8 @@ nlohmann::json HomographyJson(const std::vector<HomographyRow>& rows) {
   return out;
 }
 
-nlohmann::json PoseJson(const std::vector<PoseRow>& rows) {
-  nlohmann::json out = nlohmann::json::object();
+nlohmann::ordered_json PoseJson(const std::vector<PoseRow>& rows) {
+  nlohmann::ordered_json out = nlohmann::ordered_json::object();
   for (const PoseRow& row : rows) out[row.method] = ToJson(SummarizePose(row.results));
   return out;
 }
@@ -242,7 +242,7 @@ cv::Mat PlotPoseErrorCdf(const std::vector<PoseRow>& rows) {
   return RenderLinePlot(series, o);
 }
 
-void WriteJsonFile(const std::filesystem::path& path, const nlohmann::json& json) {
+void WriteJsonFile(const std::filesystem::path& path, const nlohmann::ordered_json& json) {
   const std::filesystem::path dir = path.parent_path();
   std::error_code ec;
   if (!dir.empty() && !std::filesystem::is_directory(dir, ec)) {

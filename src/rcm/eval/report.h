@@ -36,15 +36,15 @@ std::string PoseTable(const std::vector<PoseRow>& rows);
 
 // One summary as JSON: pairs, failed, acc@1, acc@3, acc@5, mma@1 ... mma@10,
 // matches, seconds_per_pair (fractions in [0, 1] for acc and mma).
-nlohmann::json ToJson(const HomographySummary& s);
+nlohmann::ordered_json ToJson(const HomographySummary& s);
 // pairs, failed, auc@5, auc@10, auc@20, precision (percent), matches,
 // seconds_per_pair.
-nlohmann::json ToJson(const PoseSummary& s);
+nlohmann::ordered_json ToJson(const PoseSummary& s);
 
 // {method: summary, ...}; homography summaries get "illumination" and
 // "viewpoint" objects when those subsets are present.
-nlohmann::json HomographyJson(const std::vector<HomographyRow>& rows);
-nlohmann::json PoseJson(const std::vector<PoseRow>& rows);
+nlohmann::ordered_json HomographyJson(const std::vector<HomographyRow>& rows);
+nlohmann::ordered_json PoseJson(const std::vector<PoseRow>& rows);
 
 // MMA against threshold (1..10 px) for every method; one panel per present
 // subset (overall, illumination, viewpoint), as in D2-Net's figure.
@@ -57,6 +57,6 @@ cv::Mat PlotPoseErrorCdf(const std::vector<PoseRow>& rows);
 
 // Writes `json` (pretty) to path. Throws rcm::Error naming the path when the
 // folder does not exist or writing fails.
-void WriteJsonFile(const std::filesystem::path& path, const nlohmann::json& json);
+void WriteJsonFile(const std::filesystem::path& path, const nlohmann::ordered_json& json);
 
 }  // namespace rcm

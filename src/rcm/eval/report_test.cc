@@ -33,7 +33,7 @@ TEST(Report, HomographyTableAndJson) {
   EXPECT_NE(table.find("acc@3"), std::string::npos);
   EXPECT_NE(table.find("sift (illum.)"), std::string::npos);
   EXPECT_NE(table.find("orb (viewp.)"), std::string::npos);
-  const nlohmann::json j = HomographyJson(rows);
+  const nlohmann::ordered_json j = HomographyJson(rows);
   ASSERT_TRUE(j.contains("sift"));
   EXPECT_EQ(j["sift"]["pairs"], 4);
   EXPECT_DOUBLE_EQ(j["sift"]["acc@1"].get<double>(), 0.25);
@@ -57,7 +57,7 @@ TEST(Report, PoseTableAndJson) {
   const std::string table = PoseTable({row});
   EXPECT_NE(table.find("AUC@10"), std::string::npos);
   EXPECT_NE(table.find("akaze"), std::string::npos);
-  const nlohmann::json j = PoseJson({row});
+  const nlohmann::ordered_json j = PoseJson({row});
   EXPECT_NEAR(j["akaze"]["precision"].get<double>(), 90.0, 1e-9);
   EXPECT_TRUE(j["akaze"].contains("auc@5"));
   EXPECT_TRUE(j["akaze"].contains("auc@20"));
@@ -90,10 +90,10 @@ TEST(Report, PlotsRender) {
 
 TEST(Report, WriteJsonFileNamesMissingFolder) {
   const auto dir = testing::TempDir("report_json");
-  WriteJsonFile(dir / "a.json", nlohmann::json{{"x", 1}});
+  WriteJsonFile(dir / "a.json", nlohmann::ordered_json{{"x", 1}});
   EXPECT_TRUE(std::filesystem::exists(dir / "a.json"));
   try {
-    WriteJsonFile(dir / "no" / "a.json", nlohmann::json{});
+    WriteJsonFile(dir / "no" / "a.json", nlohmann::ordered_json{});
     FAIL();
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("does not exist"), std::string::npos);
