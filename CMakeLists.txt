@@ -39,6 +39,9 @@ if(RCM_BUILD_TESTS)
 endif()
 
 set(RCM_WARNINGS -Wall -Wextra)
+# Tests run with the allocator setting of the executables (see
+# src/rcm/util/malloc_tuning.h): freed tensors are reused instead of refaulted.
+set(RCM_TEST_MALLOC "GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=1073741824")
 
 # rcm_add_test(module name SOURCES... LIBS...): a GoogleTest executable named
 # module_name_test; its tests are registered as module/name_test.<Suite>.<Test>.
@@ -52,7 +55,7 @@ function(rcm_add_test module name)
   target_link_libraries(${target} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_options(${target} PRIVATE ${RCM_WARNINGS})
   gtest_discover_tests(${target} TEST_PREFIX "${module}/${name}_test." DISCOVERY_TIMEOUT 120
-                       PROPERTIES ENVIRONMENT "RCM_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+                       PROPERTIES ENVIRONMENT "RCM_SOURCE_DIR=${PROJECT_SOURCE_DIR};${RCM_TEST_MALLOC}")
 endfunction()
 
 add_subdirectory(src/rcm)

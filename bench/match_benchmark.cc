@@ -17,6 +17,8 @@
 #include <opencv2/imgproc.hpp>
 #include <torch/torch.h>
 
+#include "rcm/util/malloc_tuning.h"
+
 #include "rcm/io/image.h"
 #include "rcm/matching/rcm_matcher.h"
 #include "rcm/model/rcm_model.h"
@@ -127,6 +129,7 @@ int RunOne(const std::string& weights, int width, int height, int repeats, int m
 }  // namespace
 
 int main(int argc, char** argv) {
+  rcm::KeepFreedMemoryForReuse();
   CLI::App app{"RCM inference benchmark (time per pair, peak memory, GFLOP/s)"};
   std::string weights, sizes = "640x480,1216x912", image0, image1, single;
   int threads = 2, repeats = 3, max_keypoints = 2048;

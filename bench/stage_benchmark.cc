@@ -10,6 +10,8 @@
 #include <CLI/CLI.hpp>
 #include <torch/torch.h>
 
+#include "rcm/util/malloc_tuning.h"
+
 #include "rcm/model/rcm_model.h"
 
 namespace {
@@ -17,6 +19,7 @@ using Clock = std::chrono::steady_clock;
 }
 
 int main(int argc, char** argv) {
+  rcm::KeepFreedMemoryForReuse();
   CLI::App app{"Per-stage timing of RCM inference"};
   std::string weights, size = "640x480";
   int threads = 2, repeats = 3;

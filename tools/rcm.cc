@@ -5,6 +5,7 @@
 #include <exception>
 #include <iostream>
 
+#include "rcm/util/malloc_tuning.h"
 #include "tools/commands.h"
 
 #ifndef RCM_VERSION
@@ -12,6 +13,7 @@
 #endif
 
 int main(int argc, char** argv) {
+  rcm::KeepFreedMemoryForReuse();
   CLI::App app{"rcm: semi-sparse local feature matching (RCM, Lu & Du, ECCV 2024)", "rcm"};
   app.set_version_flag("--version", "rcm " RCM_VERSION);
   app.require_subcommand(1);

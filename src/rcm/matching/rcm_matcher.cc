@@ -67,8 +67,9 @@ std::vector<Point2f> ToPoints(const torch::Tensor& xy, const NetworkImage& image
   const float* p = cpu.data_ptr<float>();
   std::vector<Point2f> points(cpu.size(0));
   for (size_t i = 0; i < points.size(); ++i) {
-    points[i] = {static_cast<float>(p[2 * i] * image.scale_x),
-                 static_cast<float>(p[2 * i + 1] * image.scale_y)};
+    // Pixel centres are at integer coordinates in both images.
+    points[i] = {static_cast<float>((p[2 * i] + 0.5) * image.scale_x - 0.5),
+                 static_cast<float>((p[2 * i + 1] + 0.5) * image.scale_y - 0.5)};
   }
   return points;
 }

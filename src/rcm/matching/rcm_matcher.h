@@ -15,7 +15,8 @@ namespace rcm {
 
 // An image prepared for the network: [1, 1, H, W] in [0, 1], H and W
 // multiples of the stride, the unpadded region, and the factors that map
-// network pixels back to the caller's pixels (x_caller = x_net · scale).
+// network pixels back to the caller's pixels: x_caller = (x_net + 0.5)·scale − 0.5
+// (pixel centres at integer coordinates).
 struct NetworkImage {
   torch::Tensor tensor;
   int64_t valid_height = 0;
