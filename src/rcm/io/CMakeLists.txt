@@ -13,3 +13,10 @@ if(RCM_WITH_OPENCV)
   rcm_add_test(io match_io SOURCES match_io_test.cc LIBS rcm_cv)
   rcm_add_test(io draw_matches SOURCES draw_matches_test.cc LIBS rcm_cv)
 endif()
+
+# Photo folders → photo pack, depth pair index → depth pack (OpenCV layer; rcm pack).
+if(RCM_WITH_OPENCV)
+  target_sources(rcm_cv PRIVATE photo_folder.cc depth_pairs_reader.cc)
+  rcm_add_test(io photo_folder SOURCES photo_folder_test.cc LIBS rcm_cv)
+  rcm_add_test(io depth_pairs_reader SOURCES depth_pairs_reader_test.cc LIBS rcm_cv)
+endif()
