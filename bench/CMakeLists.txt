@@ -8,3 +8,7 @@ endif()
 add_executable(rcm_stage_benchmark stage_benchmark.cc)
 target_link_libraries(rcm_stage_benchmark PRIVATE rcm_core CLI11::CLI11)
 target_compile_options(rcm_stage_benchmark PRIVATE ${RCM_WARNINGS})
+
+add_executable(rcm_train_benchmark train_benchmark.cc)
+target_link_libraries(rcm_train_benchmark PRIVATE rcm_core CLI11::CLI11)
+target_compile_options(rcm_train_benchmark PRIVATE ${RCM_WARNINGS})

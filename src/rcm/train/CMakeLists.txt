@@ -10,3 +10,11 @@ rcm_add_test(train photo_pack SOURCES photo_pack_test.cc LIBS rcm_core)
 rcm_add_test(train homography_pairs SOURCES homography_pairs_test.cc LIBS rcm_core)
 rcm_add_test(train depth_pairs SOURCES depth_pairs_test.cc LIBS rcm_core)
 # --- end of pair sources ---
+
+# --- Trainer (issue 4, training engineering): data loader, checkpoints,
+# logs, the trainer itself. ---
+target_sources(rcm_core PRIVATE data_loader.cc checkpoint.cc training_log.cc trainer.cc)
+rcm_add_test(train trainer SOURCES trainer_test.cc LIBS rcm_core)
+rcm_add_test(train data_loader SOURCES data_loader_test.cc LIBS rcm_core)
+rcm_add_test(train training_log SOURCES training_log_test.cc LIBS rcm_core)
+# --- end trainer ---

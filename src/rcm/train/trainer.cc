@@ -1,0 +1,624 @@
+#include "rcm/train/trainer.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+
+#include <nlohmann/json.hpp>
+
+#include "rcm/io/safetensors.h"
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+namespace fs = std::filesystem;
+using Json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+// The extractor parts the paper takes from SuperPoint and freezes.
+const char* const kFrozenModules[] = {"conv1a", "conv1b", "conv2a", "conv2b", "conv3a", "conv3b",
+                                      "conv4a", "conv4b", "convPa", "convPb", "convDa", "convDb"};
+
+bool IsFrozenName(const std::string& name) {
+  for (const char* m : kFrozenModules) {
+    if (name.rfind(std::string("extractor.") + m + ".", 0) == 0) return true;
+  }
+  return false;
+}
+
+Variant ParseVariant(const std::string& name) {
+  if (name == "rcm") return Variant::kRcm;
+  if (name == "rcm-lite") return Variant::kRcmLite;
+  RCM_THROW("unknown variant '", name, "' (rcm or rcm-lite)");
+}
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+void WriteTextAtomically(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::trunc);
+    out << text;
+    RCM_CHECK(out.good(), "cannot write ", tmp.string());
+  }
+  fs::rename(tmp, path);
+}
+
+std::string ReadText(const fs::path& path) {
+  std::ifstream in(path);
+  RCM_CHECK(in.good(), "cannot read ", path.string());
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+}  // namespace
+
+void TrainerOptions::Check() const {
+  RCM_CHECK(steps >= 0, "steps must be >= 0, got ", steps);
+  RCM_CHECK(batch_size >= 1, "batch_size must be >= 1, got ", batch_size);
+  RCM_CHECK(lr > 0 && std::isfinite(lr), "lr must be > 0, got ", lr);
+  RCM_CHECK(weight_decay >= 0, "weight_decay must be >= 0, got ", weight_decay);
+  RCM_CHECK(beta1 >= 0 && beta1 < 1 && beta2 >= 0 && beta2 < 1, "AdamW betas must be in [0, 1)");
+  RCM_CHECK(adam_eps > 0, "adam_eps must be > 0, got ", adam_eps);
+  RCM_CHECK(warmup_steps >= 0, "warmup_steps must be >= 0, got ", warmup_steps);
+  RCM_CHECK(final_lr_ratio >= 0 && final_lr_ratio <= 1, "final_lr_ratio must be in [0, 1], got ",
+            final_lr_ratio);
+  RCM_CHECK(grad_clip_norm >= 0, "grad_clip_norm must be >= 0, got ", grad_clip_norm);
+  RCM_CHECK(max_keypoints >= 1, "max_keypoints must be >= 1, got ", max_keypoints);
+  RCM_CHECK(pad_keypoints_to >= 0 && pad_keypoints_to <= max_keypoints,
+            "pad_keypoints_to must be in [0, max_keypoints], got ", pad_keypoints_to);
+  loss.Check();
+  fine_sampling.Check();
+  RCM_CHECK(attention_block_elements >= 0, "attention_block_elements must be >= 0");
+  RCM_CHECK(match_threshold >= 0 && match_threshold < 1, "match_threshold must be in [0, 1)");
+  RCM_CHECK(!output_dir.empty(), "an output folder is required");
+  RCM_CHECK(checkpoint_every >= 0, "checkpoint_every must be >= 0, got ", checkpoint_every);
+  RCM_CHECK(keep_checkpoints >= 1, "keep_checkpoints must be >= 1, got ", keep_checkpoints);
+  RCM_CHECK(validate_every >= 0, "validate_every must be >= 0, got ", validate_every);
+  RCM_CHECK(validation_pairs >= 1, "validation_pairs must be >= 1, got ", validation_pairs);
+  RCM_CHECK(validation_precision_px > 0, "validation_precision_px must be > 0");
+  RCM_CHECK(max_seconds >= 0, "max_seconds must be >= 0, got ", max_seconds);
+  RCM_CHECK(workers >= 0, "workers must be >= 0, got ", workers);
+  RCM_CHECK(prefetch >= 1, "prefetch must be >= 1, got ", prefetch);
+  RCM_CHECK(progress_every >= 1, "progress_every must be >= 1, got ", progress_every);
+  try {
+    (void)torch::Device(device);
+  } catch (const std::exception&) {
+    RCM_THROW("bad device '", device, "' (cpu, cuda, cuda:N)");
+  }
+}
+
+std::string TrainerOptions::ToJson() const {
+  Json j;
+  j["variant"] = VariantName(variant);
+  j["init_weights"] = init_weights;
+  j["steps"] = steps;
+  j["batch_size"] = batch_size;
+  j["lr"] = lr;
+  j["weight_decay"] = weight_decay;
+  j["beta1"] = beta1;
+  j["beta2"] = beta2;
+  j["adam_eps"] = adam_eps;
+  j["warmup_steps"] = warmup_steps;
+  j["final_lr_ratio"] = final_lr_ratio;
+  j["grad_clip_norm"] = grad_clip_norm;
+  j["seed"] = seed;
+  j["max_keypoints"] = max_keypoints;
+  j["pad_keypoints_to"] = pad_keypoints_to;
+  j["freeze_extractor"] = freeze_extractor;
+  j["loss"] = {{"coarse_type", loss.coarse_type == CoarseLossType::kNll ? "nll" : "focal"},
+               {"focal_alpha", loss.focal_alpha},
+               {"focal_gamma", loss.focal_gamma},
+               {"probability_epsilon", loss.probability_epsilon},
+               {"coarse_pos_weight", loss.coarse_pos_weight},
+               {"coarse_neg_weight", loss.coarse_neg_weight},
+               {"switch_gamma", loss.switch_gamma},
+               {"coarse_weight", loss.coarse_weight},
+               {"fine_weight", loss.fine_weight},
+               {"switch_weight", loss.switch_weight}};
+  j["fine_sampling"] = {{"max_ratio", fine_sampling.max_ratio},
+                        {"min_gt_pad", fine_sampling.min_gt_pad}};
+  j["attention_block_elements"] = attention_block_elements;
+  j["match_threshold"] = match_threshold;
+  j["output_dir"] = output_dir;
+  j["checkpoint_every"] = checkpoint_every;
+  j["keep_checkpoints"] = keep_checkpoints;
+  j["validate_every"] = validate_every;
+  j["validation_pairs"] = validation_pairs;
+  j["validation_precision_px"] = validation_precision_px;
+  j["max_seconds"] = max_seconds;
+  j["workers"] = workers;
+  j["prefetch"] = prefetch;
+  j["device"] = device;
+  return j.dump(2);
+}
+
+TrainerOptions TrainerOptions::FromJson(const std::string& text) {
+  Json j;
+  try {
+    j = Json::parse(text);
+  } catch (const std::exception& e) {
+    RCM_THROW("cannot parse trainer options: ", e.what());
+  }
+  TrainerOptions o;
+  auto get = [&](const Json& obj, const char* key, auto& field) {
+    if (obj.contains(key)) field = obj.at(key).get<std::decay_t<decltype(field)>>();
+  };
+  try {
+    if (j.contains("variant")) o.variant = ParseVariant(j.at("variant").get<std::string>());
+    get(j, "init_weights", o.init_weights);
+    get(j, "steps", o.steps);
+    get(j, "batch_size", o.batch_size);
+    get(j, "lr", o.lr);
+    get(j, "weight_decay", o.weight_decay);
+    get(j, "beta1", o.beta1);
+    get(j, "beta2", o.beta2);
+    get(j, "adam_eps", o.adam_eps);
+    get(j, "warmup_steps", o.warmup_steps);
+    get(j, "final_lr_ratio", o.final_lr_ratio);
+    get(j, "grad_clip_norm", o.grad_clip_norm);
+    get(j, "seed", o.seed);
+    get(j, "max_keypoints", o.max_keypoints);
+    get(j, "pad_keypoints_to", o.pad_keypoints_to);
+    get(j, "freeze_extractor", o.freeze_extractor);
+    if (j.contains("loss")) {
+      const Json& l = j.at("loss");
+      if (l.contains("coarse_type")) {
+        o.loss.coarse_type =
+            l.at("coarse_type") == "nll" ? CoarseLossType::kNll : CoarseLossType::kFocal;
+      }
+      get(l, "focal_alpha", o.loss.focal_alpha);
+      get(l, "focal_gamma", o.loss.focal_gamma);
+      get(l, "probability_epsilon", o.loss.probability_epsilon);
+      get(l, "coarse_pos_weight", o.loss.coarse_pos_weight);
+      get(l, "coarse_neg_weight", o.loss.coarse_neg_weight);
+      get(l, "switch_gamma", o.loss.switch_gamma);
+      get(l, "coarse_weight", o.loss.coarse_weight);
+      get(l, "fine_weight", o.loss.fine_weight);
+      get(l, "switch_weight", o.loss.switch_weight);
+    }
+    if (j.contains("fine_sampling")) {
+      get(j.at("fine_sampling"), "max_ratio", o.fine_sampling.max_ratio);
+      get(j.at("fine_sampling"), "min_gt_pad", o.fine_sampling.min_gt_pad);
+    }
+    get(j, "attention_block_elements", o.attention_block_elements);
+    get(j, "match_threshold", o.match_threshold);
+    get(j, "output_dir", o.output_dir);
+    get(j, "checkpoint_every", o.checkpoint_every);
+    get(j, "keep_checkpoints", o.keep_checkpoints);
+    get(j, "validate_every", o.validate_every);
+    get(j, "validation_pairs", o.validation_pairs);
+    get(j, "validation_precision_px", o.validation_precision_px);
+    get(j, "max_seconds", o.max_seconds);
+    get(j, "workers", o.workers);
+    get(j, "prefetch", o.prefetch);
+    get(j, "device", o.device);
+  } catch (const nlohmann::json::exception& e) {
+    RCM_THROW("bad trainer options: ", e.what());
+  }
+  return o;
+}
+
+std::string TrainerOptions::FirstIncompatibleField(const TrainerOptions& other) const {
+  Json a = Json::parse(ToJson()), b = Json::parse(other.ToJson());
+  for (const char* free : {"steps", "output_dir", "init_weights", "checkpoint_every",
+                           "keep_checkpoints", "validate_every", "validation_pairs",
+                           "validation_precision_px", "max_seconds", "workers", "prefetch",
+                           "device"}) {
+    a.erase(free);
+    b.erase(free);
+  }
+  for (auto it = a.begin(); it != a.end(); ++it) {
+    if (!b.contains(it.key()) || b.at(it.key()) != it.value()) return it.key();
+  }
+  for (auto it = b.begin(); it != b.end(); ++it) {
+    if (!a.contains(it.key())) return it.key();
+  }
+  return "";
+}
+
+double LearningRateAt(const TrainerOptions& o, int64_t step) {
+  if (step < o.warmup_steps) return o.lr * static_cast<double>(step + 1) / o.warmup_steps;
+  const double floor = o.lr * o.final_lr_ratio;
+  const int64_t span = o.steps - o.warmup_steps;
+  if (span <= 1) return o.lr;
+  const double t = std::min(1.0, static_cast<double>(step - o.warmup_steps) / (span - 1));
+  return floor + (o.lr - floor) * 0.5 * (1.0 + std::cos(M_PI * t));
+}
+
+Trainer::Trainer(const TrainerOptions& options, std::shared_ptr<const PairSource> train,
+                 std::shared_ptr<const PairSource> validation, ValidationExtension extension)
+    : options_(options),
+      device_(torch::kCPU),
+      train_(std::move(train)),
+      validation_(std::move(validation)),
+      extension_(std::move(extension)) {
+  options_.Check();
+  device_ = torch::Device(options_.device);
+  RCM_CHECK(train_ != nullptr, "no training pair source");
+  RCM_CHECK(train_->size() > 0, "the training pair source is empty: ", train_->Describe());
+  RCM_CHECK(validation_ == nullptr || validation_->size() > 0,
+            "the validation pair source is empty: ", validation_->Describe());
+  RCM_CHECK(!extension_.evaluate || !extension_.metric_names.empty(),
+            "a validation extension must name its metrics");
+
+  // 1. The output folder: checks only, nothing is changed yet.
+  const fs::path out(options_.output_dir);
+  const fs::path run_json = out / "run.json";
+  checkpoints_ = std::make_unique<CheckpointDir>((out / "checkpoints").string(),
+                                                 options_.keep_checkpoints);
+  const bool exists_nonempty = fs::exists(out) && !fs::is_empty(out);
+  RCM_CHECK(!fs::exists(out) || fs::is_directory(out), "output ", out.string(),
+            " exists and is not a folder");
+  std::optional<std::string> resume_from;
+  if (exists_nonempty) {
+    const bool is_run = fs::exists(run_json);
+    if (options_.resume) {
+      RCM_CHECK(is_run, "output folder ", out.string(),
+                " is not empty and holds no rcm training run (no run.json); refusing to use it");
+      const auto previous = TrainerOptions::FromJson(ReadText(run_json));
+      const std::string field = previous.FirstIncompatibleField(options_);
+      RCM_CHECK(field.empty(), "cannot resume the run in ", out.string(), ": option '", field,
+                "' differs from that run's (see its run.json)");
+      resume_from = checkpoints_->Latest();
+    } else if (options_.force) {
+      RCM_CHECK(is_run, "output folder ", out.string(),
+                " is not empty and holds no rcm training run; --force only replaces a run");
+    } else {
+      RCM_THROW("output folder ", out.string(),
+                is_run ? " already holds a training run: pass --resume to continue it or "
+                         "--force to start over (deletes its checkpoints and log)"
+                       : " exists and is not empty; choose a new folder");
+    }
+  }
+
+  // 2. The model (seeded init or weights) and the optimizer.
+  torch::manual_seed(options_.seed);
+  if (!options_.init_weights.empty()) {
+    auto file = ReadSafetensors(options_.init_weights);
+    std::map<std::string, torch::Tensor> weights = std::move(file.tensors);
+    model_ = BuildRcmModel(weights, options_.init_weights);
+    RCM_CHECK(model_->config.variant == options_.variant, "init weights ",
+              options_.init_weights, " are ", VariantName(model_->config.variant),
+              ", the run trains ", VariantName(options_.variant));
+  } else {
+    model_ = RcmModel(ModelConfig(options_.variant));
+  }
+  model_->to(device_);
+  for (auto& kv : model_->named_parameters()) {
+    if (options_.freeze_extractor && IsFrozenName(kv.key())) {
+      kv.value().requires_grad_(false);
+    } else {
+      kv.value().requires_grad_(true);
+      trained_.emplace_back(kv.key(), kv.value());
+    }
+  }
+  std::vector<torch::Tensor> params;
+  for (const auto& np : trained_) params.push_back(np.second);
+  optimizer_ = std::make_unique<torch::optim::AdamW>(
+      params, torch::optim::AdamWOptions(options_.lr)
+                  .betas({options_.beta1, options_.beta2})
+                  .eps(options_.adam_eps)
+                  .weight_decay(options_.weight_decay));
+
+  // 3. Resume.
+  if (resume_from) {
+    const CheckpointInfo info = LoadCheckpoint(*resume_from, *model_, trained_, *optimizer_);
+    const auto it = info.metadata.find("options");
+    if (it != info.metadata.end()) {
+      const std::string field = TrainerOptions::FromJson(it->second).FirstIncompatibleField(options_);
+      RCM_CHECK(field.empty(), "checkpoint ", *resume_from, " was written with another '", field,
+                "'");
+    }
+    step_ = info.step;
+    elapsed_before_ = info.elapsed_seconds;
+  }
+
+  // 4. Now the folder may change.
+  if (exists_nonempty && options_.force && !options_.resume) {
+    fs::remove_all(out / "checkpoints");
+    for (const char* f : {"log.csv", "loss_curve.svg", "run.json"}) fs::remove(out / f);
+  }
+  fs::create_directories(out / "checkpoints");
+  WriteTextAtomically(run_json, options_.ToJson() + "\n");
+  SetTrainMode();
+}
+
+Trainer::~Trainer() = default;
+
+void Trainer::SetTrainMode() {
+  model_->train();
+  if (options_.freeze_extractor) {
+    // Frozen parts in eval mode (BatchNorm statistics, were there any, stay put).
+    for (auto& kv : model_->extractor->named_children()) {
+      for (const char* m : kFrozenModules) {
+        if (kv.key() == m) kv.value()->eval();
+      }
+    }
+  }
+}
+
+StepStats Trainer::Step(const Batch& batch_in) {
+  const auto t0 = Clock::now();
+  SetTrainMode();
+  const Batch batch = device_.is_cpu() ? batch_in : batch_in.To(device_);
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(
+      MixSeed(options_.seed, static_cast<uint64_t>(step_), kSeedStreamStep));
+
+  TrainingForwardOptions fwd;
+  fwd.inference.max_keypoints = options_.max_keypoints;
+  fwd.inference.match_threshold = options_.match_threshold;
+  fwd.inference.attention_block_elements = options_.attention_block_elements;
+  fwd.pad_keypoints_to = options_.pad_keypoints_to;
+  StepStats s;
+  auto t = Clock::now();
+  auto lap = [&t](double& field) {
+    const auto now = Clock::now();
+    field = Seconds(t, now);
+    t = now;
+  };
+  const auto passes = ForwardCoarse(*model_, batch.images0, batch.images1, fwd, gen, {},
+                                    batch.valid0, batch.valid1);
+  lap(s.forward_seconds);
+  BatchLossOptions lo;
+  lo.supervision = SupervisionOptions::For(model_->config);
+  lo.loss = options_.loss;
+  lo.fine_sampling = options_.fine_sampling;
+  const BatchLosses result = ComputeBatchLosses(*model_, passes, batch.geometry, lo, gen);
+
+  s.lr = LearningRateAt(options_, step_);
+  s.pairs = batch.size();
+  const LossTerms& l = result.losses;
+  s.loss = l.loss.item<double>();
+  s.loss_c = l.loss_c.item<double>();
+  s.loss_c_pos = l.loss_c_pos.item<double>();
+  s.loss_c_neg = l.loss_c_neg.item<double>();
+  s.loss_f = l.loss_f.item<double>();
+  s.loss_s = l.loss_s.item<double>();
+  for (const auto& p : result.pairs) s.gt_matches += p.targets.coarse.i_ids.size(0);
+  lap(s.loss_seconds);
+
+  optimizer_->zero_grad();
+  if (std::isfinite(s.loss)) {
+    l.loss.backward();
+    std::vector<torch::Tensor> params;
+    for (const auto& np : trained_) params.push_back(np.second);
+    s.grad_norm = torch::nn::utils::clip_grad_norm_(
+        params, options_.grad_clip_norm > 0 ? options_.grad_clip_norm
+                                            : std::numeric_limits<double>::infinity());
+  } else {
+    s.grad_norm = std::numeric_limits<double>::quiet_NaN();
+  }
+  s.skipped = !std::isfinite(s.loss) || !std::isfinite(s.grad_norm);
+  lap(s.backward_seconds);
+  if (!s.skipped) {
+    for (auto& group : optimizer_->param_groups()) {
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(s.lr);
+    }
+    optimizer_->step();
+  }
+  optimizer_->zero_grad();
+  lap(s.update_seconds);
+  ++step_;
+  s.step = step_;
+  s.seconds = Seconds(t0, Clock::now());
+  return s;
+}
+
+ValidationMetrics Trainer::Validate() {
+  RCM_CHECK(validation_ != nullptr, "no validation pair source");
+  torch::NoGradGuard no_grad;
+  const int64_t n = std::min<int64_t>(options_.validation_pairs, validation_->size());
+  while (static_cast<int64_t>(validation_cache_.size()) < n) {
+    const int64_t i = static_cast<int64_t>(validation_cache_.size());
+    at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(
+        MixSeed(options_.seed, static_cast<uint64_t>(i), kSeedStreamValidation));
+    validation_cache_.push_back(validation_->Get(i, gen));
+  }
+  model_->eval();
+  TrainingForwardOptions fwd;
+  fwd.inference.max_keypoints = options_.max_keypoints;
+  fwd.inference.match_threshold = options_.match_threshold;
+  fwd.inference.attention_block_elements = options_.attention_block_elements;
+  BatchLossOptions lo;
+  lo.supervision = SupervisionOptions::For(model_->config);
+  lo.loss = options_.loss;
+  const double reach = (model_->config.fine_window() / 2) * 2;
+
+  ValidationMetrics m;
+  std::vector<ValidationPair> pairs;
+  int64_t matches = 0, correct = 0, counted = 0, switch_right = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const TrainingPair& tp = validation_cache_[i];
+    Batch batch = CollatePairs({tp}, model_->config.size_multiple());
+    if (!device_.is_cpu()) batch = batch.To(device_);
+    at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(
+        MixSeed(options_.seed ^ 0x5A5A5A5Aull, static_cast<uint64_t>(i), kSeedStreamValidation));
+    const auto passes = ForwardCoarse(*model_, batch.images0, batch.images1, fwd, gen, {},
+                                      batch.valid0, batch.valid1);
+    const BatchLosses res = ComputeBatchLosses(*model_, passes, batch.geometry, lo, gen);
+    const CoarsePass& pass = passes[0];
+    const PairSupervision& sup = res.pairs[0];
+    m.loss += res.losses.loss.item<double>();
+    m.loss_c += res.losses.loss_c.item<double>();
+    m.loss_f += res.losses.loss_f.item<double>();
+    m.loss_s += res.losses.loss_s.item<double>();
+
+    const auto src = pass.keypoints0.index({pass.i_ids});
+    const auto tgt = pass.keypoints1.index({pass.j_ids}) + sup.expec_f.narrow(1, 0, 2) * reach;
+    const Warp w = WarpPoints(batch.geometry[0], src, pass.switched ? 1 : 0);
+    const auto dist = (w.points - tgt).norm(2, 1);
+    const auto ok = w.valid & (dist < options_.validation_precision_px);
+    ValidationPair vp;
+    vp.name = tp.name;
+    vp.geometry = tp.geometry;
+    vp.size0 = batch.valid0[0];
+    vp.size1 = batch.valid1[0];
+    vp.points0 = (pass.switched ? tgt : src).cpu();
+    vp.points1 = (pass.switched ? src : tgt).cpu();
+    vp.correct = ok.cpu();
+    vp.switched = pass.switched;
+    if (sup.targets.switch_.valid) vp.switch_gt = sup.targets.switch_.switch_;
+    const int64_t count = src.size(0);
+    matches += count;
+    correct += ok.sum().item<int64_t>();
+    // Depth pairs: matches without valid depth have no ground truth and are
+    // not counted; a homography warp that leaves the image is simply wrong.
+    counted += tp.geometry.has_depth() ? w.valid.sum().item<int64_t>() : count;
+    if (vp.switch_gt) {
+      ++m.switch_pairs;
+      switch_right += (*vp.switch_gt == vp.switched) ? 1 : 0;
+    }
+    pairs.push_back(std::move(vp));
+  }
+  m.pairs = n;
+  m.mean_matches = static_cast<double>(matches) / n;
+  m.precision = counted > 0 ? static_cast<double>(correct) / counted : 0.0;
+  m.switch_accuracy = m.switch_pairs > 0 ? static_cast<double>(switch_right) / m.switch_pairs : 0;
+  m.loss /= n;
+  m.loss_c /= n;
+  m.loss_f /= n;
+  m.loss_s /= n;
+  if (extension_.evaluate) m.extra = extension_.evaluate(pairs);
+  SetTrainMode();
+  return m;
+}
+
+std::string Trainer::SaveCheckpointNow() {
+  CheckpointInfo info;
+  info.step = step_;
+  info.elapsed_seconds = elapsed_before_ + elapsed_;
+  info.metadata["options"] = options_.ToJson();
+  info.metadata["variant"] = VariantName(options_.variant);
+  const std::string path = checkpoints_->PathFor(step_);
+  SaveCheckpoint(path, *model_, trained_, *optimizer_, info);
+  checkpoints_->Commit(step_);
+  return path;
+}
+
+void Trainer::ExportModel(const std::string& path) const {
+  ExportWeights(path, *model_,
+                {{"variant", VariantName(options_.variant)},
+                 {"step", std::to_string(step_)},
+                 {"trained_by", "rcm train"},
+                 {"freeze_extractor", options_.freeze_extractor ? "true" : "false"},
+                 {"train_data", train_->Describe()}});
+}
+
+std::vector<std::string> Trainer::CsvColumns() const {
+  std::vector<std::string> c = {"step",   "time",       "lr",       "loss",       "loss_c",
+                                "loss_c_pos", "loss_c_neg", "loss_f", "loss_s", "grad_norm",
+                                "pairs_per_s", "gt_matches"};
+  if (validation_ != nullptr) {
+    for (const char* v : {"val_matches", "val_precision", "val_switch_acc", "val_loss",
+                          "val_loss_c", "val_loss_f", "val_loss_s"}) {
+      c.push_back(v);
+    }
+    for (const auto& name : extension_.metric_names) c.push_back("val_" + name);
+  }
+  return c;
+}
+
+TrainResult Trainer::Run(std::optional<int64_t> stop_at) {
+  const int64_t end = stop_at ? std::min(*stop_at, options_.steps) : options_.steps;
+  TrainResult result;
+  result.first_step = step_;
+  const fs::path out(options_.output_dir);
+  const std::string csv = (out / "log.csv").string(), svg = (out / "loss_curve.svg").string();
+  CsvLog log(csv, CsvColumns(), step_);
+  DataLoaderOptions dl;
+  dl.batch_size = options_.batch_size;
+  dl.workers = options_.workers;
+  dl.prefetch = options_.prefetch;
+  dl.seed = options_.seed;
+  dl.size_multiple = model_->config.size_multiple();
+  std::unique_ptr<DataLoader> loader;
+  if (step_ < end) loader = std::make_unique<DataLoader>(train_, dl, step_);
+  std::unique_ptr<ProgressBar> bar;
+  if (options_.progress) {
+    bar = std::make_unique<ProgressBar>(options_.steps, options_.progress_every);
+    if (step_ > 0) bar->Message("resuming at step " + std::to_string(step_));
+  }
+  const auto start = Clock::now();
+  int64_t pairs_done = 0;
+  int64_t last_checkpoint_step = -1;
+  auto record_validation = [&](std::map<std::string, double>& row) {
+    const ValidationMetrics v = Validate();
+    row["val_matches"] = v.mean_matches;
+    row["val_precision"] = v.precision;
+    row["val_switch_acc"] = v.switch_accuracy;
+    row["val_loss"] = v.loss;
+    row["val_loss_c"] = v.loss_c;
+    row["val_loss_f"] = v.loss_f;
+    row["val_loss_s"] = v.loss_s;
+    for (const auto& name : extension_.metric_names) {
+      const auto it = v.extra.find(name);
+      if (it != v.extra.end()) row["val_" + name] = it->second;
+    }
+    if (bar) {
+      char buf[256];
+      std::snprintf(buf, sizeof(buf),
+                    "validation at step %lld: %.1f matches/pair, precision %.3f, switcher %.3f "
+                    "(%lld pairs), loss %.4g",
+                    static_cast<long long>(step_), v.mean_matches, v.precision,
+                    v.switch_accuracy, static_cast<long long>(v.switch_pairs), v.loss);
+      std::string line = buf;
+      for (const auto& kv : v.extra) line += ", " + kv.first + " " + std::to_string(kv.second);
+      bar->Message(line);
+    }
+    result.last_validation = v;
+  };
+
+  while (step_ < end) {
+    if (options_.max_seconds > 0 && Seconds(start, Clock::now()) >= options_.max_seconds) {
+      result.stopped_by_time = true;
+      if (bar) bar->Message("time budget reached at step " + std::to_string(step_));
+      break;
+    }
+    const Batch batch = loader->Next();
+    RCM_CHECK(batch.step == step_, "data loader out of step");
+    const StepStats s = Step(batch);
+    pairs_done += s.pairs;
+    elapsed_ = Seconds(start, Clock::now());
+    const double rate = pairs_done / std::max(elapsed_, 1e-9);
+    std::map<std::string, double> row = {
+        {"step", static_cast<double>(s.step)}, {"time", elapsed_before_ + elapsed_},
+        {"lr", s.lr}, {"loss", s.loss}, {"loss_c", s.loss_c}, {"loss_c_pos", s.loss_c_pos},
+        {"loss_c_neg", s.loss_c_neg}, {"loss_f", s.loss_f}, {"loss_s", s.loss_s},
+        {"grad_norm", s.grad_norm}, {"pairs_per_s", rate},
+        {"gt_matches", static_cast<double>(s.gt_matches)}};
+    if (s.skipped && bar) {
+      bar->Message("step " + std::to_string(s.step) + ": non-finite loss or gradient, skipped");
+    }
+    if (validation_ != nullptr &&
+        ((options_.validate_every > 0 && step_ % options_.validate_every == 0) ||
+         step_ == options_.steps)) {
+      record_validation(row);
+    }
+    log.Append(row);
+    result.steps.push_back(s);
+    if (bar) {
+      const double eta = (options_.steps - step_) * options_.batch_size / std::max(rate, 1e-9);
+      bar->Update(step_, rate, eta,
+                  {{"loss", s.loss}, {"c", s.loss_c}, {"f", s.loss_f}, {"s", s.loss_s},
+                   {"lr", s.lr}});
+    }
+    if (options_.checkpoint_every > 0 && step_ % options_.checkpoint_every == 0) {
+      result.last_checkpoint = SaveCheckpointNow();
+      last_checkpoint_step = step_;
+      WriteLossCurveSvg(csv, svg);
+    }
+  }
+  elapsed_ = Seconds(start, Clock::now());
+  if (last_checkpoint_step != step_) result.last_checkpoint = SaveCheckpointNow();
+  if (!result.steps.empty() || fs::exists(csv)) WriteLossCurveSvg(csv, svg);
+  if (bar) bar->Finish();
+  result.last_step = step_;
+  return result;
+}
+
+}  // namespace rcm

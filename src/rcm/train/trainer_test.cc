@@ -1,0 +1,326 @@
+#include "rcm/train/trainer.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "rcm/io/safetensors.h"
+#include "rcm/train/synthetic_pair_source.h"
+#include "rcm/util/check.h"
+#include "rcm/util/testing.h"
+
+namespace rcm {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::shared_ptr<const PairSource> TinyPairs(int64_t items = 2, bool fixed = true) {
+  SyntheticPairOptions o;
+  o.height = 64;
+  o.width = 64;
+  o.items = items;
+  o.fixed_items = fixed;
+  return std::make_shared<SyntheticPairSource>(o);
+}
+
+// A few-second configuration: RCM on 64×64 pairs, a handful of keypoints.
+TrainerOptions TinyOptions(const std::string& dir) {
+  TrainerOptions o;
+  o.output_dir = dir;
+  o.steps = 6;
+  o.batch_size = 2;
+  o.lr = 1e-3;
+  o.warmup_steps = 0;
+  o.max_keypoints = 48;
+  o.pad_keypoints_to = 48;
+  o.fine_sampling.min_gt_pad = 16;
+  o.checkpoint_every = 0;
+  o.validate_every = 0;
+  o.workers = 1;
+  o.progress = false;
+  o.seed = 3;
+  return o;
+}
+
+class TrainerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    torch::set_num_threads(1);
+    dir_ = testing::TempDir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string Dir(const std::string& sub) const { return (dir_ / sub).string(); }
+  fs::path dir_;
+};
+
+TEST(TrainerOptionsTest, ScheduleWarmsUpThenDecaysToTheFloor) {
+  TrainerOptions o;
+  o.steps = 110;
+  o.warmup_steps = 10;
+  o.lr = 1e-3;
+  o.final_lr_ratio = 0.1;
+  EXPECT_DOUBLE_EQ(LearningRateAt(o, 0), 1e-4);
+  EXPECT_DOUBLE_EQ(LearningRateAt(o, 9), 1e-3);
+  EXPECT_DOUBLE_EQ(LearningRateAt(o, 10), 1e-3);
+  EXPECT_NEAR(LearningRateAt(o, 10 + 99 / 2.0), 0.55e-3, 1e-5);
+  EXPECT_DOUBLE_EQ(LearningRateAt(o, 109), 1e-4);
+  for (int64_t s = 11; s < 110; ++s) EXPECT_LE(LearningRateAt(o, s), LearningRateAt(o, s - 1));
+}
+
+TEST(TrainerOptionsTest, JsonRoundTripAndCompatibility) {
+  TrainerOptions o;
+  o.output_dir = "x";
+  o.variant = Variant::kRcmLite;
+  o.lr = 3e-4;
+  o.freeze_extractor = false;
+  o.loss.coarse_type = CoarseLossType::kNll;
+  const TrainerOptions back = TrainerOptions::FromJson(o.ToJson());
+  EXPECT_EQ(back.ToJson(), o.ToJson());
+  EXPECT_EQ(back.FirstIncompatibleField(o), "");
+  TrainerOptions longer = o;
+  longer.steps = 5 * o.steps;
+  longer.workers = 7;
+  EXPECT_EQ(longer.FirstIncompatibleField(o), "");
+  TrainerOptions other = o;
+  other.seed = 9;
+  EXPECT_EQ(other.FirstIncompatibleField(o), "seed");
+}
+
+TEST(TrainerOptionsTest, CheckNamesTheBadField) {
+  TrainerOptions o;
+  EXPECT_THROW(o.Check(), Error);  // no output folder
+  o.output_dir = "x";
+  o.Check();
+  o.pad_keypoints_to = 2048;
+  try {
+    o.Check();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("pad_keypoints_to"), std::string::npos);
+  }
+  o = TrainerOptions();
+  o.output_dir = "x";
+  o.device = "gpu7";
+  EXPECT_THROW(o.Check(), Error);
+}
+
+// The CI training test: a few steps on two tiny pairs, loss going down.
+TEST_F(TrainerTest, LossFallsOnAFewPairs) {
+  auto o = TinyOptions(Dir("run"));
+  o.steps = 12;
+  Trainer trainer(o, TinyPairs());
+  const TrainResult r = trainer.Run();
+  ASSERT_EQ(r.steps.size(), 12u);
+  for (const auto& s : r.steps) {
+    ASSERT_TRUE(std::isfinite(s.loss));
+    EXPECT_FALSE(s.skipped);
+    EXPECT_GT(s.gt_matches, 0);
+  }
+  const double first = (r.steps[0].loss + r.steps[1].loss) / 2;
+  const double last = (r.steps[9].loss + r.steps[10].loss + r.steps[11].loss) / 3;
+  std::printf("loss: first %.4f, last three %.4f\n", first, last);
+  EXPECT_LT(last, 0.8 * first);
+  EXPECT_TRUE(fs::exists(Dir("run/log.csv")));
+  EXPECT_TRUE(fs::exists(Dir("run/loss_curve.svg")));
+  EXPECT_TRUE(fs::exists(Dir("run/run.json")));
+  EXPECT_EQ(fs::path(r.last_checkpoint).filename(), "step_00000012.safetensors");
+  EXPECT_EQ(ReadCsv(Dir("run/log.csv")).rows.size(), 12u);
+}
+
+// Stop after K steps, resume in a new Trainer, train M more: the same losses
+// (bitwise) as one uninterrupted K+M run.
+TEST_F(TrainerTest, ResumeIsExact) {
+  auto o = TinyOptions(Dir("full"));
+  o.steps = 5;
+  std::vector<double> full;
+  {
+    Trainer t(o, TinyPairs(3));
+    for (const auto& s : t.Run().steps) full.push_back(s.loss);
+  }
+  auto a = TinyOptions(Dir("split"));
+  a.steps = 5;
+  a.checkpoint_every = 2;
+  std::vector<double> split;
+  {
+    Trainer t(a, TinyPairs(3));
+    for (const auto& s : t.Run(/*stop_at=*/2).steps) split.push_back(s.loss);
+  }
+  a.resume = true;
+  {
+    auto b = a;
+    b.workers = 0;  // other worker counts: the same data
+    Trainer t(b, TinyPairs(3));
+    EXPECT_EQ(t.step(), 2);
+    for (const auto& s : t.Run(3).steps) split.push_back(s.loss);
+  }
+  {
+    auto b = a;
+    b.workers = 3;
+    Trainer t(b, TinyPairs(3));
+    EXPECT_EQ(t.step(), 3);
+    for (const auto& s : t.Run().steps) split.push_back(s.loss);
+  }
+  ASSERT_EQ(split.size(), full.size());
+  for (size_t i = 0; i < full.size(); ++i) EXPECT_EQ(split[i], full[i]) << "step " << i + 1;
+  // The log holds each step once.
+  const CsvTable log = ReadCsv(Dir("split/log.csv"));
+  ASSERT_EQ(log.rows.size(), 5u);
+  EXPECT_EQ(log.rows.back()[log.Column("step")], "5");
+  // Only the newest checkpoints are kept, `latest` names the last.
+  EXPECT_TRUE(fs::exists(Dir("split/checkpoints/step_00000005.safetensors")));
+  EXPECT_EQ(ReadCheckpointInfo(*CheckpointDir(Dir("split/checkpoints"), 3).Latest()).step, 5);
+}
+
+TEST_F(TrainerTest, FrozenExtractorGetsNoGradientAndDoesNotMove) {
+  auto o = TinyOptions(Dir("frozen"));
+  o.steps = 2;
+  Trainer t(o, TinyPairs());
+  const auto before = StateDict(*t.model());
+  t.Run();
+  const auto after = StateDict(*t.model());
+  int frozen = 0, moved = 0;
+  for (const auto& kv : t.model()->named_parameters()) {
+    const bool is_frozen = kv.key().rfind("extractor.conv1a", 0) == 0 ||
+                           kv.key().rfind("extractor.convDb", 0) == 0 ||
+                           kv.key().rfind("extractor.convPb", 0) == 0;
+    if (is_frozen) {
+      ++frozen;
+      EXPECT_FALSE(kv.value().requires_grad()) << kv.key();
+      EXPECT_FALSE(kv.value().grad().defined()) << kv.key();
+      EXPECT_TRUE(torch::equal(before.at(kv.key()), after.at(kv.key()))) << kv.key();
+    } else if (!torch::equal(before.at(kv.key()), after.at(kv.key()))) {
+      ++moved;
+    }
+  }
+  EXPECT_EQ(frozen, 6);
+  EXPECT_GT(moved, 50);
+  for (const auto& np : t.trained_parameters()) {
+    EXPECT_EQ(np.first.find("extractor.conv4b"), std::string::npos);
+  }
+
+  auto f = TinyOptions(Dir("unfrozen"));
+  f.steps = 1;
+  f.freeze_extractor = false;
+  Trainer u(f, TinyPairs());
+  const auto w0 = u.model()->named_parameters()["extractor.conv1a.weight"].clone();
+  u.Run();
+  EXPECT_FALSE(torch::equal(w0, u.model()->named_parameters()["extractor.conv1a.weight"]));
+}
+
+TEST_F(TrainerTest, ExportedWeightsLoadForInference) {
+  auto o = TinyOptions(Dir("run"));
+  o.steps = 1;
+  o.variant = Variant::kRcmLite;
+  Trainer t(o, TinyPairs());
+  t.Run();
+  const std::string path = Dir("model.safetensors");
+  t.ExportModel(path);
+  const auto file = ReadSafetensors(path);
+  EXPECT_EQ(file.metadata.at("variant"), "rcm-lite");
+  const auto state = StateDict(*t.model());
+  ASSERT_EQ(file.tensors.size(), state.size());
+  for (const auto& kv : file.tensors) {
+    ASSERT_TRUE(state.count(kv.first)) << kv.first;
+    if (kv.second.is_floating_point()) {
+      EXPECT_EQ(kv.second.scalar_type(), torch::kHalf);
+    }
+  }
+  auto model = LoadRcmModel(path);
+  EXPECT_EQ(model->config.variant, Variant::kRcmLite);
+  const auto w = model->named_parameters()["gnn.cross_layers.0.to_qk.weight"];
+  EXPECT_TRUE(torch::allclose(w, t.model()->named_parameters()["gnn.cross_layers.0.to_qk.weight"],
+                              1e-3, 1e-3));
+}
+
+TEST_F(TrainerTest, RefusesToOverwriteAnotherRun) {
+  auto o = TinyOptions(Dir("run"));
+  o.steps = 1;
+  { Trainer(o, TinyPairs()).Run(); }
+  const auto log_before = fs::file_size(Dir("run/log.csv"));
+  EXPECT_THROW(Trainer(o, TinyPairs()), Error);  // neither --resume nor --force
+  auto other = o;
+  other.resume = true;
+  other.seed = 99;
+  EXPECT_THROW(Trainer(other, TinyPairs()), Error);  // resume with other numbers
+  other.variant = Variant::kRcmLite;
+  other.seed = o.seed;
+  EXPECT_THROW(Trainer(other, TinyPairs()), Error);
+  EXPECT_EQ(fs::file_size(Dir("run/log.csv")), log_before);
+  EXPECT_TRUE(fs::exists(Dir("run/checkpoints/step_00000001.safetensors")));
+
+  // A folder of something else is refused even with --force / --resume.
+  fs::create_directories(Dir("photos"));
+  std::ofstream(Dir("photos/a.jpg")) << "x";
+  auto p = o;
+  p.output_dir = Dir("photos");
+  p.force = true;
+  EXPECT_THROW(Trainer(p, TinyPairs()), Error);
+  p.resume = true;
+  EXPECT_THROW(Trainer(p, TinyPairs()), Error);
+  EXPECT_TRUE(fs::exists(Dir("photos/a.jpg")));
+
+  // --force starts over.
+  auto f = o;
+  f.force = true;
+  Trainer t(f, TinyPairs());
+  EXPECT_EQ(t.step(), 0);
+  EXPECT_FALSE(fs::exists(Dir("run/checkpoints/step_00000001.safetensors")));
+
+  // An empty source is refused.
+  class Empty : public PairSource {
+   public:
+    int64_t size() const override { return 0; }
+    TrainingPair Get(int64_t, at::Generator&) const override { return {}; }
+    std::string Describe() const override { return "empty"; }
+  };
+  auto e = o;
+  e.output_dir = Dir("empty");
+  EXPECT_THROW(Trainer(e, std::make_shared<Empty>()), Error);
+  EXPECT_FALSE(fs::exists(Dir("empty")));
+}
+
+TEST_F(TrainerTest, ValidationMetricsAndExtension) {
+  auto o = TinyOptions(Dir("run"));
+  o.steps = 2;
+  o.validate_every = 1;
+  o.validation_pairs = 2;
+  int calls = 0;
+  ValidationExtension ext;
+  ext.metric_names = {"hom_acc"};
+  ext.evaluate = [&calls](const std::vector<ValidationPair>& pairs) {
+    ++calls;
+    EXPECT_EQ(pairs.size(), 2u);
+    for (const auto& p : pairs) {
+      EXPECT_EQ(p.points0.size(0), p.points1.size(0));
+      EXPECT_EQ(p.correct.size(0), p.points0.size(0));
+      EXPECT_TRUE(p.geometry.has_homography());
+    }
+    return std::map<std::string, double>{{"hom_acc", 0.5}};
+  };
+  Trainer t(o, TinyPairs(), TinyPairs(3, false), ext);
+  const TrainResult r = t.Run();
+  EXPECT_EQ(calls, 2);
+  ASSERT_TRUE(r.last_validation.has_value());
+  const auto& v = *r.last_validation;
+  EXPECT_EQ(v.pairs, 2);
+  EXPECT_GE(v.precision, 0);
+  EXPECT_LE(v.precision, 1);
+  EXPECT_GE(v.switch_accuracy, 0);
+  EXPECT_LE(v.switch_accuracy, 1);
+  EXPECT_TRUE(std::isfinite(v.loss));
+  EXPECT_DOUBLE_EQ(v.extra.at("hom_acc"), 0.5);
+  const CsvTable log = ReadCsv(Dir("run/log.csv"));
+  ASSERT_GE(log.Column("val_hom_acc"), 0);
+  EXPECT_EQ(log.rows[1][log.Column("val_hom_acc")], "0.5");
+  EXPECT_FALSE(log.rows[1][log.Column("val_precision")].empty());
+  // Validation does not disturb training: the same losses as without it.
+  auto p = TinyOptions(Dir("plain"));
+  p.steps = 2;
+  Trainer plain(p, TinyPairs());
+  const auto rp = plain.Run();
+  EXPECT_EQ(rp.steps[1].loss, r.steps[1].loss);
+}
+
+}  // namespace
+}  // namespace rcm
