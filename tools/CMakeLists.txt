@@ -3,6 +3,7 @@ add_executable(rcm
   rcm.cc
   match_command.cc
   eval_command.cc
+  pack_command.cc
   # train_command.cc (rcm train)
 )
 target_include_directories(rcm PRIVATE ${PROJECT_SOURCE_DIR})
@@ -54,4 +55,5 @@ if(RCM_BUILD_TESTS)
                          --viz ${out}/no_such_folder/x.png)
   endif()
   include(eval_cli_tests.cmake)  # rcm eval
+  include(pack_cli_tests.cmake)  # rcm pack
 endif()

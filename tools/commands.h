@@ -14,6 +14,9 @@ void AddMatchCommand(CLI::App& app);
 // `rcm eval homography|pose ...` (tools/eval_command.cc).
 void AddEvalCommand(CLI::App& app);
 
+// `rcm pack PHOTO_DIR... --output PACK` / `--depth-pairs INDEX` (tools/pack_command.cc).
+void AddPackCommand(CLI::App& app);
+
 // `rcm train ...` is declared here by its author when it lands.
 
 }  // namespace rcm

@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
 
   rcm::AddMatchCommand(app);
   rcm::AddEvalCommand(app);
+  rcm::AddPackCommand(app);
   // rcm::AddTrainCommand(app);  // train
 
   try {

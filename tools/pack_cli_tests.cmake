@@ -1,0 +1,32 @@
+# Command-line tests of `rcm pack` (included from tools/CMakeLists.txt, which
+# defines rcm_cli_test, ${out} and ${RCM_SAMPLES}). Small inputs are made in the
+# build tree.
+set(pack_out ${out}/pack)
+file(MAKE_DIRECTORY ${pack_out}/empty ${pack_out}/broken)
+file(WRITE ${pack_out}/empty/readme.txt "no photos here")
+file(WRITE ${pack_out}/broken/1.jpg "not a jpeg")
+file(WRITE ${pack_out}/exists.safetensors "an older file")
+
+rcm_cli_test(pack_help 0 "--max-side.*--val-fraction.*--depth-pairs" COMMAND pack --help)
+rcm_cli_test(pack_missing_folder 1 "rcm: error: .*photo folder .*no_such_folder does not exist"
+             COMMAND pack ${pack_out}/no_such_folder --output ${pack_out}/x.safetensors)
+rcm_cli_test(pack_empty_folder 1 "rcm: error: .*photo folder .*empty holds no photo"
+             COMMAND pack ${pack_out}/empty --output ${pack_out}/x.safetensors)
+rcm_cli_test(pack_unreadable_folder 1 "rcm: error: .*broken has no readable photo"
+             COMMAND pack ${pack_out}/broken --output ${pack_out}/x.safetensors)
+rcm_cli_test(pack_no_input 1 "give at least one photo folder"
+             COMMAND pack --output ${pack_out}/x.safetensors)
+rcm_cli_test(pack_bad_index 1 "cannot open depth pairs index"
+             COMMAND pack --depth-pairs ${pack_out}/no_such_index.txt --output ${pack_out}/d.safetensors)
+if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
+  configure_file(${RCM_SAMPLES}/graf1.png ${pack_out}/photos/a/graf1.png COPYONLY)
+  configure_file(${RCM_SAMPLES}/graf3.png ${pack_out}/photos/b/graf3.png COPYONLY)
+  file(WRITE ${pack_out}/photos/b/corrupt.png "not a png")
+  rcm_cli_test(pack_photos 0 "packed 2 photos .*2 shrunk to long side 200.*skipped 1 unreadable"
+               FILES ${pack_out}/photos.safetensors
+               COMMAND pack ${pack_out}/photos --output ${pack_out}/photos.safetensors --max-side 200)
+  rcm_cli_test(pack_output_exists 1 "exists; pass --force"
+               COMMAND pack ${pack_out}/photos --output ${pack_out}/exists.safetensors)
+  rcm_cli_test(pack_output_is_input 1 "refusing to write the pack over input photo"
+               COMMAND pack ${pack_out}/photos --force --output ${pack_out}/photos/a/graf1.png)
+endif()

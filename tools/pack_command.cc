@@ -1,0 +1,105 @@
+// `rcm pack`: packs a training set into one safetensors file that travels with
+// the code to a machine without OpenCV (docs/training_data.md):
+//   rcm pack PHOTO_DIR... --output train.pack.safetensors [--max-side N]
+//            [--val-fraction 0.1] [--seed S] [--force]
+//   rcm pack --depth-pairs INDEX.txt --output depth.pack.safetensors [--max-side N] [--force]
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "rcm/io/depth_pairs_reader.h"
+#include "rcm/io/photo_folder.h"
+#include "rcm/train/depth_pairs.h"
+#include "rcm/util/check.h"
+#include "tools/commands.h"
+
+namespace rcm {
+namespace {
+
+struct PackCommandOptions {
+  std::vector<std::string> folders;
+  std::string depth_pairs;
+  std::string depth_root;
+  std::string output;
+  int max_side = -1;  // -1: the mode's default
+  PackPhotosOptions photos;
+};
+
+std::string Megabytes(int64_t bytes) {
+  char s[32];
+  std::snprintf(s, sizeof(s), "%.1f MB", bytes / 1e6);
+  return s;
+}
+
+void PackDepth(const PackCommandOptions& o) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(o.output, ec) && !o.photos.force) {
+    RCM_THROW("output ", o.output, " exists; pass --force to replace it");
+  }
+  const auto out = fs::weakly_canonical(fs::absolute(o.output));
+  if (out == fs::weakly_canonical(fs::absolute(o.depth_pairs))) {
+    RCM_THROW("refusing to write the pack over the index ", o.depth_pairs);
+  }
+  DepthIndexOptions index;
+  index.root = o.depth_root;
+  index.max_side = o.max_side < 0 ? 0 : o.max_side;
+  const DepthPairSet set = ReadDepthPairsIndex(o.depth_pairs, index);
+  for (const auto& r : set.pairs) {
+    for (const auto& input : r.files) {  // never write over an input, even with --force
+      if (fs::weakly_canonical(fs::absolute(input)) == out) {
+        RCM_THROW("refusing to write the pack over input file ", input);
+      }
+    }
+  }
+  WriteDepthPack(o.output, set);
+  std::cout << "packed " << set.size() << " depth pairs from " << o.depth_pairs << " into "
+            << o.output << " (" << Megabytes(static_cast<int64_t>(fs::file_size(o.output)))
+            << ")" << std::endl;
+}
+
+void RunPack(PackCommandOptions o) {
+  if (!o.depth_pairs.empty()) {
+    RCM_CHECK(o.folders.empty(), "give either photo folders or --depth-pairs, not both");
+    PackDepth(o);
+    return;
+  }
+  RCM_CHECK(!o.folders.empty(), "give at least one photo folder (or --depth-pairs INDEX)");
+  if (o.max_side >= 0) o.photos.max_side = o.max_side;
+  const PackSummary s = PackPhotoFolders(o.folders, o.output, o.photos, &std::cerr);
+  std::cout << "packed " << s.photos << " photos (" << s.train << " train, " << s.val
+            << " val; " << s.resized << " shrunk to long side " << o.photos.max_side << ") from "
+            << o.folders.size() << " folder(s) into " << o.output << " ("
+            << Megabytes(s.file_bytes) << ")";
+  if (s.skipped > 0) std::cout << "; skipped " << s.skipped << " unreadable photo(s)";
+  std::cout << std::endl;
+}
+
+}  // namespace
+
+void AddPackCommand(CLI::App& app) {
+  auto o = std::make_shared<PackCommandOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "pack", "Pack training photos (or depth + pose pairs) into one safetensors file");
+  cmd->add_option("folders", o->folders, "Photo folders, read recursively");
+  cmd->add_option("--output,-o", o->output, "The pack to write (.safetensors)")->required();
+  cmd->add_option("--max-side", o->max_side,
+                  "Shrink so the long side is at most this (photos: default " +
+                      std::to_string(PackPhotosOptions{}.max_side) +
+                      "; depth pairs: default 0 = keep)");
+  cmd->add_option("--val-fraction", o->photos.val_fraction,
+                  "Share of photos in the validation split (seeded hash of the name)")
+      ->capture_default_str();
+  cmd->add_option("--seed", o->photos.seed, "Seed of the split")->capture_default_str();
+  cmd->add_flag("--force", o->photos.force, "Replace an existing output file");
+  cmd->add_option("--depth-pairs", o->depth_pairs,
+                  "Pack depth + pose pairs from this index file instead of photos");
+  cmd->add_option("--depth-root", o->depth_root,
+                  "Folder the index's relative paths start from (default: the index's folder)");
+  cmd->callback([o] { RunPack(*o); });
+}
+
+}  // namespace rcm
