@@ -112,6 +112,26 @@ TEST_F(RcmMatcherTest, BlankImageGivesZeroMatches) {
   EXPECT_TRUE(flat.source_keypoints.empty() || flat.size() <= flat.source_keypoints.size());
 }
 
+// A detector that finds nothing (all mass on the "no keypoint" channel) gives
+// zero keypoints and zero matches, not an error.
+TEST_F(RcmMatcherTest, NoKeypointsGivesZeroMatches) {
+  auto w = ReadSafetensors(ParityPath("rcm_random_weights")).tensors;
+  auto bias = w.at("extractor.convPb.bias").to(torch::kFloat32).clone();
+  bias[64] = 100.f;
+  w["extractor.convPb.bias"] = bias;
+  const auto path = (testing::TempDir("no_keypoints") / "w.safetensors").string();
+  WriteSafetensors(path, w);
+  MatcherOptions o;
+  o.weights = path;
+  auto matcher = CreateRcmMatcher(o);
+  cv::Mat a(240, 320, CV_8UC1);
+  cv::randu(a, 0, 255);
+  const auto m = matcher->Match(a, a);
+  EXPECT_TRUE(m.empty());
+  EXPECT_TRUE(m.source_keypoints.empty());
+  EXPECT_TRUE(m.confidence.empty());
+}
+
 TEST_F(RcmMatcherTest, DifferentSizesAndPaddingGiveMatchesInsideImages) {
   auto matcher = Create("rcm_random_weights");
   cv::Mat a(250, 333, CV_8UC1), b(301, 207, CV_8UC1);

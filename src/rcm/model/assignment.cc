@@ -13,11 +13,16 @@ torch::Tensor AssignmentImpl::forward(const torch::Tensor& desc0, const torch::T
                                       const torch::Tensor& dustbin, const torch::Tensor& mask1) {
   const auto d = torch::cat({desc1, dustbin.expand({desc1.size(0), -1, -1})}, 2);
   auto proj = assign_attn->proj;
-  auto s = torch::bmm(proj(desc0).transpose(1, 2), proj(d)) / 16 / assign_attn->temp;
+  auto s = torch::bmm(proj(desc0).transpose(1, 2), proj(d));
+  // In place when no gradient is needed: the [N, M+1] matrix is the largest
+  // tensor of the matching stage.
+  const bool in_place = !torch::GradMode::is_enabled();
+  s = in_place ? s.div_(16).div_(assign_attn->temp) : s / 16 / assign_attn->temp;
   if (mask1.defined()) {
     // Padding cells can never be chosen (the dustbin column stays valid).
     const auto valid = torch::cat({mask1, torch::ones({mask1.size(0), 1}, mask1.options())}, 1);
-    s = s.masked_fill(valid.logical_not().unsqueeze(1), -1e4);
+    const auto invalid = valid.logical_not().unsqueeze(1);
+    s = in_place ? s.masked_fill_(invalid, -1e4) : s.masked_fill(invalid, -1e4);
   }
   return torch::softmax(s, -1);
 }

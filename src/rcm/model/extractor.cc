@@ -84,11 +84,23 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius) {
             img.size(2), " is not a multiple of ", m);
   auto relu = [](const torch::Tensor& x) { return torch::relu(x); };
   auto pool = [](const torch::Tensor& x) { return F::max_pool2d(x, F::MaxPool2dFuncOptions(2)); };
+  // Two 3×3 convs with in-place ReLUs; one statement per step so that the
+  // full-resolution temporaries die early (they dominate peak memory).
+  auto block = [](nn::Conv2d& a, nn::Conv2d& b, const torch::Tensor& x) {
+    auto y = a(x);
+    y.relu_();
+    y = b(y);
+    y.relu_();
+    return y;
+  };
   ImageFeatures f;
-  const auto x0 = relu(conv1b(relu(conv1a(img))));
-  const auto x1 = relu(conv2b(relu(conv2a(pool(x0)))));
-  const auto x2 = relu(conv3b(relu(conv3a(pool(x1)))));
-  const auto x3 = relu(conv4b(relu(conv4a(pool(x2)))));
+  torch::Tensor x1;
+  {
+    const auto x0 = block(conv1a, conv1b, img);
+    x1 = block(conv2a, conv2b, pool(x0));
+  }
+  const auto x2 = block(conv3a, conv3b, pool(x1));
+  const auto x3 = block(conv4a, conv4b, pool(x2));
 
   // Detector: softmax over 65 channels, drop "no keypoint", 8×8 depth-to-space.
   const auto logits = convPb(relu(convPa(x3)));
@@ -101,16 +113,28 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius) {
   f.scores = SimpleNms(s, nms_radius);
 
   f.cDa = convDb(relu(convDa(x3)));
+  // Decoder, one step per statement (see `block`); concatenation is always
+  // [encoder skip, upsampled].
+  auto up_block = [&block](nn::Conv2d& a, nn::Conv2d& b, const torch::Tensor& skip, UpConv& up,
+                           const torch::Tensor& low) {
+    auto x = torch::cat({skip, up(low)}, 1);
+    return block(a, b, x);
+  };
   torch::Tensor d2;
   if (config.lite()) {
-    f.d4 = relu(conv5b(relu(conv5a(pool(f.cDa)))));
-    const auto d3 = relu(conv6b(relu(conv6a(torch::cat({x3, up1(f.d4)}, 1)))));
-    d2 = relu(conv7b(relu(conv7a(torch::cat({x2, up2(d3)}, 1)))));
+    f.d4 = block(conv5a, conv5b, pool(f.cDa));
+    const auto d3 = up_block(conv6a, conv6b, x3, up1, f.d4);
+    d2 = up_block(conv7a, conv7b, x2, up2, d3);
   } else {
-    d2 = relu(conv7b(relu(conv7a(torch::cat({x2, up2(f.cDa)}, 1)))));
+    d2 = up_block(conv7a, conv7b, x2, up2, f.cDa);
   }
   f.d2 = d2;
-  f.d1 = conv8b(relu(conv8a(torch::cat({x1, up3(d2)}, 1))));
+  {
+    auto x = torch::cat({x1, up3(d2)}, 1);
+    x = conv8a(x);
+    x.relu_();
+    f.d1 = conv8b(x);  // no ReLU at the fine level
+  }
   f.feat_f = f.d1 + cpe_f(f.d1);
   return f;
 }

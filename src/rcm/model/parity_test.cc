@@ -174,6 +174,23 @@ TEST_P(ParityTest, EndToEndMatches) {
   }
 }
 
+// A batch of two pairs gives each pair's own result.
+TEST_P(ParityTest, BatchOfPairsMatchesSinglePairs) {
+  if (std::string(GetParam().name) != "rcm_indoor_320x240") GTEST_SKIP() << "one case suffices";
+  torch::InferenceMode guard;
+  const auto a = Ref("in.image0"), b = Ref("in.image1");
+  const auto single = model_->MatchPair(a, b, options_);
+  const auto flipped = model_->MatchPair(b, a, options_);
+  const auto batch = model_->Match(torch::cat({a, b}), torch::cat({b, a}), options_);
+  ASSERT_EQ(batch.size(), 2u);
+  EXPECT_EQ(batch[0].switched, single.switched);
+  EXPECT_EQ(batch[1].switched, flipped.switched);
+  ASSERT_EQ(batch[0].mkpts0_f.sizes(), single.mkpts0_f.sizes());
+  ASSERT_EQ(batch[1].mkpts1_f.sizes(), flipped.mkpts1_f.sizes());
+  EXPECT_LT((batch[0].mkpts1_f - single.mkpts1_f).abs().max().item<float>(), 1e-3);
+  EXPECT_LT((batch[1].mkpts0_f - flipped.mkpts0_f).abs().max().item<float>(), 1e-3);
+}
+
 INSTANTIATE_TEST_SUITE_P(Fixtures, ParityTest, ::testing::ValuesIn(kCases),
                          [](const ::testing::TestParamInfo<Case>& info) {
                            return std::string(info.param.name);

@@ -151,13 +151,15 @@ std::vector<PairOutput> RcmModelImpl::Match(const torch::Tensor& images0,
             " sizes");
   RCM_CHECK(valid1.empty() || static_cast<int64_t>(valid1.size()) == b, "valid1 needs ", b,
             " sizes");
-  // Both images of every pair go through the shared extractor in one batch.
-  const auto f = extractor->Forward(torch::cat({images0, images1}, 0), options.nms_radius);
-  const auto probs = extractor->EstimateScale(f.cDa.narrow(0, 0, b), f.cDa.narrow(0, b, b));
+  // The shared extractor runs on all first images, then all second images
+  // (two batches rather than one keeps the full-resolution peak at half).
+  const auto f0 = extractor->Forward(images0, options.nms_radius);
+  const auto f1 = extractor->Forward(images1, options.nms_radius);
+  const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
   const ImageSize full{images0.size(2), images0.size(3)};
   std::vector<PairOutput> outputs;
   for (int64_t i = 0; i < b; ++i) {
-    outputs.push_back(MatchFeatures(f.Slice(i), f.Slice(b + i), probs[i],
+    outputs.push_back(MatchFeatures(f0.Slice(i), f1.Slice(i), probs[i],
                                     valid0.empty() ? full : valid0[i],
                                     valid1.empty() ? full : valid1[i], options));
   }
