@@ -4,7 +4,7 @@ add_executable(rcm
   match_command.cc
   eval_command.cc
   pack_command.cc
-  # train_command.cc (rcm train)
+  train_command.cc
 )
 target_include_directories(rcm PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(rcm PRIVATE rcm_cv CLI11::CLI11)
@@ -56,4 +56,5 @@ if(RCM_BUILD_TESTS)
   endif()
   include(eval_cli_tests.cmake)  # rcm eval
   include(pack_cli_tests.cmake)  # rcm pack
+  include(train_cli_tests.cmake)  # rcm train
 endif()

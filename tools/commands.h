@@ -17,6 +17,7 @@ void AddEvalCommand(CLI::App& app);
 // `rcm pack PHOTO_DIR... --output PACK` / `--depth-pairs INDEX` (tools/pack_command.cc).
 void AddPackCommand(CLI::App& app);
 
-// `rcm train ...` is declared here by its author when it lands.
+// `rcm train --photos PACK --output DIR ...` (tools/train_command.cc).
+void AddTrainCommand(CLI::App& app);
 
 }  // namespace rcm

@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
   rcm::AddMatchCommand(app);
   rcm::AddEvalCommand(app);
   rcm::AddPackCommand(app);
-  // rcm::AddTrainCommand(app);  // train
+  rcm::AddTrainCommand(app);
 
   try {
     app.parse(argc, argv);
