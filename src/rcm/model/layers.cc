@@ -1,6 +1,7 @@
 #include "rcm/model/layers.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace rcm {
 
@@ -38,14 +39,17 @@ nn::Sequential FeedForward(int64_t in, int64_t out) {
                         nn::Linear(in, out));
 }
 
-torch::Tensor AttentionWorkspace::Scores(int64_t rows, int64_t cols,
-                                         const torch::TensorOptions& options) {
+std::pair<torch::Tensor, torch::Tensor> AttentionWorkspace::Buffers(
+    int64_t rows, int64_t cols, const torch::TensorOptions& options) {
   const int64_t n = rows * cols;
-  if (!scores.defined() || scores.numel() < n || scores.dtype() != options.dtype() ||
-      scores.device() != options.device()) {
-    scores = torch::empty({n}, options);
-  }
-  return scores.narrow(0, 0, n).view({rows, cols});
+  auto fit = [&](torch::Tensor& t) {
+    if (!t.defined() || t.numel() < n || t.dtype() != options.dtype() ||
+        t.device() != options.device()) {
+      t = torch::empty({n}, options);
+    }
+    return t.narrow(0, 0, n).view({rows, cols});
+  };
+  return {fit(scores), fit(probs)};
 }
 
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
@@ -61,7 +65,11 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
       (q.requires_grad() || k.requires_grad() || v.requires_grad())) {
     return torch::softmax(torch::matmul(q, k.transpose(-1, -2)) * scale, -1).matmul(v);
   }
-  const auto q3 = q.reshape({-1, nq, d}).contiguous();
+  // A power-of-two scale is exact on either side of the product, so it is
+  // applied to q (small) rather than to the scores (large).
+  int exponent = 0;
+  const bool scale_q = std::frexp(scale, &exponent) == 0.5;
+  const auto q3 = (scale_q ? q * scale : q).reshape({-1, nq, d}).contiguous();
   const auto k3 = k.reshape({-1, nk, d}).contiguous();
   const auto v3 = v.reshape({-1, nk, dv}).contiguous();
   const int64_t heads = q3.size(0);
@@ -70,19 +78,19 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
       block_elements <= 0 ? nq : std::min(nq, std::max<int64_t>(1, block_elements / nk));
   AttentionWorkspace local;
   AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
-  const auto buffer = ws.Scores(rows, nk, q.options());
+  const auto buffers = ws.Buffers(rows, nk, q.options());
   for (int64_t h = 0; h < heads; ++h) {
     const auto kt = k3[h].t();
     for (int64_t start = 0; start < nq; start += rows) {
       const int64_t n = std::min(rows, nq - start);
-      auto s = buffer.narrow(0, 0, n);
+      auto s = buffers.first.narrow(0, 0, n);
+      auto p = buffers.second.narrow(0, 0, n);
       torch::mm_out(s, q3[h].narrow(0, start, n), kt);
-      // Softmax in place: exp(x·scale − max) / Σ.
-      s.mul_(scale);
-      s.sub_(std::get<0>(s.max(-1, true))).exp_();
-      s.div_(s.sum(-1, true));
+      if (!scale_q) s.mul_(scale);
+      // LibTorch's row softmax works row by row in cache: one pass over s.
+      at::_softmax_out(p, s, 1, false);
       auto o = out[h].narrow(0, start, n);
-      torch::mm_out(o, s, v3[h]);
+      torch::mm_out(o, p, v3[h]);
     }
   }
   return out.view(out_shape);

@@ -34,9 +34,10 @@ torch::nn::Sequential FeedForward(int64_t in, int64_t out);
 // allocations are expensive (every page faults on first touch), so one buffer
 // is kept and grown as needed; not shared between concurrent calls.
 struct AttentionWorkspace {
-  torch::Tensor scores;
-  // A [rows, cols] view of the buffer, grown when too small.
-  torch::Tensor Scores(int64_t rows, int64_t cols, const torch::TensorOptions& options);
+  torch::Tensor scores, probs;
+  // [rows, cols] views of the two buffers, grown when too small.
+  std::pair<torch::Tensor, torch::Tensor> Buffers(int64_t rows, int64_t cols,
+                                                  const torch::TensorOptions& options);
 };
 
 // softmax(q·kᵀ·scale)·v for q [.., Nq, d], k, v [.., Nk, d], computed per
