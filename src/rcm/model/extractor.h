@@ -30,6 +30,10 @@ struct ExtractorImpl : torch::nn::Module {
   // descriptor head and decoder.
   ImageFeatures Forward(const torch::Tensor& images, int nms_radius);
 
+  // Stores the 4-D weights channels-last, the layout the convolutions are
+  // fastest in on CPU (values unchanged; saved files stay in standard layout).
+  void UseChannelsLast();
+
   // §3: probabilities [B, 2] that image B (p[:, 0]) is the larger-scale image,
   // from the descriptor maps of image A [B,256,hA,wA] and image B.
   torch::Tensor EstimateScale(const torch::Tensor& cDa_a, const torch::Tensor& cDa_b);

@@ -63,7 +63,8 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
   // differentiable); training sizes are small enough for it.
   if (torch::GradMode::is_enabled() &&
       (q.requires_grad() || k.requires_grad() || v.requires_grad())) {
-    return torch::softmax(torch::matmul(q, k.transpose(-1, -2)) * scale, -1).matmul(v);
+    // (The power-of-two scale on q is exact and spares a score-sized product.)
+    return torch::softmax(torch::matmul(q * scale, k.transpose(-1, -2)), -1).matmul(v);
   }
   // A power-of-two scale is exact on either side of the product, so it is
   // applied to q (small) rather than to the scores (large).

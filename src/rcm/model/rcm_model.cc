@@ -199,6 +199,7 @@ RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
   }
   RcmModel model(ModelConfig(DetectVariant(weights)));
   LoadStateDict(*model, weights, source_name);
+  model->extractor->UseChannelsLast();
   model->eval();
   return model;
 }
