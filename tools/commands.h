@@ -2,11 +2,18 @@
 // the app with its options and callback; tools/rcm.cc calls them in turn.
 #pragma once
 
+#include <string>
+
 namespace CLI {
 class App;
 }
 
 namespace rcm {
+
+// The value of a --resize flag: "none" -> 0, else a positive whole number of
+// pixels (the long side); throws rcm::Error naming the flag otherwise.
+// Shared by `rcm match` and `rcm eval` (defined in tools/match_command.cc).
+int ParseResize(const std::string& value);
 
 // `rcm match IMG0 IMG1 ...` (tools/match_command.cc).
 void AddMatchCommand(CLI::App& app);

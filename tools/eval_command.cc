@@ -66,22 +66,6 @@ struct PoseCommandOptions {
   EvalCommonOptions common;
 };
 
-// "none" -> 0, else a positive whole number of pixels.
-int ParseResize(const std::string& value) {
-  if (value == "none") return 0;
-  std::size_t used = 0;
-  int n = 0;
-  try {
-    n = std::stoi(value, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != value.size() || n <= 0) {
-    RCM_THROW("--resize takes a long side in pixels or 'none', got '", value, "'");
-  }
-  return n;
-}
-
 struct MethodRow {
   std::string label;
   MatcherOptions options;

@@ -18,19 +18,7 @@
 #include "tools/commands.h"
 
 namespace rcm {
-namespace {
 
-struct MatchCommandOptions {
-  std::string image0;
-  std::string image1;
-  std::string method = "rcm";
-  std::string resize = "none";
-  std::string output;
-  std::string viz;
-  MatcherOptions matcher;
-};
-
-// "none" -> 0, else a positive whole number of pixels.
 int ParseResize(const std::string& value) {
   if (value == "none") return 0;
   std::size_t used = 0;
@@ -45,6 +33,18 @@ int ParseResize(const std::string& value) {
   }
   return n;
 }
+
+namespace {
+
+struct MatchCommandOptions {
+  std::string image0;
+  std::string image1;
+  std::string method = "rcm";
+  std::string resize = "none";
+  std::string output;
+  std::string viz;
+  MatcherOptions matcher;
+};
 
 // Fails before the (possibly slow) matching when an output cannot be written.
 void CheckOutput(const std::string& path, const char* flag, const MatchCommandOptions& o) {

@@ -16,19 +16,9 @@
 namespace rcm {
 namespace {
 
-namespace fs = std::filesystem;
+using testing::ExpectError;
 
-template <typename Fn>
-void ExpectError(Fn fn, const std::string& part) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find(part), std::string::npos)
-        << "\"" << e.what() << "\" does not mention \"" << part << "\"";
-    return;
-  }
-  ADD_FAILURE() << "expected rcm::Error mentioning \"" << part << "\"";
-}
+namespace fs = std::filesystem;
 
 const char* kCameras =
     " 100 0 39.5 0 100 29.5 0 0 1"

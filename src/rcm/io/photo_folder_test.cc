@@ -15,19 +15,9 @@
 namespace rcm {
 namespace {
 
-namespace fs = std::filesystem;
+using testing::ExpectError;
 
-template <typename Fn>
-void ExpectError(Fn fn, const std::string& part) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find(part), std::string::npos)
-        << "\"" << e.what() << "\" does not mention \"" << part << "\"";
-    return;
-  }
-  ADD_FAILURE() << "expected rcm::Error mentioning \"" << part << "\"";
-}
+namespace fs = std::filesystem;
 
 void WritePhoto(const fs::path& path, int width, int height, int type) {
   fs::create_directories(path.parent_path());

@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "rcm/util/check.h"
+
 #include <cstdlib>
 #include <filesystem>
 #include <string>
@@ -25,6 +27,19 @@ inline std::filesystem::path TempDir(const std::string& name) {
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
+}
+
+// Runs fn and expects an rcm::Error whose message contains `part`.
+template <typename Fn>
+void ExpectError(Fn fn, const std::string& part) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(part), std::string::npos)
+        << "\"" << e.what() << "\" does not mention \"" << part << "\"";
+    return;
+  }
+  ADD_FAILURE() << "expected rcm::Error mentioning \"" << part << "\"";
 }
 
 }  // namespace rcm::testing
