@@ -55,7 +55,7 @@ int main(int argc, char** argv) {
         t[name] += std::chrono::duration<double>(now - tick).count();
         tick = now;
       };
-      const auto f = model->extractor->Forward(img, options.nms_radius);
+      const auto f = model->extractor->Forward(img, options.nms_radius, options.encoder_strip_elements);
       lap("1 extractor (both images)");
       const auto p = model->extractor->EstimateScale(f.cDa.narrow(0, 0, 1), f.cDa.narrow(0, 1, 1));
       lap("2 switcher");

@@ -149,6 +149,13 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_flag("--freeze-extractor,!--no-freeze-extractor", t.freeze_extractor,
                 "freeze encoder, detector and descriptor head (the paper) or train everything")
       ->capture_default_str();
+  cmd->add_option("--detector-weight", t.loss.detector_weight,
+                  "weight of the detector loss against corner labels (needs "
+                  "--no-freeze-extractor; 0: the detector does not learn)")
+      ->capture_default_str();
+  cmd->add_option("--corner-threshold", t.detector_labels.relative_threshold,
+                  "corner labels: response threshold relative to the image's strongest corner")
+      ->capture_default_str();
   cmd->add_option("--size", o->size, "training image size WxH")->capture_default_str();
   cmd->add_option("--max-scale", o->max_scale, "largest scale change of the pairs")
       ->capture_default_str();

@@ -17,6 +17,7 @@ void InferenceOptions::Check() const {
   RCM_CHECK(match_threshold >= 0 && match_threshold < 1, "match_threshold must be in [0, 1), got ",
             match_threshold);
   RCM_CHECK(attention_block_elements >= 0, "attention_block_elements must be >= 0");
+  RCM_CHECK(encoder_strip_elements >= 0, "encoder_strip_elements must be >= 0");
 }
 
 }  // namespace rcm

@@ -41,6 +41,11 @@ struct InferenceOptions {
   // holds at most this many floats (exact: softmax rows are independent).
   // 0 computes each attention in one piece.
   long attention_block_elements = 16L << 20;
+  // The encoder's two high-resolution blocks (conv1a–conv2b, spec §1) run in
+  // horizontal strips with a halo, so that one strip's 64-channel
+  // full-resolution map holds at most this many floats (exact: convolutions
+  // are local; the halo rows are computed and dropped). 0: whole images.
+  long encoder_strip_elements = 8L << 20;
 
   // Throws rcm::Error naming the first bad field.
   void Check() const;

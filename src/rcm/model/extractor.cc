@@ -10,7 +10,7 @@ using torch::indexing::Slice;
 
 ImageFeatures ImageFeatures::Slice(int64_t b) const {
   auto s = [b](const torch::Tensor& t) { return t.defined() ? t.narrow(0, b, 1) : t; };
-  return {s(scores), s(d1), s(d2), s(cDa), s(d4), s(feat_f)};
+  return {s(scores), s(d1), s(d2), s(cDa), s(d4), s(feat_f), s(logits)};
 }
 
 ExtractorImpl::ExtractorImpl(const ModelConfig& cfg) : config(cfg) {
@@ -84,31 +84,60 @@ void ExtractorImpl::UseChannelsLast() {
   }
 }
 
-ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius) {
+namespace {
+
+// Two 3×3 convs with in-place ReLUs; one statement per step so that the
+// large temporaries die early (they dominate peak memory).
+torch::Tensor ConvBlock(nn::Conv2d& a, nn::Conv2d& b, const torch::Tensor& x) {
+  auto y = a(x);
+  y.relu_();
+  y = b(y);
+  y.relu_();
+  return y;
+}
+
+torch::Tensor Pool2(const torch::Tensor& x) { return F::max_pool2d(x, F::MaxPool2dFuncOptions(2)); }
+
+}  // namespace
+
+torch::Tensor ExtractorImpl::EncodeHighResolution(const torch::Tensor& img, long strip_elements) {
+  // x1 = block2(pool(block1(img))): each x1 row depends on 2 pooled rows on
+  // either side (two 3×3 convs), i.e. on full-resolution rows 2 (a − 2) ..
+  // 2 (b + 2), which depend on 2 more image rows each side. A strip of x1
+  // rows [a, b) is computed from its image rows with zero padding only at
+  // the true image border, and the rows the strip's own padding spoils (2 at
+  // each inner edge, per level) are dropped.
+  const int64_t h = img.size(2), w = img.size(3), half = h / 2;
+  const int64_t per_row = img.size(0) * 64 * w;  // floats per full-resolution row
+  const int64_t rows = strip_elements > 0 ? strip_elements / per_row / 2 : half;  // x1 rows
+  if (rows >= half || rows < 8) return ConvBlock(conv2a, conv2b, Pool2(ConvBlock(conv1a, conv1b, img)));
+  std::vector<torch::Tensor> strips;
+  for (int64_t a = 0; a < half; a += rows) {
+    const int64_t b = std::min(half, a + rows);
+    const int64_t p0 = std::max<int64_t>(0, a - 2), p1 = std::min(half, b + 2);  // pooled rows
+    const int64_t i0 = std::max<int64_t>(0, 2 * p0 - 2), i1 = std::min(h, 2 * p1 + 2);  // image rows
+    auto x0 = ConvBlock(conv1a, conv1b, img.narrow(2, i0, i1 - i0));
+    x0 = Pool2(x0.narrow(2, 2 * p0 - i0, 2 * (p1 - p0)));
+    const auto x1 = ConvBlock(conv2a, conv2b, x0);
+    strips.push_back(x1.narrow(2, a - p0, b - a));
+  }
+  return torch::cat(strips, 2).contiguous(torch::MemoryFormat::ChannelsLast);
+}
+
+ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, long strip_elements) {
   RCM_CHECK(img.dim() == 4 && img.size(1) == 1, "images must be [B, 1, H, W], got ", img.sizes());
   const int64_t m = config.size_multiple();
   RCM_CHECK(img.size(2) % m == 0 && img.size(3) % m == 0, "image size ", img.size(3), "x",
             img.size(2), " is not a multiple of ", m);
   auto relu = [](const torch::Tensor& x) { return torch::relu(x); };
-  auto pool = [](const torch::Tensor& x) { return F::max_pool2d(x, F::MaxPool2dFuncOptions(2)); };
-  // Two 3×3 convs with in-place ReLUs; one statement per step so that the
-  // full-resolution temporaries die early (they dominate peak memory).
-  auto block = [](nn::Conv2d& a, nn::Conv2d& b, const torch::Tensor& x) {
-    auto y = a(x);
-    y.relu_();
-    y = b(y);
-    y.relu_();
-    return y;
-  };
+  auto pool = Pool2;
+  auto block = ConvBlock;
   ImageFeatures f;
-  torch::Tensor x1;
-  {
-    // Channels-last (NHWC) convolutions run 2–3× faster on CPU here than NCHW
-    // (measured 168 vs 46 GFLOP/s for the full-resolution 64→64 conv); the
-    // maps stay channels-last through the network.
-    const auto x0 = block(conv1a, conv1b, img.contiguous(torch::MemoryFormat::ChannelsLast));
-    x1 = block(conv2a, conv2b, pool(x0));
-  }
+  // Channels-last (NHWC) convolutions run 2–3× faster on CPU here than NCHW
+  // (measured 168 vs 46 GFLOP/s for the full-resolution 64→64 conv); the
+  // maps stay channels-last through the network.
+  const torch::Tensor x1 =
+      EncodeHighResolution(img.contiguous(torch::MemoryFormat::ChannelsLast), strip_elements);
   const auto x2 = block(conv3a, conv3b, pool(x1));
   const auto x3 = block(conv4a, conv4b, pool(x2));
 
@@ -121,6 +150,7 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius) {
           .permute({0, 1, 3, 2, 4})
           .reshape({b, h * 8, w * 8});
   f.scores = SimpleNms(s, nms_radius);
+  f.logits = logits;
 
   f.cDa = convDb(relu(convDa(x3)));
   // Decoder, one step per statement (see `block`); concatenation is always

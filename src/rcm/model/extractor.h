@@ -18,6 +18,7 @@ struct ImageFeatures {
   torch::Tensor cDa;     // [B, 256, H/8, W/8]  SuperPoint descriptor head (not normalised)
   torch::Tensor d4;      // [B, 256, H/16, W/16] RCM-Lite only
   torch::Tensor feat_f;  // [B, 64, H/2, W/2]   fine features d1 + cpe_f(d1)
+  torch::Tensor logits;  // [B, 65, H/8, W/8]   detector logits (before the softmax; training)
 
   // Rows [b, b+1) of every map.
   ImageFeatures Slice(int64_t b) const;
@@ -27,8 +28,15 @@ struct ExtractorImpl : torch::nn::Module {
   explicit ExtractorImpl(const ModelConfig& config);
 
   // Encoder, detector (softmax, depth-to-space, NMS with `nms_radius`),
-  // descriptor head and decoder.
-  ImageFeatures Forward(const torch::Tensor& images, int nms_radius);
+  // descriptor head and decoder. `strip_elements` > 0 runs the encoder's
+  // full- and half-resolution blocks in row strips of that many floats per
+  // full-resolution map (InferenceOptions::encoder_strip_elements; same
+  // values, a fraction of the peak memory).
+  ImageFeatures Forward(const torch::Tensor& images, int nms_radius, long strip_elements = 0);
+
+  // x1 of spec §1 (conv1a–conv2b with the pool between), in row strips when
+  // `strip_elements` > 0 (see Forward).
+  torch::Tensor EncodeHighResolution(const torch::Tensor& images, long strip_elements);
 
   // Stores the 4-D weights channels-last, the layout the convolutions are
   // fastest in on CPU (values unchanged; saved files stay in standard layout).

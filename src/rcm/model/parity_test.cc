@@ -92,6 +92,25 @@ TEST_P(ParityTest, ExtractorSwitcherAndBranches) {
   EXPECT_LT(RelError(d1, Ref("descriptors1").flatten(2)), 1e-4);
 }
 
+// The encoder's high-resolution blocks in row strips (the memory saver for
+// large images) give the whole-image features: strips of 8 x1 rows, the
+// smallest allowed, so every inner edge and halo is exercised.
+TEST_P(ParityTest, ExtractorInStripsEqualsWholeImages) {
+  torch::InferenceMode guard;
+  const auto images = torch::cat({Ref("in.image0"), Ref("in.image1")});
+  const int64_t strip = 2 * 8 * images.size(0) * 64 * images.size(3);
+  const auto whole = model_->extractor->Forward(images, options_.nms_radius, 0);
+  const auto strips = model_->extractor->Forward(images, options_.nms_radius, strip);
+  EXPECT_LT(RelError(strips.d1, whole.d1), 1e-5);
+  EXPECT_LT(RelError(strips.d2, whole.d2), 1e-5);
+  EXPECT_LT(RelError(strips.cDa, whole.cDa), 1e-5);
+  EXPECT_LT(RelError(strips.feat_f, whole.feat_f), 1e-5);
+  EXPECT_LT(RelError(strips.scores, whole.scores), 1e-5);
+  if (whole.d4.defined()) {
+    EXPECT_LT(RelError(strips.d4, whole.d4), 1e-5);
+  }
+}
+
 TEST_P(ParityTest, AttentionFromFixtureDescriptors) {
   torch::InferenceMode guard;
   const auto img0 = Ref("in.image0");

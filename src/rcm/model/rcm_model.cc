@@ -153,8 +153,8 @@ std::vector<PairOutput> RcmModelImpl::Match(const torch::Tensor& images0,
             " sizes");
   // The shared extractor runs on all first images, then all second images
   // (two batches rather than one keeps the full-resolution peak at half).
-  const auto f0 = extractor->Forward(images0, options.nms_radius);
-  const auto f1 = extractor->Forward(images1, options.nms_radius);
+  const auto f0 = extractor->Forward(images0, options.nms_radius, options.encoder_strip_elements);
+  const auto f1 = extractor->Forward(images1, options.nms_radius, options.encoder_strip_elements);
   const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
   const ImageSize full{images0.size(2), images0.size(3)};
   std::vector<PairOutput> outputs;
@@ -176,8 +176,8 @@ PairOutput RcmModelImpl::MatchPair(const torch::Tensor& image0, const torch::Ten
   if (valid1.height == 0) valid1 = {image1.size(2), image1.size(3)};
   if (image0.sizes() == image1.sizes())
     return Match(image0, image1, options, {valid0}, {valid1})[0];
-  const auto f0 = extractor->Forward(image0, options.nms_radius);
-  const auto f1 = extractor->Forward(image1, options.nms_radius);
+  const auto f0 = extractor->Forward(image0, options.nms_radius, options.encoder_strip_elements);
+  const auto f1 = extractor->Forward(image1, options.nms_radius, options.encoder_strip_elements);
   const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
   return MatchFeatures(f0, f1, probs[0], valid0, valid1, options);
 }

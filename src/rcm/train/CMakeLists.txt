@@ -1,8 +1,9 @@
 # train/: the paper's supervision (spec §9): ground truth from homographies or
 # depth + pose, the coarse / fine / switch losses, and the training forward pass.
-target_sources(rcm_core PRIVATE supervision.cc losses.cc forward.cc)
+target_sources(rcm_core PRIVATE supervision.cc losses.cc forward.cc detector_labels.cc)
 rcm_add_test(train supervision SOURCES supervision_test.cc LIBS rcm_core)
 rcm_add_test(train loss_parity SOURCES loss_parity_test.cc LIBS rcm_core)
+rcm_add_test(train detector_labels SOURCES detector_labels_test.cc LIBS rcm_core)
 
 # --- Training pair sources and the packed training set (issue 4 items 1 and 5) ---
 target_sources(rcm_core PRIVATE photo_pack.cc homography_pairs.cc depth_pairs.cc)

@@ -7,6 +7,7 @@ namespace rcm {
 void TrainingForwardOptions::Check() const {
   inference.Check();
   RCM_CHECK(pad_keypoints_to >= 0, "pad_keypoints_to must be >= 0, got ", pad_keypoints_to);
+  if (detector_labels) detector_labels->Check();
 }
 
 void BatchLossOptions::Check() const {
@@ -65,6 +66,16 @@ std::vector<CoarsePass> ForwardCoarse(RcmModelImpl& model, const torch::Tensor& 
   const auto probs = model.extractor->EstimateScale(f.cDa.narrow(0, 0, batch),
                                                     f.cDa.narrow(0, batch, batch));
   const auto decisions = (probs.select(1, 0) > 0.5).to(torch::kCPU);
+  torch::Tensor labels;  // [2B, H/8, W/8], images0 then images1
+  if (options.detector_labels) {
+    std::vector<std::pair<int64_t, int64_t>> valid;
+    for (int64_t i = 0; i < 2 * batch; ++i) {
+      const auto& v = i < batch ? valid0 : valid1;
+      const ImageSize s = v.empty() ? full : v[i % batch];
+      valid.emplace_back(s.height, s.width);
+    }
+    labels = CornerLabels(torch::cat({images0, images1}, 0), *options.detector_labels, valid);
+  }
 
   std::vector<CoarsePass> passes;
   for (int64_t b = 0; b < batch; ++b) {
@@ -80,6 +91,11 @@ std::vector<CoarsePass> ForwardCoarse(RcmModelImpl& model, const torch::Tensor& 
     const ImageSize valid_s = pass.switched ? v1 : v0, valid_t = pass.switched ? v0 : v1;
     pass.source_size = pass.target_size = full;
     const auto fopts = src.scores.options();
+    if (labels.defined()) {
+      const auto rows = torch::tensor({b, batch + b}, torch::TensorOptions(torch::kLong).device(labels.device()));
+      pass.detector_logits = f.logits.index_select(0, rows);
+      pass.detector_labels = labels.index_select(0, rows);
+    }
 
     Keypoints kp = SelectKeypoints(src.scores.select(0, 0), valid_s.height, valid_s.width,
                                    inference);
@@ -156,6 +172,7 @@ BatchLosses ComputeBatchLosses(RcmModelImpl& model, const std::vector<CoarsePass
   BatchLosses out;
   std::vector<std::vector<torch::Tensor>> assignments(passes[0].assignments.size());
   std::vector<torch::Tensor> labels, expec_f, expec_f_gt, probs, spv_scale, switch_valid;
+  std::vector<torch::Tensor> det_logits, det_labels;
   for (size_t b = 0; b < passes.size(); ++b) {
     const CoarsePass& pass = passes[b];
     PairSupervision s;
@@ -188,13 +205,22 @@ BatchLosses ComputeBatchLosses(RcmModelImpl& model, const std::vector<CoarsePass
     probs.push_back(pass.switch_probs);
     spv_scale.push_back(s.targets.switch_.spv_scale.to(pass.switch_probs.device()));
     switch_valid.push_back(torch::tensor(s.targets.switch_.valid));
+    if (options.loss.detector_weight > 0) {
+      RCM_CHECK(pass.detector_logits.defined(),
+                "the detector loss needs passes with detector labels "
+                "(TrainingForwardOptions::detector_labels)");
+      det_logits.push_back(pass.detector_logits);
+      det_labels.push_back(pass.detector_labels);
+    }
     out.pairs.push_back(std::move(s));
   }
   const auto coarse = ComputeCoarseLoss(assignments, labels, options.loss);
   const auto loss_f = ComputeFineLoss(torch::cat(expec_f), torch::cat(expec_f_gt), options.loss);
   const auto loss_s = ComputeSwitchLoss(torch::stack(probs), torch::stack(spv_scale),
                                         torch::stack(switch_valid), options.loss);
-  out.losses = CombineLosses(coarse, loss_f, loss_s, options.loss);
+  torch::Tensor loss_d;
+  if (!det_logits.empty()) loss_d = ComputeDetectorLoss(torch::cat(det_logits), torch::cat(det_labels));
+  out.losses = CombineLosses(coarse, loss_f, loss_s, options.loss, loss_d);
   return out;
 }
 

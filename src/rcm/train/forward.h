@@ -14,6 +14,7 @@
 #include <torch/torch.h>
 
 #include "rcm/model/rcm_model.h"
+#include "rcm/train/detector_labels.h"
 #include "rcm/train/losses.h"
 #include "rcm/train/supervision.h"
 
@@ -31,6 +32,10 @@ struct CoarsePass {
   torch::Tensor desc0, desc1;              // after the last layer, [1, 256, N] / [1, 256, HW]
   torch::Tensor feat_f_source, feat_f_target;  // [1, 64, H/2, W/2]
   torch::Tensor i_ids, j_ids, mconf;       // predicted coarse matches (last layer, > threshold)
+  // With TrainingForwardOptions::detector_labels: the detector logits
+  // [2, 65, H/8, W/8] of (image 0, image 1) in the caller's order, and their
+  // corner labels [2, H/8, W/8].
+  torch::Tensor detector_logits, detector_labels;
 };
 
 struct TrainingForwardOptions {
@@ -41,6 +46,9 @@ struct TrainingForwardOptions {
   // many with random pixels of score 0 (the paper's training: 1024); drawn
   // with the generator inside the valid region, away from the border.
   int pad_keypoints_to = 0;
+  // When set, each pass carries its images' detector logits and corner
+  // labels, for the detector loss (LossOptions::detector_weight).
+  std::optional<DetectorLabelOptions> detector_labels;
 
   void Check() const;
 };

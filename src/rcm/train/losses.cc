@@ -23,7 +23,7 @@ void LossOptions::Check() const {
             "probability_epsilon must be in (0, 0.5), got ", probability_epsilon);
   RCM_CHECK(coarse_pos_weight >= 0 && coarse_neg_weight >= 0, "coarse weights must be >= 0");
   RCM_CHECK(switch_gamma >= 0, "switch_gamma must be >= 0, got ", switch_gamma);
-  RCM_CHECK(coarse_weight >= 0 && fine_weight >= 0 && switch_weight >= 0,
+  RCM_CHECK(coarse_weight >= 0 && fine_weight >= 0 && switch_weight >= 0 && detector_weight >= 0,
             "loss weights must be >= 0");
 }
 
@@ -118,8 +118,17 @@ torch::Tensor ComputeSwitchLoss(const torch::Tensor& probs, const torch::Tensor&
   return loss.mean();
 }
 
+torch::Tensor ComputeDetectorLoss(const torch::Tensor& logits, const torch::Tensor& labels) {
+  RCM_CHECK(logits.dim() == 4 && labels.dim() == 3 && logits.size(0) == labels.size(0) &&
+                logits.size(2) == labels.size(1) && logits.size(3) == labels.size(2),
+            "detector logits [B, C, h, w] and labels [B, h, w] disagree: ", logits.sizes(), " and ",
+            labels.sizes());
+  return torch::nn::functional::cross_entropy(logits, labels.to(torch::kLong));
+}
+
 LossTerms CombineLosses(const CoarseLoss& coarse, const torch::Tensor& loss_f,
-                        const torch::Tensor& loss_s, const LossOptions& options) {
+                        const torch::Tensor& loss_s, const LossOptions& options,
+                        const torch::Tensor& loss_d) {
   options.Check();
   LossTerms t;
   t.loss_c = coarse.loss;
@@ -129,6 +138,10 @@ LossTerms CombineLosses(const CoarseLoss& coarse, const torch::Tensor& loss_f,
   t.loss_s = loss_s;
   t.loss = coarse.loss * options.coarse_weight + loss_f * options.fine_weight +
            loss_s * options.switch_weight;
+  if (loss_d.defined()) {
+    t.loss_d = loss_d;
+    t.loss = t.loss + loss_d * options.detector_weight;
+  }
   return t;
 }
 

@@ -33,6 +33,11 @@ struct LossOptions {
   double coarse_weight = 1.0;
   double fine_weight = 1.0;
   double switch_weight = 1.0;
+  // Weight of the detector loss (cross-entropy of the 65-class head against
+  // corner labels, rcm/train/detector_labels.h). 0, the paper's setting,
+  // leaves the detector to a pre-trained SuperPoint; > 0 trains it, which
+  // needs the extractor unfrozen.
+  double detector_weight = 0.0;
 
   void Check() const;
 };
@@ -67,12 +72,20 @@ torch::Tensor ComputeFineLoss(const torch::Tensor& expec_f, const torch::Tensor&
 torch::Tensor ComputeSwitchLoss(const torch::Tensor& probs, const torch::Tensor& spv_scale,
                                 const torch::Tensor& valid, const LossOptions& options);
 
-// All terms; loss = coarse_weight·loss_c + fine_weight·loss_f + switch_weight·loss_s.
+// The detector loss: mean cross-entropy over all cells of logits
+// [B, 65, h, w] against labels [B, h, w] (0..64; 64 = no keypoint), as
+// SuperPoint's detector is trained.
+torch::Tensor ComputeDetectorLoss(const torch::Tensor& logits, const torch::Tensor& labels);
+
+// All terms; loss = coarse_weight·loss_c + fine_weight·loss_f +
+// switch_weight·loss_s (+ detector_weight·loss_d when loss_d is given).
 struct LossTerms {
   torch::Tensor loss, loss_c, loss_c_pos, loss_c_neg, loss_f, loss_s;  // scalars
+  torch::Tensor loss_d;  // scalar, or undefined when the detector is not trained
 };
 
 LossTerms CombineLosses(const CoarseLoss& coarse, const torch::Tensor& loss_f,
-                        const torch::Tensor& loss_s, const LossOptions& options);
+                        const torch::Tensor& loss_s, const LossOptions& options,
+                        const torch::Tensor& loss_d = {});
 
 }  // namespace rcm

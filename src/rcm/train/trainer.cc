@@ -72,6 +72,9 @@ void TrainerOptions::Check() const {
   RCM_CHECK(pad_keypoints_to >= 0 && pad_keypoints_to <= max_keypoints,
             "pad_keypoints_to must be in [0, max_keypoints], got ", pad_keypoints_to);
   loss.Check();
+  RCM_CHECK(loss.detector_weight == 0 || !freeze_extractor,
+            "a detector loss weight > 0 trains the detector, which freeze_extractor freezes");
+  detector_labels.Check();
   fine_sampling.Check();
   RCM_CHECK(attention_block_elements >= 0, "attention_block_elements must be >= 0");
   RCM_CHECK(match_threshold >= 0 && match_threshold < 1, "match_threshold must be in [0, 1)");
@@ -119,7 +122,15 @@ std::string TrainerOptions::ToJson() const {
                {"switch_gamma", loss.switch_gamma},
                {"coarse_weight", loss.coarse_weight},
                {"fine_weight", loss.fine_weight},
-               {"switch_weight", loss.switch_weight}};
+               {"switch_weight", loss.switch_weight},
+               {"detector_weight", loss.detector_weight}};
+  j["detector_labels"] = {{"image_sigma", detector_labels.image_sigma},
+                          {"window_sigma", detector_labels.window_sigma},
+                          {"relative_threshold", detector_labels.relative_threshold},
+                          {"absolute_threshold", detector_labels.absolute_threshold},
+                          {"nms_radius", detector_labels.nms_radius},
+                          {"border", detector_labels.border},
+                          {"cell", detector_labels.cell}};
   j["fine_sampling"] = {{"max_ratio", fine_sampling.max_ratio},
                         {"min_gt_pad", fine_sampling.min_gt_pad}};
   j["attention_block_elements"] = attention_block_elements;
@@ -180,6 +191,17 @@ TrainerOptions TrainerOptions::FromJson(const std::string& text) {
       get(l, "coarse_weight", o.loss.coarse_weight);
       get(l, "fine_weight", o.loss.fine_weight);
       get(l, "switch_weight", o.loss.switch_weight);
+      get(l, "detector_weight", o.loss.detector_weight);
+    }
+    if (j.contains("detector_labels")) {
+      const Json& d = j.at("detector_labels");
+      get(d, "image_sigma", o.detector_labels.image_sigma);
+      get(d, "window_sigma", o.detector_labels.window_sigma);
+      get(d, "relative_threshold", o.detector_labels.relative_threshold);
+      get(d, "absolute_threshold", o.detector_labels.absolute_threshold);
+      get(d, "nms_radius", o.detector_labels.nms_radius);
+      get(d, "border", o.detector_labels.border);
+      get(d, "cell", o.detector_labels.cell);
     }
     if (j.contains("fine_sampling")) {
       get(j.at("fine_sampling"), "max_ratio", o.fine_sampling.max_ratio);
@@ -354,6 +376,7 @@ StepStats Trainer::Step(const Batch& batch_in) {
   fwd.inference.match_threshold = options_.match_threshold;
   fwd.inference.attention_block_elements = options_.attention_block_elements;
   fwd.pad_keypoints_to = options_.pad_keypoints_to;
+  if (options_.loss.detector_weight > 0) fwd.detector_labels = options_.detector_labels;
   StepStats s;
   auto t = Clock::now();
   auto lap = [&t](double& field) {
@@ -379,6 +402,7 @@ StepStats Trainer::Step(const Batch& batch_in) {
   s.loss_c_neg = l.loss_c_neg.item<double>();
   s.loss_f = l.loss_f.item<double>();
   s.loss_s = l.loss_s.item<double>();
+  if (l.loss_d.defined()) s.loss_d = l.loss_d.item<double>();
   for (const auto& p : result.pairs) s.gt_matches += p.targets.coarse.i_ids.size(0);
   lap(s.loss_seconds);
 
@@ -424,6 +448,7 @@ ValidationMetrics Trainer::Validate() {
   fwd.inference.max_keypoints = options_.max_keypoints;
   fwd.inference.match_threshold = options_.match_threshold;
   fwd.inference.attention_block_elements = options_.attention_block_elements;
+  if (options_.loss.detector_weight > 0) fwd.detector_labels = options_.detector_labels;
   BatchLossOptions lo;
   lo.supervision = SupervisionOptions::For(model_->config);
   lo.loss = options_.loss;
@@ -447,6 +472,7 @@ ValidationMetrics Trainer::Validate() {
     m.loss_c += res.losses.loss_c.item<double>();
     m.loss_f += res.losses.loss_f.item<double>();
     m.loss_s += res.losses.loss_s.item<double>();
+    if (res.losses.loss_d.defined()) m.loss_d += res.losses.loss_d.item<double>();
 
     const auto src = pass.keypoints0.index({pass.i_ids});
     const auto tgt = pass.keypoints1.index({pass.j_ids}) + sup.expec_f.narrow(1, 0, 2) * reach;
@@ -483,6 +509,7 @@ ValidationMetrics Trainer::Validate() {
   m.loss_c /= n;
   m.loss_f /= n;
   m.loss_s /= n;
+  m.loss_d /= n;
   if (extension_.evaluate) m.extra = extension_.evaluate(pairs);
   SetTrainMode();
   return m;
@@ -513,11 +540,14 @@ std::vector<std::string> Trainer::CsvColumns() const {
   std::vector<std::string> c = {"step",   "time",       "lr",       "loss",       "loss_c",
                                 "loss_c_pos", "loss_c_neg", "loss_f", "loss_s", "grad_norm",
                                 "pairs_per_s", "gt_matches"};
+  const bool detector = options_.loss.detector_weight > 0;
+  if (detector) c.push_back("loss_d");
   if (validation_ != nullptr) {
     for (const char* v : {"val_matches", "val_precision", "val_switch_acc", "val_loss",
                           "val_loss_c", "val_loss_f", "val_loss_s"}) {
       c.push_back(v);
     }
+    if (detector) c.push_back("val_loss_d");
     for (const auto& name : extension_.metric_names) c.push_back("val_" + name);
   }
   return c;
@@ -555,6 +585,7 @@ TrainResult Trainer::Run(std::optional<int64_t> stop_at) {
     row["val_loss_c"] = v.loss_c;
     row["val_loss_f"] = v.loss_f;
     row["val_loss_s"] = v.loss_s;
+    if (options_.loss.detector_weight > 0) row["val_loss_d"] = v.loss_d;
     for (const auto& name : extension_.metric_names) {
       const auto it = v.extra.find(name);
       if (it != v.extra.end()) row["val_" + name] = it->second;
@@ -591,6 +622,7 @@ TrainResult Trainer::Run(std::optional<int64_t> stop_at) {
         {"loss_c_neg", s.loss_c_neg}, {"loss_f", s.loss_f}, {"loss_s", s.loss_s},
         {"grad_norm", s.grad_norm}, {"pairs_per_s", rate},
         {"gt_matches", static_cast<double>(s.gt_matches)}};
+    if (options_.loss.detector_weight > 0) row["loss_d"] = s.loss_d;
     if (s.skipped && bar) {
       bar->Message("step " + std::to_string(s.step) + ": non-finite loss or gradient, skipped");
     }
@@ -603,9 +635,11 @@ TrainResult Trainer::Run(std::optional<int64_t> stop_at) {
     result.steps.push_back(s);
     if (bar) {
       const double eta = (options_.steps - step_) * options_.batch_size / std::max(rate, 1e-9);
-      bar->Update(step_, rate, eta,
-                  {{"loss", s.loss}, {"c", s.loss_c}, {"f", s.loss_f}, {"s", s.loss_s},
-                   {"lr", s.lr}});
+      std::vector<std::pair<std::string, double>> terms = {
+          {"loss", s.loss}, {"c", s.loss_c}, {"f", s.loss_f}, {"s", s.loss_s}};
+      if (options_.loss.detector_weight > 0) terms.emplace_back("d", s.loss_d);
+      terms.emplace_back("lr", s.lr);
+      bar->Update(step_, rate, eta, terms);
     }
     if (options_.checkpoint_every > 0 && step_ % options_.checkpoint_every == 0) {
       result.last_checkpoint = SaveCheckpointNow();

@@ -70,8 +70,11 @@ struct TrainerOptions {
   // requires_grad false, so the forward through them records no graph and
   // the backward stops at the decoder. False fine-tunes everything.
   bool freeze_extractor = true;
-  // The losses (focal coarse loss, fine and switch terms; spec §9).
+  // The losses (focal coarse loss, fine and switch terms; spec §9; and the
+  // detector term, which needs freeze_extractor false).
   LossOptions loss;
+  // The detector's corner labels (used when loss.detector_weight > 0).
+  DetectorLabelOptions detector_labels;
   // The fine stage's training-time sampling (predictions padded with GT).
   FineSamplingOptions fine_sampling;
   // Attention query blocks (see InferenceOptions).
@@ -130,6 +133,7 @@ struct StepStats {
   int64_t step = 0;  // updates done after this one
   double lr = 0;
   double loss = 0, loss_c = 0, loss_c_pos = 0, loss_c_neg = 0, loss_f = 0, loss_s = 0;
+  double loss_d = 0;  // detector loss (0 unless loss.detector_weight > 0)
   double grad_norm = 0;  // global L2 norm before clipping
   double seconds = 0;    // wall time of the step (forward, losses, backward, update)
   // Its parts: ForwardCoarse; supervision, fine stage and losses; backward
@@ -158,7 +162,7 @@ struct ValidationMetrics {
   double precision = 0;         // share of all predicted matches within 3 px of the GT warp
   double switch_accuracy = 0;   // share of pairs with a switch label the switcher got right
   int64_t switch_pairs = 0;     // pairs with a switch label
-  double loss = 0, loss_c = 0, loss_f = 0, loss_s = 0;  // validation losses (mean over pairs)
+  double loss = 0, loss_c = 0, loss_f = 0, loss_s = 0, loss_d = 0;  // validation losses (mean over pairs)
   std::map<std::string, double> extra;  // from the ValidationExtension
 };
 

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 
 #include "rcm/io/safetensors.h"
@@ -75,6 +77,8 @@ TEST(TrainerOptionsTest, JsonRoundTripAndCompatibility) {
   o.lr = 3e-4;
   o.freeze_extractor = false;
   o.loss.coarse_type = CoarseLossType::kNll;
+  o.loss.detector_weight = 0.5;
+  o.detector_labels.relative_threshold = 0.02;
   const TrainerOptions back = TrainerOptions::FromJson(o.ToJson());
   EXPECT_EQ(back.ToJson(), o.ToJson());
   EXPECT_EQ(back.FirstIncompatibleField(o), "");
@@ -85,6 +89,9 @@ TEST(TrainerOptionsTest, JsonRoundTripAndCompatibility) {
   TrainerOptions other = o;
   other.seed = 9;
   EXPECT_EQ(other.FirstIncompatibleField(o), "seed");
+  TrainerOptions labels = o;
+  labels.detector_labels.nms_radius = 2;
+  EXPECT_EQ(labels.FirstIncompatibleField(o), "detector_labels");
 }
 
 TEST(TrainerOptionsTest, CheckNamesTheBadField) {
@@ -103,6 +110,33 @@ TEST(TrainerOptionsTest, CheckNamesTheBadField) {
   o.output_dir = "x";
   o.device = "gpu7";
   EXPECT_THROW(o.Check(), Error);
+  // A detector loss with a frozen detector could not train anything.
+  o = TrainerOptions();
+  o.output_dir = "x";
+  o.loss.detector_weight = 1;
+  testing::ExpectError([&] { o.Check(); }, "freeze_extractor");
+  o.freeze_extractor = false;
+  o.Check();
+}
+
+// The detector learns the corner labels (issue 4, "the detector"): with the
+// extractor trained and the detector term on, loss_d falls from log(65) and
+// is logged.
+TEST_F(TrainerTest, DetectorLossFallsWhenTheDetectorTrains) {
+  auto o = TinyOptions(Dir("run"));
+  o.steps = 10;
+  o.freeze_extractor = false;
+  o.loss.detector_weight = 1.0;
+  Trainer trainer(o, TinyPairs());
+  const TrainResult r = trainer.Run();
+  ASSERT_EQ(r.steps.size(), 10u);
+  EXPECT_NEAR(r.steps[0].loss_d, std::log(65.0), 0.5);
+  const double last = (r.steps[7].loss_d + r.steps[8].loss_d + r.steps[9].loss_d) / 3;
+  std::printf("detector loss: first %.4f, last three %.4f\n", r.steps[0].loss_d, last);
+  EXPECT_LT(last, 0.7 * r.steps[0].loss_d);
+  const auto csv = ReadCsv(Dir("run/log.csv"));
+  ASSERT_EQ(csv.rows.size(), 10u);
+  EXPECT_NE(std::find(csv.columns.begin(), csv.columns.end(), "loss_d"), csv.columns.end());
 }
 
 // The CI training test: a few steps on two tiny pairs, loss going down.

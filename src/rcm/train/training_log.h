@@ -74,7 +74,7 @@ std::string FormatDuration(double seconds);
 
 struct LossCurveOptions {
   // Columns drawn in the top panel (training losses), when present.
-  std::vector<std::string> loss_columns = {"loss", "loss_c", "loss_f", "loss_s"};
+  std::vector<std::string> loss_columns = {"loss", "loss_c", "loss_f", "loss_s", "loss_d"};
   // Columns drawn in the bottom panel (validation metrics in [0, 1]), when
   // present and not empty everywhere.
   std::vector<std::string> metric_columns = {"val_precision", "val_switch_acc", "val_hom_acc"};
