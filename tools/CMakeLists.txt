@@ -5,6 +5,7 @@ add_executable(rcm
   eval_command.cc
   pack_command.cc
   train_command.cc
+  ceiling_command.cc
 )
 target_include_directories(rcm PRIVATE ${PROJECT_SOURCE_DIR})
 target_link_libraries(rcm PRIVATE rcm_cv CLI11::CLI11)
@@ -57,4 +58,8 @@ if(RCM_BUILD_TESTS)
   include(eval_cli_tests.cmake)  # rcm eval
   include(pack_cli_tests.cmake)  # rcm pack
   include(train_cli_tests.cmake)  # rcm train
+  # rcm ceiling: a missing pack is one clear error line.
+  rcm_cli_test(ceiling_missing_pack 1
+               "rcm: error: .*photo pack .*no_such_pack\\.safetensors does not exist"
+               COMMAND ceiling --photos ${out}/no_such_pack.safetensors --pairs 2)
 endif()

@@ -27,4 +27,7 @@ void AddPackCommand(CLI::App& app);
 // `rcm train --photos PACK --output DIR ...` (tools/train_command.cc).
 void AddTrainCommand(CLI::App& app);
 
+// `rcm ceiling --photos PACK ...` (tools/ceiling_command.cc).
+void AddCeilingCommand(CLI::App& app);
+
 }  // namespace rcm

@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   rcm::AddEvalCommand(app);
   rcm::AddPackCommand(app);
   rcm::AddTrainCommand(app);
+  rcm::AddCeilingCommand(app);
 
   try {
     app.parse(argc, argv);

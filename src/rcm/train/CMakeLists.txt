@@ -19,3 +19,9 @@ rcm_add_test(train trainer SOURCES trainer_test.cc LIBS rcm_core)
 rcm_add_test(train data_loader SOURCES data_loader_test.cc LIBS rcm_core)
 rcm_add_test(train training_log SOURCES training_log_test.cc LIBS rcm_core)
 # --- end trainer ---
+
+# --- The ceiling ablation (issue 4 item 7): GT matches one-to-one vs
+# many-to-one, with and without view switching. ---
+target_sources(rcm_core PRIVATE ceiling.cc)
+rcm_add_test(train ceiling SOURCES ceiling_test.cc LIBS rcm_core)
+# --- end ceiling ---
