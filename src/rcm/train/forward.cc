@@ -204,7 +204,7 @@ BatchLosses ComputeBatchLosses(RcmModelImpl& model, const std::vector<CoarsePass
     expec_f_gt.push_back(s.expec_f_gt);
     probs.push_back(pass.switch_probs);
     spv_scale.push_back(s.targets.switch_.spv_scale.to(pass.switch_probs.device()));
-    switch_valid.push_back(torch::tensor(s.targets.switch_.valid));
+    switch_valid.push_back(torch::tensor(s.targets.switch_.valid).to(pass.switch_probs.device()));
     if (options.loss.detector_weight > 0) {
       RCM_CHECK(pass.detector_logits.defined(),
                 "the detector loss needs passes with detector labels "

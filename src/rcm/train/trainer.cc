@@ -99,6 +99,7 @@ std::string TrainerOptions::ToJson() const {
   Json j;
   j["variant"] = VariantName(variant);
   j["init_weights"] = init_weights;
+  j["he_init"] = he_init;
   j["steps"] = steps;
   j["batch_size"] = batch_size;
   j["lr"] = lr;
@@ -162,6 +163,7 @@ TrainerOptions TrainerOptions::FromJson(const std::string& text) {
   try {
     if (j.contains("variant")) o.variant = ParseVariant(j.at("variant").get<std::string>());
     get(j, "init_weights", o.init_weights);
+    get(j, "he_init", o.he_init);
     get(j, "steps", o.steps);
     get(j, "batch_size", o.batch_size);
     get(j, "lr", o.lr);
@@ -243,6 +245,16 @@ std::string TrainerOptions::FirstIncompatibleField(const TrainerOptions& other) 
   return "";
 }
 
+void InitializeExtractorForTraining(RcmModelImpl& model) {
+  torch::NoGradGuard no_grad;
+  for (const auto& m : model.extractor->modules(/*include_self=*/false)) {
+    if (auto* conv = m->as<torch::nn::Conv2dImpl>()) {
+      torch::nn::init::kaiming_normal_(conv->weight, 0.0, torch::kFanIn, torch::kReLU);
+      if (conv->bias.defined()) conv->bias.zero_();
+    }
+  }
+}
+
 double LearningRateAt(const TrainerOptions& o, int64_t step) {
   if (step < o.warmup_steps) return o.lr * static_cast<double>(step + 1) / o.warmup_steps;
   const double floor = o.lr * o.final_lr_ratio;
@@ -309,6 +321,7 @@ Trainer::Trainer(const TrainerOptions& options, std::shared_ptr<const PairSource
               ", the run trains ", VariantName(options_.variant));
   } else {
     model_ = RcmModel(ModelConfig(options_.variant));
+    if (options_.he_init) InitializeExtractorForTraining(*model_);
   }
   model_->to(device_);
   for (auto& kv : model_->named_parameters()) {

@@ -42,6 +42,9 @@ struct TrainerOptions {
   // Initial weights (safetensors, e.g. a detector pre-trained elsewhere);
   // empty: random initialisation seeded by `seed`.
   std::string init_weights;
+  // Random initialisation only: He-initialise the extractor's convolutions
+  // (InitializeExtractorForTraining) instead of LibTorch's default.
+  bool he_init = true;
   // Optimizer updates in all (a resumed run continues to this count).
   int64_t steps = 10000;
   // Pairs per step (the paper: 4).
@@ -123,6 +126,16 @@ struct TrainerOptions {
   // workers, progress). Returns the first differing field's name, or "".
   std::string FirstIncompatibleField(const TrainerOptions& other) const;
 };
+
+// He initialisation (normal, fan-in, ReLU gain; zero biases) of every 2-D
+// convolution of the extractor. LibTorch's default (kaiming-uniform with
+// a = √5: variance 1/(3·fan_in)) shrinks the signal's variance about 6× per
+// ReLU layer, and the SuperPoint encoder has no normalisation: after its 8
+// convolutions the image is all but gone from the detector's and the
+// descriptor head's input, and neither learns (measured: the detector loss
+// stayed at its class-prior level for 400 steps). The paper starts from
+// SuperPoint's trained weights and never meets this.
+void InitializeExtractorForTraining(RcmModelImpl& model);
 
 // The learning rate of update `step` (0-based): linear warm-up, then cosine
 // decay from lr to lr · final_lr_ratio over the remaining steps.

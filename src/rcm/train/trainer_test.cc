@@ -119,6 +119,26 @@ TEST(TrainerOptionsTest, CheckNamesTheBadField) {
   o.Check();
 }
 
+// He initialisation keeps the image in the encoder's output: with
+// LibTorch's default initialisation the spatial variation of x3 collapses
+// (the reason the detector could not learn from scratch).
+TEST(TrainerInitTest, HeInitialisationKeepsTheSignalThroughTheEncoder) {
+  torch::manual_seed(0);
+  torch::NoGradGuard no_grad;
+  const auto image = torch::rand({1, 1, 64, 64});
+  auto spread = [&](RcmModelImpl& m) {
+    const auto f = m.extractor->Forward(image, 4);
+    // Variation of the detector logits across cells, relative to their size.
+    return (f.logits.std(/*dim=*/{2, 3}).mean() / f.logits.abs().mean()).item<double>();
+  };
+  RcmModel plain(ModelConfig(Variant::kRcm));
+  RcmModel he(ModelConfig(Variant::kRcm));
+  InitializeExtractorForTraining(*he);
+  const double a = spread(*plain), b = spread(*he);
+  std::printf("logit spread across cells: default init %.3g, He init %.3g\n", a, b);
+  EXPECT_GT(b, 10 * a);
+}
+
 // The detector learns the corner labels (issue 4, "the detector"): with the
 // extractor trained and the detector term on, loss_d falls from log(65) and
 // is logged.
@@ -130,7 +150,7 @@ TEST_F(TrainerTest, DetectorLossFallsWhenTheDetectorTrains) {
   Trainer trainer(o, TinyPairs());
   const TrainResult r = trainer.Run();
   ASSERT_EQ(r.steps.size(), 10u);
-  EXPECT_NEAR(r.steps[0].loss_d, std::log(65.0), 0.5);
+  EXPECT_GT(r.steps[0].loss_d, 0.7 * std::log(65.0));  // about log(65): no corner known yet
   const double last = (r.steps[7].loss_d + r.steps[8].loss_d + r.steps[9].loss_d) / 3;
   std::printf("detector loss: first %.4f, last three %.4f\n", r.steps[0].loss_d, last);
   EXPECT_LT(last, 0.7 * r.steps[0].loss_d);
