@@ -59,9 +59,7 @@ function(rcm_add_test module name)
 endfunction()
 
 add_subdirectory(src/rcm)
-if(RCM_WITH_OPENCV)
-  add_subdirectory(tools)
-endif()
+add_subdirectory(tools)  # without OpenCV: `rcm train` and `rcm ceiling` only
 if(RCM_BUILD_BENCHMARKS)
   find_package(benchmark QUIET)
   if(benchmark_FOUND)

@@ -1,20 +1,28 @@
 # tools: the `rcm` command line. One file per subcommand (see commands.h).
-add_executable(rcm
-  rcm.cc
-  match_command.cc
-  eval_command.cc
-  pack_command.cc
-  train_command.cc
-  ceiling_command.cc
-)
+# Without OpenCV (e.g. against a CUDA LibTorch on a GPU machine) it has the
+# commands of the OpenCV-free core only: train and ceiling.
+if(RCM_WITH_OPENCV)
+  add_executable(rcm
+    rcm.cc
+    match_command.cc
+    eval_command.cc
+    pack_command.cc
+    train_command.cc
+    ceiling_command.cc
+  )
+  target_link_libraries(rcm PRIVATE rcm_cv CLI11::CLI11)
+  target_compile_definitions(rcm PRIVATE RCM_WITH_OPENCV=1)
+else()
+  add_executable(rcm rcm.cc train_command.cc ceiling_command.cc)
+  target_link_libraries(rcm PRIVATE rcm_core CLI11::CLI11)
+endif()
 target_include_directories(rcm PRIVATE ${PROJECT_SOURCE_DIR})
-target_link_libraries(rcm PRIVATE rcm_cv CLI11::CLI11)
 target_compile_definitions(rcm PRIVATE RCM_VERSION="${PROJECT_VERSION}")
 target_compile_options(rcm PRIVATE ${RCM_WARNINGS})
 
 # Command-line tests: tools/rcm_<name>, run through expect_run.cmake, which
 # checks the exit status, the output and the files written.
-if(RCM_BUILD_TESTS)
+if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   set(RCM_EXPECT_RUN ${CMAKE_CURRENT_SOURCE_DIR}/expect_run.cmake)
   set(out ${CMAKE_CURRENT_BINARY_DIR}/cli_test)
   file(MAKE_DIRECTORY ${out})

@@ -18,9 +18,11 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "rcm " RCM_VERSION);
   app.require_subcommand(1);
 
+#if RCM_WITH_OPENCV
   rcm::AddMatchCommand(app);
   rcm::AddEvalCommand(app);
   rcm::AddPackCommand(app);
+#endif
   rcm::AddTrainCommand(app);
   rcm::AddCeilingCommand(app);
 

@@ -11,7 +11,9 @@
 
 #include <torch/torch.h>
 
+#if RCM_WITH_OPENCV
 #include "rcm/geometry/homography.h"
+#endif
 #include "rcm/train/homography_pairs.h"
 #include "rcm/train/photo_pack.h"
 #include "rcm/train/trainer.h"
@@ -31,6 +33,7 @@ struct TrainCommandOptions {
   TrainerOptions trainer;
 };
 
+#if RCM_WITH_OPENCV
 // Homography accuracy (the paper's Table 4): share of validation pairs whose
 // RANSAC homography from the predicted matches has a mean corner error below
 // `threshold` px.
@@ -65,6 +68,11 @@ ValidationExtension HomographyAccuracy(double threshold) {
   };
   return ext;
 }
+#else
+// Without OpenCV (a GPU machine's LibTorch build) there is no RANSAC: the
+// validation reports matches, precision and switcher accuracy only.
+ValidationExtension HomographyAccuracy(double) { return {}; }
+#endif
 
 void RunTrain(TrainCommandOptions o) {
   if (o.threads > 0) torch::set_num_threads(o.threads);
