@@ -4,6 +4,8 @@
 # trains for a fixed wall-clock budget and leaves a checkpoint that resumes
 # anywhere (CPU or GPU; `rcm train --resume` with the same options).
 #   RCM_GPU_BUDGET_S=540 OUT=/some/dir bash scripts/gpu_train.sh [extra rcm train flags]
+# RCM_DEVICE (default cuda) and RCM_PYTHON (default python3) override the
+# device and the Python whose torch provides LibTorch (e.g. a CPU dry run).
 # Needs .cache/gpu/ from scripts/gpu_prepare.sh. A run folder already in
 # $OUT/run is resumed (the budget then adds to it).
 set -euo pipefail
@@ -12,7 +14,7 @@ budget="${RCM_GPU_BUDGET_S:-540}"
 out="${OUT:-out}"
 gpu=.cache/gpu
 test -f "$gpu/photos.pack.safetensors" || { echo "gpu_train: $gpu missing: run scripts/gpu_prepare.sh first and carry it" >&2; exit 1; }
-torch_prefix="$(python3 -c 'import torch; print(torch.utils.cmake_prefix_path)')"
+torch_prefix="$("${RCM_PYTHON:-python3}" -c 'import torch; print(torch.utils.cmake_prefix_path)')"
 mkdir -p "$out"
 start=$(date +%s)
 cmake -S . -B build-gpu -DCMAKE_BUILD_TYPE=Release -DRCM_WITH_OPENCV=OFF \
@@ -26,7 +28,7 @@ test "$left" -ge 60 || { echo "gpu_train: the build took $((built - start)) s of
 echo "gpu_train: built in $((built - start)) s; training for $left s"
 resume=()
 test -f "$out/run/run.json" && resume=(--resume)
-build-gpu/tools/rcm train --device cuda --photos "$gpu/photos.pack.safetensors" --output "$out/run" \
+build-gpu/tools/rcm train --device "${RCM_DEVICE:-cuda}" --photos "$gpu/photos.pack.safetensors" --output "$out/run" \
   --variant rcm-lite --no-freeze-extractor --detector-weight 1 --batch 4 --lr 6e-4 --warmup 200 \
   --steps 20000 --max-keypoints 1024 --pad-keypoints 1024 --checkpoint-every 250 \
   --validate-every 500 --validation-pairs 32 --workers 4 --threads 4 --max-seconds "$left" \

@@ -132,6 +132,9 @@ void AddTrainCommand(CLI::App& app) {
   TrainerOptions& t = o->trainer;
   CLI::App* cmd = app.add_subcommand(
       "train", "Train RCM / RCM-Lite on homography pairs from a photo pack (see rcm/train/trainer.h)");
+  // A flag given twice takes its last value, so that scripts (scripts/gpu_train.sh)
+  // can set defaults that their callers override.
+  cmd->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   cmd->add_option("--photos", o->photos, "photo pack (.safetensors, see docs/training_data.md)")
       ->required();
   cmd->add_option("--output", t.output_dir, "run folder (checkpoints, log.csv, loss_curve.svg)")
