@@ -86,16 +86,7 @@ TEST(HomographySequence, ParentFoldersExpand) {
   EXPECT_EQ(dirs[2].filename(), "b_seq");
 }
 
-// Runs `fn` and returns the rcm::Error message ("" when it did not throw).
-template <typename Fn>
-std::string ErrorOf(Fn fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 TEST(HomographySequence, BadFoldersAreClearErrors) {
   const fs::path root = testing::TempDir("hseq_bad");

@@ -71,15 +71,7 @@ std::string PairLine(const std::string& a, const std::string& b, int rot0, int r
   return os.str();
 }
 
-template <typename Fn>
-std::string ErrorOf(Fn fn) {
-  try {
-    fn();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 TEST(PosePairs, ReadsSuperGlueFormat) {
   const fs::path dir = testing::TempDir("pairs_read");

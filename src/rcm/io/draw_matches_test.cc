@@ -7,18 +7,12 @@
 #include <string>
 
 #include "rcm/util/check.h"
+#include "rcm/util/testing.h"
 
 namespace rcm {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 Matches OneMatch(Point2f p0, Point2f p1, float confidence) {
   Matches m;

@@ -19,15 +19,7 @@ namespace fs = std::filesystem;
 
 const fs::path kSamples = "/usr/share/doc/opencv-doc/examples/data";
 
-// The rcm::Error message f throws, or "" when it throws nothing.
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 #define EXPECT_ERROR_HAS(call, text)                                              \
   do {                                                                            \

@@ -11,6 +11,7 @@
 
 #include "rcm/io/image.h"
 #include "rcm/util/check.h"
+#include "rcm/util/testing.h"
 
 namespace rcm {
 namespace {
@@ -19,14 +20,7 @@ namespace fs = std::filesystem;
 
 const fs::path kSamples = "/usr/share/doc/opencv-doc/examples/data";
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 MatcherOptions Options(MatcherMethod method) {
   MatcherOptions options;

@@ -25,14 +25,7 @@ cv::Mat ToMat(const torch::Tensor& t) {
   return cv::Mat(u8.size(0), u8.size(1), CV_8UC1, u8.data_ptr()).clone();
 }
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::ErrorOf;
 
 TEST(PrepareImageTest, PadsToTheStrideAndKeepsScale) {
   cv::Mat img(100, 130, CV_8UC1, cv::Scalar(255));

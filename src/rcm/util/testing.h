@@ -29,6 +29,17 @@ inline std::filesystem::path TempDir(const std::string& name) {
   return dir;
 }
 
+// The message of the rcm::Error `fn` throws, or "" when it throws none.
+template <typename Fn>
+std::string ErrorOf(Fn fn) {
+  try {
+    fn();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
 // Runs fn and expects an rcm::Error whose message contains `part`.
 template <typename Fn>
 void ExpectError(Fn fn, const std::string& part) {
