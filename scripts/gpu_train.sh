@@ -6,6 +6,8 @@
 #   RCM_GPU_BUDGET_S=540 OUT=/some/dir bash scripts/gpu_train.sh [extra rcm train flags]
 # RCM_DEVICE (default cuda) and RCM_PYTHON (default python3) override the
 # device and the Python whose torch provides LibTorch (e.g. a CPU dry run).
+# Starts easy (--max-scale 1.5: at 4x the coarse loss did not move in the
+# first 600 CPU steps); pass a wider --max-scale when resuming later leases.
 # Needs .cache/gpu/ from scripts/gpu_prepare.sh. A run folder already in
 # $OUT/run is resumed (the budget then adds to it).
 set -euo pipefail
@@ -29,7 +31,7 @@ echo "gpu_train: built in $((built - start)) s; training for $left s"
 resume=()
 test -f "$out/run/run.json" && resume=(--resume)
 build-gpu/tools/rcm train --device "${RCM_DEVICE:-cuda}" --photos "$gpu/photos.pack.safetensors" --output "$out/run" \
-  --variant rcm-lite --no-freeze-extractor --detector-weight 1 --batch 4 --lr 6e-4 --warmup 200 \
+  --variant rcm-lite --no-freeze-extractor --detector-weight 1 --max-scale 1.5 --batch 4 --lr 6e-4 --warmup 200 \
   --steps 20000 --max-keypoints 1024 --pad-keypoints 1024 --checkpoint-every 250 \
   --validate-every 500 --validation-pairs 32 --workers 4 --threads 4 --max-seconds "$left" \
   "${resume[@]}" "$@" 2>&1 | tr '\r' '\n' | tail -40
