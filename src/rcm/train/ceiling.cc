@@ -2,10 +2,8 @@
 
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <map>
 
-#include "rcm/io/safetensors.h"
 #include "rcm/model/extractor.h"
 #include "rcm/train/data_loader.h"
 #include "rcm/train/forward.h"
@@ -204,20 +202,6 @@ torch::Tensor DetectKeypoints(const torch::Tensor& image, const CeilingOptions& 
   RCM_THROW("unknown keypoint source");
 }
 
-// Tops `xy` up to options.pad_keypoints_to points with random pixels.
-torch::Tensor PadKeypoints(const torch::Tensor& xy, const torch::Tensor& image,
-                           const CeilingOptions& o, at::Generator generator) {
-  const int64_t missing = o.pad_keypoints_to - xy.size(0);
-  if (missing <= 0) return xy;
-  const int64_t border = o.inference.remove_borders;
-  const int64_t w = image.size(2) - 2 * border, h = image.size(1) - 2 * border;
-  RCM_CHECK(w > 0 && h > 0, "image ", image.size(1), "x", image.size(2),
-            " is too small for keypoints ", border, " px from the border");
-  const auto x = torch::randint(w, {missing}, generator, torch::kLong) + border;
-  const auto y = torch::randint(h, {missing}, generator, torch::kLong) + border;
-  return torch::cat({xy, torch::stack({x, y}, 1).to(xy.options())});
-}
-
 }  // namespace
 
 PairMatchCounts CountPairMatches(const PairGeometry& geometry, const torch::Tensor& keypoints0,
@@ -287,8 +271,10 @@ CeilingCounts CountGroundTruthMatches(const PairSource& source, const CeilingOpt
     CeilingPair p;
     p.name = tp.name;
     torch::Tensor kp[2] = {
-        PadKeypoints(DetectKeypoints(tp.image0, options, model), tp.image0, options, gen),
-        PadKeypoints(DetectKeypoints(tp.image1, options, model), tp.image1, options, gen)};
+        PadPoints(DetectKeypoints(tp.image0, options, model), options.pad_keypoints_to,
+                  {tp.image0.size(1), tp.image0.size(2)}, options.inference.remove_borders, gen),
+        PadPoints(DetectKeypoints(tp.image1, options, model), options.pad_keypoints_to,
+                  {tp.image1.size(1), tp.image1.size(2)}, options.inference.remove_borders, gen)};
     for (int i = 0; i < 2; ++i) {
       p.keypoints[i] = kp[i].size(0);
       out.keypoints += kp[i].size(0);
@@ -400,32 +386,6 @@ ModelCeiling EvaluateModelCeiling(RcmModelImpl& model, const PairSource& source,
     }
   }
   return out;
-}
-
-RcmModel LoadModelOrCheckpoint(const std::string& path, const torch::Device& device) {
-  {
-    std::ifstream in(path, std::ios::binary);
-    RCM_CHECK(in.good(), "cannot open weights file ", path);
-    char magic[2] = {0, 0};
-    in.read(magic, 2);
-    // A PyTorch zip: LoadRcmModel explains how to convert it.
-    if (magic[0] == 'P' && magic[1] == 'K') return LoadRcmModel(path, device);
-  }
-  SafetensorsFile file = ReadSafetensors(path);
-  bool checkpoint = false;
-  for (const auto& kv : file.tensors) checkpoint = checkpoint || kv.first.rfind("model/", 0) == 0;
-  std::map<std::string, torch::Tensor> weights;
-  if (checkpoint) {
-    for (auto& kv : file.tensors) {
-      if (kv.first.rfind("model/", 0) == 0) weights[kv.first.substr(6)] = std::move(kv.second);
-    }
-  } else {
-    weights = std::move(file.tensors);
-  }
-  RcmModel model =
-      BuildRcmModel(std::move(weights), checkpoint ? path + " (training checkpoint)" : path);
-  model->to(device);
-  return model;
 }
 
 }  // namespace rcm

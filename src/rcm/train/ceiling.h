@@ -34,6 +34,7 @@
 
 #include "rcm/model/config.h"
 #include "rcm/model/rcm_model.h"
+#include "rcm/train/checkpoint.h"  // LoadModelOrCheckpoint, for --weights
 #include "rcm/train/detector_labels.h"
 #include "rcm/train/pair_source.h"
 #include "rcm/train/supervision.h"
@@ -205,10 +206,5 @@ struct ModelCeiling {
 // many-to-one ones; both go through the fine stage (the same offsets).
 ModelCeiling EvaluateModelCeiling(RcmModelImpl& model, const PairSource& source,
                                   const ModelCeilingOptions& options);
-
-// Loads inference weights (LoadRcmModel: the model's state dict, F16 or F32)
-// or the model part of a training checkpoint (keys "model/…", see
-// checkpoint.h), in eval mode on `device`.
-RcmModel LoadModelOrCheckpoint(const std::string& path, const torch::Device& device = torch::kCPU);
 
 }  // namespace rcm

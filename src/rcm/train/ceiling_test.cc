@@ -9,11 +9,11 @@
 #include "rcm/train/checkpoint.h"
 #include "rcm/train/homography_pairs.h"
 #include "rcm/util/testing.h"
+#include "rcm/train/test_photos.h"
 
 namespace rcm {
 namespace {
 
-namespace F = torch::nn::functional;
 using testing::ExpectError;
 
 class CeilingTest : public ::testing::Test {
@@ -130,17 +130,7 @@ TEST_F(CeilingTest, NoGainWhenImage0IsAlreadyTheZoomedInOne) {
   EXPECT_EQ(c.all.matches[kOneToOne][kSourceImage0], 2 * 16);
 }
 
-// A smooth random texture [H, W] uint8.
-torch::Tensor SmoothPhoto(int64_t height, int64_t width, int64_t cell, uint64_t seed) {
-  auto g = at::detail::createCPUGenerator(seed);
-  auto noise = torch::rand({1, 1, height / cell + 2, width / cell + 2}, g, torch::kFloat);
-  auto img = F::interpolate(noise, F::InterpolateFuncOptions()
-                                       .size(std::vector<int64_t>{height, width})
-                                       .mode(torch::kBicubic)
-                                       .align_corners(true));
-  img = (img - img.min()) / (img.max() - img.min());
-  return (img[0][0] * 255).round().clamp(0, 255).to(torch::kUInt8);
-}
+using testing::SmoothPhoto;
 
 std::shared_ptr<HomographyPairSource> SmallSource(int size) {
   auto pack = std::make_shared<PhotoPack>();

@@ -22,6 +22,8 @@
 
 #include <torch/torch.h>
 
+#include "rcm/model/rcm_model.h"
+
 namespace rcm {
 
 // The trainable parameters the optimizer holds, by their state-dict names.
@@ -76,5 +78,10 @@ class CheckpointDir {
 // step), atomically.
 void ExportWeights(const std::string& path, const torch::nn::Module& model,
                    const std::map<std::string, std::string>& metadata = {});
+
+// Loads inference weights (LoadRcmModel: the model's state dict, F16 or F32)
+// or the model part of a training checkpoint (keys "model/…", above), in
+// eval mode on `device`; a PyTorch zip gets LoadRcmModel's conversion hint.
+RcmModel LoadModelOrCheckpoint(const std::string& path, const torch::Device& device = torch::kCPU);
 
 }  // namespace rcm

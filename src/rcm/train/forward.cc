@@ -18,25 +18,30 @@ void BatchLossOptions::Check() const {
 
 namespace {
 
-// Tops `kp` up to `count` points with random pixels of score 0 inside the
-// valid region, `border` away from its edges.
+// Tops `kp` up to `count` points (PadPoints) with score 0.
 Keypoints PadKeypoints(const Keypoints& kp, int64_t count, ImageSize valid, int64_t border,
                        at::Generator generator) {
   const int64_t missing = count - kp.xy.size(0);
   if (missing <= 0) return kp;
-  const int64_t w = valid.width - 2 * border, h = valid.height - 2 * border;
-  RCM_CHECK(w > 0 && h > 0, "image ", valid.height, "x", valid.width,
-            " is too small for keypoints ", border, " px from the border");
-  const auto x = torch::randint(w, {missing}, generator, torch::kLong) + border;
-  const auto y = torch::randint(h, {missing}, generator, torch::kLong) + border;
-  const auto opts = kp.xy.options();
   Keypoints out;
-  out.xy = torch::cat({kp.xy, torch::stack({x, y}, 1).to(opts)});
+  out.xy = PadPoints(kp.xy, count, valid, border, generator);
   out.scores = torch::cat({kp.scores, torch::zeros({missing}, kp.scores.options())});
   return out;
 }
 
 }  // namespace
+
+torch::Tensor PadPoints(const torch::Tensor& xy, int64_t count, ImageSize valid, int64_t border,
+                        at::Generator generator) {
+  const int64_t missing = count - xy.size(0);
+  if (missing <= 0) return xy;
+  const int64_t w = valid.width - 2 * border, h = valid.height - 2 * border;
+  RCM_CHECK(w > 0 && h > 0, "image ", valid.height, "x", valid.width,
+            " is too small for keypoints ", border, " px from the border");
+  const auto x = torch::randint(w, {missing}, generator, torch::kLong) + border;
+  const auto y = torch::randint(h, {missing}, generator, torch::kLong) + border;
+  return torch::cat({xy, torch::stack({x, y}, 1).to(xy.options())});
+}
 
 std::vector<CoarsePass> ForwardCoarse(RcmModelImpl& model, const torch::Tensor& images0,
                                       const torch::Tensor& images1,

@@ -53,6 +53,13 @@ struct TrainingForwardOptions {
   void Check() const;
 };
 
+// Tops the points xy [N, 2] (x, y) up to `count` with random pixels inside
+// `valid`, `border` px from its edges (x then y drawn from `generator`): the
+// paper's training top-up of the source keypoints. Fewer points than `count`
+// are returned unchanged.
+torch::Tensor PadPoints(const torch::Tensor& xy, int64_t count, ImageSize valid, int64_t border,
+                        at::Generator generator);
+
 // Runs extractor, switcher, branches, attention (keeping every layer) and the
 // assignment for a batch of equal-sized image pairs [B, 1, H, W].
 // `force_switch[b]`, when set, overrides the switcher's decision for pair b

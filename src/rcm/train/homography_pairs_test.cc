@@ -8,24 +8,13 @@
 
 #include "rcm/train/supervision.h"
 #include "rcm/util/check.h"
+#include "rcm/train/test_photos.h"
 
 namespace rcm {
 namespace {
 
-namespace F = torch::nn::functional;
 
-// A smooth random texture [H, W] uint8: noise upsampled and blurred, so that
-// bilinear resampling at any scale is accurate and a wrong homography shows.
-torch::Tensor SmoothPhoto(int64_t height, int64_t width, int64_t cell, uint64_t seed) {
-  auto g = at::detail::createCPUGenerator(seed);
-  auto noise = torch::rand({1, 1, height / cell + 2, width / cell + 2}, g, torch::kFloat);
-  auto img = F::interpolate(noise, F::InterpolateFuncOptions()
-                                       .size(std::vector<int64_t>{height, width})
-                                       .mode(torch::kBicubic)
-                                       .align_corners(true));
-  img = (img - img.min()) / (img.max() - img.min());
-  return (img[0][0] * 255).round().clamp(0, 255).to(torch::kUInt8);
-}
+using testing::SmoothPhoto;
 
 std::shared_ptr<const PhotoPack> Pack(std::vector<torch::Tensor> photos) {
   auto pack = std::make_shared<PhotoPack>();
