@@ -59,13 +59,13 @@ SelfBlockImpl::SelfBlockImpl() {
 torch::Tensor SelfBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& mask,
                                      long block_elements, AttentionWorkspace* workspace) {
   const int64_t b = x.size(0), n = x.size(1);
-  const auto qkv = Wqkv(x).reshape({b, n, kHeads, kHeadDim, 3}).transpose(1, 2);
+  const auto qkv = LinearForward(*Wqkv, x).reshape({b, n, kHeads, kHeadDim, 3}).transpose(1, 2);
   const auto q = qkv.select(-1, 0).contiguous();
   const auto k = ApplyMask(qkv.select(-1, 1), mask).contiguous();
   const auto v = ApplyMask(qkv.select(-1, 2), mask).contiguous();
-  const auto m =
-      out_proj(MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, block_elements, workspace)));
-  return x + ffn->forward(torch::cat({x, m}, -1));
+  const auto m = LinearForward(
+      *out_proj, MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, block_elements, workspace)));
+  return x + FeedForwardForward(*ffn, torch::cat({x, m}, -1));
 }
 
 CrossBlockImpl::CrossBlockImpl() {
@@ -78,16 +78,18 @@ CrossBlockImpl::CrossBlockImpl() {
 std::pair<torch::Tensor, torch::Tensor> CrossBlockImpl::forward(
     const torch::Tensor& x0, const torch::Tensor& x1, const torch::Tensor& mask0,
     const torch::Tensor& mask1, long block_elements, AttentionWorkspace* workspace) {
-  const auto qk0 = SplitHeads(to_qk(x0)), qk1 = SplitHeads(to_qk(x1));
-  const auto v0 = ApplyMask(SplitHeads(to_v(x0)), mask0).contiguous();
-  const auto v1 = ApplyMask(SplitHeads(to_v(x1)), mask1).contiguous();
+  const auto qk0 = SplitHeads(LinearForward(*to_qk, x0));
+  const auto qk1 = SplitHeads(LinearForward(*to_qk, x1));
+  const auto v0 = ApplyMask(SplitHeads(LinearForward(*to_v, x0)), mask0).contiguous();
+  const auto v1 = ApplyMask(SplitHeads(LinearForward(*to_v, x1)), mask1).contiguous();
   const auto k0 = ApplyMask(qk0, mask0).contiguous(), k1 = ApplyMask(qk1, mask1).contiguous();
   // m0 = softmax_rows(S)·v1 and m1 = softmax_rows(Sᵀ)·v0 with S = qk0·qk1ᵀ/8.
-  const auto m0 =
-      to_out(MergeHeads(BlockedAttention(qk0, k1, v1, 1.0 / 8, block_elements, workspace)));
-  const auto m1 =
-      to_out(MergeHeads(BlockedAttention(qk1, k0, v0, 1.0 / 8, block_elements, workspace)));
-  return {x0 + ffn->forward(torch::cat({x0, m0}, -1)), x1 + ffn->forward(torch::cat({x1, m1}, -1))};
+  const auto m0 = LinearForward(
+      *to_out, MergeHeads(BlockedAttention(qk0, k1, v1, 1.0 / 8, block_elements, workspace)));
+  const auto m1 = LinearForward(
+      *to_out, MergeHeads(BlockedAttention(qk1, k0, v0, 1.0 / 8, block_elements, workspace)));
+  return {x0 + FeedForwardForward(*ffn, torch::cat({x0, m0}, -1)),
+          x1 + FeedForwardForward(*ffn, torch::cat({x1, m1}, -1))};
 }
 
 AttentionGnnImpl::AttentionGnnImpl() {

@@ -22,6 +22,9 @@ struct ModelConfig {
   int coarse_stride() const { return lite() ? 16 : 8; }
   // w: side of the fine window, in stride-2 pixels.
   int fine_window() const { return lite() ? 9 : 5; }
+  // Pixels from a coarse match to the fine window's edge: the fine offset in
+  // [-1, 1]² times this is the refinement (spec §8: (w/2)·2, w/2 integer).
+  double fine_reach() const { return (fine_window() / 2) * 2; }
   // Image sizes must be multiples of this (pooling depth of the U-Net).
   int size_multiple() const { return coarse_stride(); }
 };
@@ -38,8 +41,9 @@ struct InferenceOptions {
   // Coarse match probability threshold (strict >).
   float match_threshold = 0.2f;
   // Attention is computed in query blocks so that one block's score matrix
-  // holds at most this many floats (exact: softmax rows are independent).
-  // 0 computes each attention in one piece.
+  // holds at most this many floats (exact: softmax rows are independent);
+  // on the CPU blocks are also at most 128 rows, one per thread at a time.
+  // 0 computes each head's attention in one piece.
   long attention_block_elements = 16L << 20;
   // The encoder's two high-resolution blocks (conv1a–conv2b, spec §1) run in
   // horizontal strips with a halo, so that one strip's 64-channel

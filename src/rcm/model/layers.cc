@@ -1,5 +1,8 @@
 #include "rcm/model/layers.h"
 
+#include <ATen/Parallel.h>
+#include <ATen/ThreadLocalState.h>
+
 #include <algorithm>
 #include <cmath>
 
@@ -39,17 +42,44 @@ nn::Sequential FeedForward(int64_t in, int64_t out) {
                         nn::Linear(in, out));
 }
 
-std::pair<torch::Tensor, torch::Tensor> AttentionWorkspace::Buffers(
-    int64_t rows, int64_t cols, const torch::TensorOptions& options) {
+torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x) {
+  constexpr int64_t kMinRows = 256;  // below this the convolution's set-up costs more
+  const int64_t in = linear.weight.size(1), out = linear.weight.size(0);
+  const bool fast = !torch::GradMode::is_enabled() && x.device().is_cpu() &&
+                    x.scalar_type() == torch::kFloat && linear.weight.scalar_type() == torch::kFloat &&
+                    at::hasMKLDNN() && x.dim() >= 1 && x.size(-1) == in &&
+                    x.numel() / std::max<int64_t>(in, 1) >= kMinRows;
+  if (!fast) return linear.forward(x);
+  const auto rows = x.reshape({-1, in}).contiguous();
+  const int64_t n = rows.size(0);
+  // [n, in] row-major is the channels-last layout of an [1, in, n, 1] image.
+  const auto image = rows.view({1, n, 1, in}).permute({0, 3, 1, 2});
+  const auto y = torch::conv2d(image, linear.weight.view({out, in, 1, 1}), linear.bias);
+  std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
+  shape.back() = out;
+  return y.permute({0, 2, 3, 1}).reshape(shape);
+}
+
+torch::Tensor FeedForwardForward(nn::SequentialImpl& ffn, const torch::Tensor& x) {
+  auto h = LinearForward(*ffn.ptr<nn::LinearImpl>(0), x);
+  h = ffn.ptr<nn::LayerNormImpl>(1)->forward(h);
+  h = ffn.ptr<nn::GELUImpl>(2)->forward(h);
+  return LinearForward(*ffn.ptr<nn::LinearImpl>(3), h);
+}
+
+void AttentionWorkspace::Reserve(int threads) {
+  if (static_cast<int>(scores.size()) < threads) scores.resize(threads);
+}
+
+torch::Tensor AttentionWorkspace::Buffer(int thread, int64_t rows, int64_t cols,
+                                         const torch::TensorOptions& options) {
+  torch::Tensor& t = scores.at(thread);
   const int64_t n = rows * cols;
-  auto fit = [&](torch::Tensor& t) {
-    if (!t.defined() || t.numel() < n || t.dtype() != options.dtype() ||
-        t.device() != options.device()) {
-      t = torch::empty({n}, options);
-    }
-    return t.narrow(0, 0, n).view({rows, cols});
-  };
-  return {fit(scores), fit(probs)};
+  if (!t.defined() || t.numel() < n || t.dtype() != options.dtype() ||
+      t.device() != options.device()) {
+    t = torch::empty({n}, options);
+  }
+  return t.narrow(0, 0, n).view({rows, cols});
 }
 
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
@@ -75,24 +105,48 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
   const auto v3 = v.reshape({-1, nk, dv}).contiguous();
   const int64_t heads = q3.size(0);
   auto out = torch::empty({heads, nq, dv}, q.options());
-  const int64_t rows =
-      block_elements <= 0 ? nq : std::min(nq, std::max<int64_t>(1, block_elements / nk));
+  // 128 query rows per task: on the 2-core reference machine 128-row tasks
+  // with single-threaded products run 25-30 % faster than whole-matrix
+  // products split over both threads (the score block stays in cache, and
+  // the softmax pass no longer goes to memory).
+  // (A GPU wants few large products instead: there the blocks are only capped.)
+  constexpr int64_t kTaskRows = 128;
+  const bool cpu = q.device().is_cpu();
+  int64_t rows = nq;
+  if (block_elements > 0) {
+    rows = std::min(nq, std::max<int64_t>(1, block_elements / nk));
+    if (cpu) rows = std::min(rows, kTaskRows);
+  }
+  const int64_t tasks_per_head = (nq + rows - 1) / rows;
   AttentionWorkspace local;
   AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
-  const auto buffers = ws.Buffers(rows, nk, q.options());
-  for (int64_t h = 0; h < heads; ++h) {
-    const auto kt = k3[h].t();
-    for (int64_t start = 0; start < nq; start += rows) {
+  const int threads = cpu ? at::get_num_threads() : 1;
+  ws.Reserve(threads);
+  // Each thread's buffer is sized before the parallel region (no allocation
+  // races); inside it the products and the softmax run single-threaded.
+  for (int t = 0; t < threads; ++t) ws.Buffer(t, rows, nk, q.options());
+  auto run = [&](int thread, int64_t begin, int64_t end) {
+    for (int64_t task = begin; task < end; ++task) {
+      const int64_t h = task / tasks_per_head, start = (task % tasks_per_head) * rows;
       const int64_t n = std::min(rows, nq - start);
-      auto s = buffers.first.narrow(0, 0, n);
-      auto p = buffers.second.narrow(0, 0, n);
-      torch::mm_out(s, q3[h].narrow(0, start, n), kt);
+      auto s = ws.Buffer(thread, n, nk, q.options());
+      torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
       if (!scale_q) s.mul_(scale);
-      // LibTorch's row softmax works row by row in cache: one pass over s.
-      at::_softmax_out(p, s, 1, false);
+      // In place: the row softmax reads each element before writing it.
+      at::_softmax_out(s, s, 1, false);
       auto o = out[h].narrow(0, start, n);
-      torch::mm_out(o, p, v3[h]);
+      torch::mm_out(o, s, v3[h]);
     }
+  };
+  if (cpu) {
+    // Worker threads do not inherit the caller's InferenceMode or grad mode.
+    const at::ThreadLocalState caller_state;
+    at::parallel_for(0, heads * tasks_per_head, 1, [&](int64_t begin, int64_t end) {
+      at::ThreadLocalStateGuard state_guard(caller_state);
+      run(at::get_thread_num(), begin, end);
+    });
+  } else {
+    run(0, 0, heads * tasks_per_head);
   }
   return out.view(out_shape);
 }

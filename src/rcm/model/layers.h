@@ -4,6 +4,8 @@
 
 #include <torch/torch.h>
 
+#include <vector>
+
 namespace rcm {
 
 // LayerNorm over the channel dimension (dim 1) of [B, C, N] or [B, C, H, W]
@@ -30,20 +32,37 @@ torch::nn::Conv1d PointConv(int64_t in, int64_t out);
 // The attention feed-forward: [0] Linear in→in, [1] LayerNorm, [2] GELU, [3] Linear in→out.
 torch::nn::Sequential FeedForward(int64_t in, int64_t out);
 
+// linear(x) for x [.., in]. Without autograd, on the CPU, for float inputs of
+// at least 256 rows it runs as a 1×1 convolution in channels-last layout,
+// i.e. on oneDNN's matrix kernels, which pick AVX-512 by themselves: on the
+// reference machine (OpenBLAS pinned to its AVX2 kernels there) that is 2.1×
+// the speed of torch::linear (4800×256→768: 364 against 174 GFLOP/s), with
+// the same values to float rounding. Otherwise it is linear->forward(x).
+torch::Tensor LinearForward(torch::nn::LinearImpl& linear, const torch::Tensor& x);
+// A FeedForward sequence applied with LinearForward for its two linears.
+torch::Tensor FeedForwardForward(torch::nn::SequentialImpl& ffn, const torch::Tensor& x);
+
 // Reusable scratch memory for attention scores. Fresh multi-megabyte
 // allocations are expensive (every page faults on first touch), so one buffer
-// is kept and grown as needed; not shared between concurrent calls.
+// per worker thread is kept and grown as needed; not shared between
+// concurrent calls.
 struct AttentionWorkspace {
-  torch::Tensor scores, probs;
-  // [rows, cols] views of the two buffers, grown when too small.
-  std::pair<torch::Tensor, torch::Tensor> Buffers(int64_t rows, int64_t cols,
-                                                  const torch::TensorOptions& options);
+  std::vector<torch::Tensor> scores;
+  // A [rows, cols] view of thread `thread`'s buffer, grown when too small.
+  // Reserve(threads) must have been called first (outside parallel regions).
+  torch::Tensor Buffer(int thread, int64_t rows, int64_t cols,
+                       const torch::TensorOptions& options);
+  void Reserve(int threads);
 };
 
-// softmax(q·kᵀ·scale)·v for q [.., Nq, d], k, v [.., Nk, d], computed per
-// head in query blocks of at most `block_elements` scores (exact: softmax rows
-// are independent). Keys and values are masked (zeroed) by the caller where
-// needed. `workspace` may be null (a temporary buffer is used).
+// softmax(q·kᵀ·scale)·v for q [.., Nq, d], k, v [.., Nk, d], exact (softmax
+// rows are independent). Without autograd it runs per head in query blocks
+// whose scores hold at most `block_elements` floats (0: one block per head).
+// On the CPU the blocks are also at most 128 rows, and they are spread over
+// LibTorch's threads as independent tasks with single-threaded matrix
+// products, so that each score block stays in cache. Keys and values are
+// masked (zeroed) by the caller where needed. `workspace` may be null
+// (temporary buffers are used).
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, double scale, long block_elements,
                                AttentionWorkspace* workspace = nullptr);

@@ -130,7 +130,7 @@ PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatu
 
   // §8 fine refinement, then back to the caller's frame.
   out.expec_f = Refine(src.feat_f, tgt.feat_f, d0, d1, kp.xy, out.i_ids, out.j_ids, wc);
-  const double reach = (config.fine_window() / 2) * 2;
+  const double reach = config.fine_reach();
   const auto target = out.mkpts1_c + out.expec_f.narrow(1, 0, 2) * reach;
   out.mkpts0_f = out.switched ? target : out.mkpts0_c;
   out.mkpts1_f = out.switched ? out.mkpts0_c : target;

@@ -324,7 +324,7 @@ ModelCeiling EvaluateModelCeiling(RcmModelImpl& model, const PairSource& source,
   TrainingForwardOptions fwd;
   fwd.inference = options.inference;
   SupervisionOptions sup = SupervisionOptions::For(model.config);
-  const double reach = (model.config.fine_window() / 2) * 2;
+  const double reach = model.config.fine_reach();
 
   ModelCeiling out;
   for (int64_t k = 0; k < options.num_pairs; ++k) {

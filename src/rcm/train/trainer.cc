@@ -465,7 +465,7 @@ ValidationMetrics Trainer::Validate() {
   BatchLossOptions lo;
   lo.supervision = SupervisionOptions::For(model_->config);
   lo.loss = options_.loss;
-  const double reach = (model_->config.fine_window() / 2) * 2;
+  const double reach = model_->config.fine_reach();
 
   ValidationMetrics m;
   std::vector<ValidationPair> pairs;

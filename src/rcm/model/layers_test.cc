@@ -1,0 +1,68 @@
+#include "rcm/model/layers.h"
+
+#include <gtest/gtest.h>
+
+namespace rcm {
+namespace {
+
+double MaxAbsDiff(const torch::Tensor& a, const torch::Tensor& b) {
+  return (a.to(torch::kDouble) - b.to(torch::kDouble)).abs().max().item<double>();
+}
+
+// The inference path (tasks of <= 128 query rows spread over two threads,
+// in-place softmax) against the plain expression in double precision, under
+// InferenceMode as the matcher runs it: worker threads must see that mode too.
+TEST(BlockedAttentionTest, ThreadedBlocksEqualThePlainExpression) {
+  const int saved = torch::get_num_threads();
+  torch::set_num_threads(2);
+  torch::manual_seed(0);
+  const auto q = torch::randn({1, 4, 700, 64}), k = torch::randn({1, 4, 900, 64}),
+             v = torch::randn({1, 4, 900, 64});
+  const auto ref = torch::softmax(torch::matmul(q.to(torch::kDouble) / 8,
+                                                k.to(torch::kDouble).transpose(-1, -2)),
+                                  -1)
+                       .matmul(v.to(torch::kDouble));
+  {
+    torch::InferenceMode guard;
+    AttentionWorkspace ws;
+    for (long block : {0L, 16L << 20, 900L * 50}) {  // one block per head; 128 rows; 50 rows
+      const auto out = BlockedAttention(q, k, v, 1.0 / 8, block, &ws);
+      EXPECT_EQ(out.sizes(), q.sizes());
+      EXPECT_LT(MaxAbsDiff(out, ref), 1e-5) << "block " << block;
+    }
+    // A scale that is not a power of two is applied to the scores.
+    const auto out = BlockedAttention(q, k, v, 0.1, 16L << 20, &ws);
+    const auto ref01 = torch::softmax(torch::matmul(q.to(torch::kDouble) * 0.1,
+                                                    k.to(torch::kDouble).transpose(-1, -2)),
+                                      -1)
+                           .matmul(v.to(torch::kDouble));
+    EXPECT_LT(MaxAbsDiff(out, ref01), 1e-5);
+    // Empty inputs give empty (or zero) outputs.
+    EXPECT_EQ(BlockedAttention(q.narrow(2, 0, 0), k, v, 0.125, 0).size(2), 0);
+  }
+  torch::set_num_threads(saved);
+}
+
+// The oneDNN route of LinearForward gives linear->forward's values, for
+// inputs above and below its row threshold, with and without autograd.
+TEST(LinearForwardTest, EqualsTheModuleForward) {
+  torch::manual_seed(0);
+  torch::nn::Linear linear(256, 768);
+  for (int64_t rows : {1, 255, 256, 3000}) {
+    const auto x = torch::randn({1, rows, 256});
+    const auto ref = linear->forward(x);
+    {
+      torch::InferenceMode guard;
+      const auto y = LinearForward(*linear, x);
+      EXPECT_EQ(y.sizes(), ref.sizes());
+      EXPECT_LT(MaxAbsDiff(y, ref), 1e-4) << rows;
+    }
+    // With autograd it is the module's own forward, so gradients flow.
+    const auto y = LinearForward(*linear, x);
+    EXPECT_TRUE(y.requires_grad());
+    EXPECT_LT(MaxAbsDiff(y.detach(), ref.detach()), 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace rcm
