@@ -64,8 +64,13 @@ ExtractorImpl::ExtractorImpl(const ModelConfig& cfg) : config(cfg) {
 }
 
 torch::Tensor SimpleNms(const torch::Tensor& scores, int radius) {
+  // A (2r+1)² max pool as a row pool then a column pool: the same maxima
+  // (max is separable, and both pad with −inf), at 2(2r+1) instead of
+  // (2r+1)² comparisons per pixel.
   auto max_pool = [radius](const torch::Tensor& x) {
-    return F::max_pool2d(x, F::MaxPool2dFuncOptions(2 * radius + 1).stride(1).padding(radius));
+    const int64_t k = 2 * radius + 1;
+    const auto rows = F::max_pool2d(x, F::MaxPool2dFuncOptions({1, k}).stride(1).padding({0, radius}));
+    return F::max_pool2d(rows, F::MaxPool2dFuncOptions({k, 1}).stride(1).padding({radius, 0}));
   };
   const auto zeros = torch::zeros_like(scores);
   auto keep = scores == max_pool(scores);
@@ -111,7 +116,8 @@ torch::Tensor ExtractorImpl::EncodeHighResolution(const torch::Tensor& img, long
   const int64_t per_row = img.size(0) * 64 * w;  // floats per full-resolution row
   const int64_t rows = strip_elements > 0 ? strip_elements / per_row / 2 : half;  // x1 rows
   if (rows >= half || rows < 8) return ConvBlock(conv2a, conv2b, Pool2(ConvBlock(conv1a, conv1b, img)));
-  std::vector<torch::Tensor> strips;
+  // Strips are written straight into the channels-last result (no concatenation).
+  torch::Tensor out;
   for (int64_t a = 0; a < half; a += rows) {
     const int64_t b = std::min(half, a + rows);
     const int64_t p0 = std::max<int64_t>(0, a - 2), p1 = std::min(half, b + 2);  // pooled rows
@@ -119,9 +125,13 @@ torch::Tensor ExtractorImpl::EncodeHighResolution(const torch::Tensor& img, long
     auto x0 = ConvBlock(conv1a, conv1b, img.narrow(2, i0, i1 - i0));
     x0 = Pool2(x0.narrow(2, 2 * p0 - i0, 2 * (p1 - p0)));
     const auto x1 = ConvBlock(conv2a, conv2b, x0);
-    strips.push_back(x1.narrow(2, a - p0, b - a));
+    if (!out.defined()) {
+      out = torch::empty({x1.size(0), x1.size(1), half, x1.size(3)},
+                         x1.options().memory_format(torch::MemoryFormat::ChannelsLast));
+    }
+    out.narrow(2, a, b - a).copy_(x1.narrow(2, a - p0, b - a));
   }
-  return torch::cat(strips, 2).contiguous(torch::MemoryFormat::ChannelsLast);
+  return out;
 }
 
 ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, long strip_elements) {
@@ -175,7 +185,10 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, l
     x.relu_();
     f.d1 = conv8b(x);  // no ReLU at the fine level
   }
-  f.feat_f = f.d1 + cpe_f(f.d1);
+  // In place on the convolution's output (its backward does not need it):
+  // spares a fine-resolution allocation.
+  f.feat_f = cpe_f(f.d1);
+  f.feat_f.add_(f.d1);
   return f;
 }
 

@@ -5,6 +5,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <vector>
+
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 namespace rcm {
 
@@ -82,6 +88,76 @@ torch::Tensor AttentionWorkspace::Buffer(int thread, int64_t rows, int64_t cols,
   return t.narrow(0, 0, n).view({rows, cols});
 }
 
+namespace {
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define RCM_AVX2_SOFTMAX 1
+// exp(x) for x <= 0, 8 lanes (inputs below −87.3 give ~1e-38): x = n·ln2 + r
+// with |r| <= ln2/2, e^r by Cephes' degree-6 expf polynomial, 2^n from the
+// exponent bits. Relative error about 2e-7, like the library's expf.
+__attribute__((target("avx2,fma"))) inline __m256 ExpNonPositive8(__m256 x) {
+  x = _mm256_max_ps(x, _mm256_set1_ps(-87.33654f));
+  const __m256 n = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
+                                   _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m256 r = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693359375f), x);
+  r = _mm256_fnmadd_ps(n, _mm256_set1_ps(-2.12194440e-4f), r);
+  __m256 p = _mm256_set1_ps(1.9875691500e-4f);
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.3981999507e-3f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.3334519073e-3f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.1665795894e-2f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.6666665459e-1f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(5.0000001201e-1f));
+  p = _mm256_fmadd_ps(p, _mm256_mul_ps(r, r), _mm256_add_ps(r, _mm256_set1_ps(1.0f)));
+  const __m256i e =
+      _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
+  return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
+}
+
+// Each row of s [rows, cols] (contiguous) becomes exp(row − max(row)), in
+// place, and its sum goes to sums[i]: a softmax without the division, which
+// is applied to the (much smaller) product with v instead. Two passes over
+// the row, both in cache, against three for the library's softmax.
+__attribute__((target("avx2,fma"))) void ExpRowsAvx2(float* s, int64_t rows, int64_t cols,
+                                                     float* sums) {
+  for (int64_t i = 0; i < rows; ++i) {
+    float* row = s + i * cols;
+    __m256 vmax = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
+    int64_t j = 0;
+    for (; j + 8 <= cols; j += 8) vmax = _mm256_max_ps(vmax, _mm256_loadu_ps(row + j));
+    alignas(32) float lanes[8];
+    _mm256_store_ps(lanes, vmax);
+    float m = lanes[0];
+    for (int l = 1; l < 8; ++l) m = std::max(m, lanes[l]);
+    for (; j < cols; ++j) m = std::max(m, row[j]);
+    const __m256 vm = _mm256_set1_ps(m);
+    __m256 vsum = _mm256_setzero_ps();
+    for (j = 0; j + 8 <= cols; j += 8) {
+      const __m256 e = ExpNonPositive8(_mm256_sub_ps(_mm256_loadu_ps(row + j), vm));
+      _mm256_storeu_ps(row + j, e);
+      vsum = _mm256_add_ps(vsum, e);
+    }
+    _mm256_store_ps(lanes, vsum);
+    float sum = 0;
+    for (int l = 0; l < 8; ++l) sum += lanes[l];
+    for (; j < cols; ++j) {
+      row[j] = std::exp(row[j] - m);
+      sum += row[j];
+    }
+    sums[i] = sum;
+  }
+}
+
+bool HaveAvx2() {
+  static const bool have = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return have;
+}
+#else
+bool HaveAvx2() { return false; }
+void ExpRowsAvx2(float*, int64_t, int64_t, float*) {}
+#endif
+
+}  // namespace
+
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, double scale, long block_elements,
                                AttentionWorkspace* workspace) {
@@ -125,6 +201,7 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
   // Each thread's buffer is sized before the parallel region (no allocation
   // races); inside it the products and the softmax run single-threaded.
   for (int t = 0; t < threads; ++t) ws.Buffer(t, rows, nk, q.options());
+  const bool fused_exp = cpu && HaveAvx2() && q.scalar_type() == torch::kFloat;
   auto run = [&](int thread, int64_t begin, int64_t end) {
     for (int64_t task = begin; task < end; ++task) {
       const int64_t h = task / tasks_per_head, start = (task % tasks_per_head) * rows;
@@ -132,10 +209,17 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
       auto s = ws.Buffer(thread, n, nk, q.options());
       torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
       if (!scale_q) s.mul_(scale);
-      // In place: the row softmax reads each element before writing it.
-      at::_softmax_out(s, s, 1, false);
       auto o = out[h].narrow(0, start, n);
-      torch::mm_out(o, s, v3[h]);
+      if (fused_exp) {
+        std::vector<float> sums(n);
+        ExpRowsAvx2(s.data_ptr<float>(), n, nk, sums.data());
+        torch::mm_out(o, s, v3[h]);
+        o.div_(torch::from_blob(sums.data(), {n, 1}));
+      } else {
+        // In place: the row softmax reads each element before writing it.
+        at::_softmax_out(s, s, 1, false);
+        torch::mm_out(o, s, v3[h]);
+      }
     }
   };
   if (cpu) {
