@@ -51,7 +51,7 @@ nn::Sequential FeedForward(int64_t in, int64_t out) {
 torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x) {
   constexpr int64_t kMinRows = 256;  // below this the convolution's set-up costs more
   const int64_t in = linear.weight.size(1), out = linear.weight.size(0);
-  const bool fast = !torch::GradMode::is_enabled() && x.device().is_cpu() &&
+  const bool fast = x.device().is_cpu() &&
                     x.scalar_type() == torch::kFloat && linear.weight.scalar_type() == torch::kFloat &&
                     at::hasMKLDNN() && x.dim() >= 1 && x.size(-1) == in &&
                     x.numel() / std::max<int64_t>(in, 1) >= kMinRows;

@@ -32,12 +32,13 @@ torch::nn::Conv1d PointConv(int64_t in, int64_t out);
 // The attention feed-forward: [0] Linear in→in, [1] LayerNorm, [2] GELU, [3] Linear in→out.
 torch::nn::Sequential FeedForward(int64_t in, int64_t out);
 
-// linear(x) for x [.., in]. Without autograd, on the CPU, for float inputs of
-// at least 256 rows it runs as a 1×1 convolution in channels-last layout,
-// i.e. on oneDNN's matrix kernels, which pick AVX-512 by themselves: on the
-// reference machine (OpenBLAS pinned to its AVX2 kernels there) that is 2.1×
-// the speed of torch::linear (4800×256→768: 364 against 174 GFLOP/s), with
-// the same values to float rounding. Otherwise it is linear->forward(x).
+// linear(x) for x [.., in]. On the CPU, for float inputs of at least 256 rows
+// it runs as a 1×1 convolution in channels-last layout, i.e. on oneDNN's
+// matrix kernels, which pick AVX-512 by themselves: on the reference machine
+// (OpenBLAS pinned to its AVX2 kernels there) that is 2.1× the speed of
+// torch::linear in inference (4800×256→768: 364 against 174 GFLOP/s) and
+// 1.7× with the backward pass (2224×512→512), with the same values and
+// gradients to float rounding. Otherwise it is linear->forward(x).
 torch::Tensor LinearForward(torch::nn::LinearImpl& linear, const torch::Tensor& x);
 // A FeedForward sequence applied with LinearForward for its two linears.
 torch::Tensor FeedForwardForward(torch::nn::SequentialImpl& ffn, const torch::Tensor& x);

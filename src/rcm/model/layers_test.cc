@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 namespace rcm {
 namespace {
 
@@ -43,8 +45,8 @@ TEST(BlockedAttentionTest, ThreadedBlocksEqualThePlainExpression) {
   torch::set_num_threads(saved);
 }
 
-// The oneDNN route of LinearForward gives linear->forward's values, for
-// inputs above and below its row threshold, with and without autograd.
+// The oneDNN route of LinearForward gives linear->forward's values and
+// gradients, for inputs above and below its row threshold.
 TEST(LinearForwardTest, EqualsTheModuleForward) {
   torch::manual_seed(0);
   torch::nn::Linear linear(256, 768);
@@ -57,10 +59,17 @@ TEST(LinearForwardTest, EqualsTheModuleForward) {
       EXPECT_EQ(y.sizes(), ref.sizes());
       EXPECT_LT(MaxAbsDiff(y, ref), 1e-4) << rows;
     }
-    // With autograd it is the module's own forward, so gradients flow.
-    const auto y = LinearForward(*linear, x);
-    EXPECT_TRUE(y.requires_grad());
-    EXPECT_LT(MaxAbsDiff(y.detach(), ref.detach()), 1e-6);
+    // With autograd: the same gradients for the input and the weights.
+    const auto xg = x.clone().requires_grad_(true), xr = x.clone().requires_grad_(true);
+    const auto g = torch::randn({1, rows, 768});
+    linear->zero_grad();
+    LinearForward(*linear, xg).backward(g);
+    const auto dw = linear->weight.grad().clone(), db = linear->bias.grad().clone();
+    linear->zero_grad();
+    linear->forward(xr).backward(g);
+    EXPECT_LT(MaxAbsDiff(xg.grad(), xr.grad()), 1e-4) << rows;
+    EXPECT_LT(MaxAbsDiff(dw, linear->weight.grad()), 1e-3 * std::sqrt(rows)) << rows;
+    EXPECT_LT(MaxAbsDiff(db, linear->bias.grad()), 1e-3 * std::sqrt(rows)) << rows;
   }
 }
 
