@@ -32,8 +32,9 @@ find_package(CLI11 REQUIRED)  # header-only; the tools and benchmarks
 find_package(nlohmann_json REQUIRED)
 find_package(Threads REQUIRED)
 # OpenMP: at::parallel_for is inline and runs serially unless the calling
-# translation unit is built with OpenMP (LibTorch here uses the OpenMP backend).
-find_package(OpenMP REQUIRED COMPONENTS CXX)
+# translation unit is built with OpenMP (LibTorch here uses the OpenMP
+# backend). Without it everything works, attention just runs on one thread.
+find_package(OpenMP COMPONENTS CXX)
 
 if(RCM_BUILD_TESTS)
   enable_testing()

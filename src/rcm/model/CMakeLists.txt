@@ -5,6 +5,10 @@ rcm_add_test(model parity SOURCES parity_test.cc LIBS rcm_core)
 rcm_add_test(model layers SOURCES layers_test.cc LIBS rcm_core)
 # layers.cc spreads attention blocks over LibTorch's threads with at::parallel_for,
 # which is only parallel in a translation unit compiled with OpenMP.
-set_source_files_properties(layers.cc TARGET_DIRECTORY rcm_core PROPERTIES COMPILE_OPTIONS
-                            "${OpenMP_CXX_FLAGS}")
-target_link_libraries(rcm_core PRIVATE ${OpenMP_CXX_LIBRARIES})
+if(OpenMP_CXX_FOUND)
+  set_source_files_properties(layers.cc TARGET_DIRECTORY rcm_core PROPERTIES COMPILE_OPTIONS
+                              "${OpenMP_CXX_FLAGS}")
+  target_link_libraries(rcm_core PRIVATE ${OpenMP_CXX_LIBRARIES})
+else()
+  message(WARNING "OpenMP not found: attention blocks will run on one thread")
+endif()

@@ -324,8 +324,6 @@ ModelCeiling EvaluateModelCeiling(RcmModelImpl& model, const PairSource& source,
   TrainingForwardOptions fwd;
   fwd.inference = options.inference;
   SupervisionOptions sup = SupervisionOptions::For(model.config);
-  const double reach = model.config.fine_reach();
-
   ModelCeiling out;
   for (int64_t k = 0; k < options.num_pairs; ++k) {
     const DrawnPair d = Draw(source, options.seed, k);
@@ -344,12 +342,9 @@ ModelCeiling EvaluateModelCeiling(RcmModelImpl& model, const PairSource& source,
       const int64_t m = pass.i_ids.size(0);
       if (m == 0) continue;
       const auto fine = ForwardFine(model, pass, pass.i_ids, pass.j_ids);
-      const auto src = pass.keypoints0.index({pass.i_ids});
-      const auto tgt = pass.keypoints1.index({pass.j_ids}) + fine.narrow(1, 0, 2) * reach;
-      const Warp w = WarpPoints(geometry, src, pass.switched ? 1 : 0);
-      const auto ok = w.valid & ((w.points - tgt).norm(2, 1) < options.precision_px);
-      // Depth pairs: matches without valid depth have no ground truth (as in validation).
-      const auto counted = geometry.has_depth() ? w.valid : torch::ones_like(w.valid);
+      const CheckedMatches cm = CheckMatches(model.config, pass, fine, geometry, options.precision_px);
+      const auto& ok = cm.correct;
+      const auto& counted = cm.counted;
       const auto& P = pass.assignments.back();
       const int64_t hw = P.size(1) - 1;
       const auto column_best = std::get<1>(P.narrow(1, 0, hw).max(0));  // [HW]

@@ -155,6 +155,19 @@ std::vector<CoarsePass> ForwardCoarse(RcmModelImpl& model, const torch::Tensor& 
   return passes;
 }
 
+CheckedMatches CheckMatches(const ModelConfig& config, const CoarsePass& pass,
+                            const torch::Tensor& expec_f, const PairGeometry& geometry,
+                            double precision_px) {
+  CheckedMatches out;
+  out.source = pass.keypoints0.index({pass.i_ids});
+  out.target =
+      pass.keypoints1.index({pass.j_ids}) + expec_f.narrow(1, 0, 2) * config.fine_reach();
+  const Warp w = WarpPoints(geometry, out.source, pass.switched ? 1 : 0);
+  out.correct = w.valid & ((w.points - out.target).norm(2, 1) < precision_px);
+  out.counted = geometry.has_depth() ? w.valid : torch::ones_like(w.valid);
+  return out;
+}
+
 torch::Tensor ForwardFine(RcmModelImpl& model, const CoarsePass& pass, const torch::Tensor& i_ids,
                           const torch::Tensor& j_ids) {
   RCM_CHECK(i_ids.dim() == 1 && i_ids.sizes() == j_ids.sizes(),

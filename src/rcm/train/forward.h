@@ -77,6 +77,20 @@ std::vector<CoarsePass> ForwardCoarse(RcmModelImpl& model, const torch::Tensor& 
 torch::Tensor ForwardFine(RcmModelImpl& model, const CoarsePass& pass, const torch::Tensor& i_ids,
                           const torch::Tensor& j_ids);
 
+// A pass's coarse matches refined by `expec_f` (ForwardFine's output) and
+// checked against the pair's ground truth: the Table 4 precision that
+// validation and `rcm ceiling` report.
+struct CheckedMatches {
+  torch::Tensor source;   // [M, 2] the matches' source keypoints (pass frame)
+  torch::Tensor target;   // [M, 2] their refined target points
+  torch::Tensor correct;  // [M] bool: the true warp of `source` lies within precision_px of `target`
+  torch::Tensor counted;  // [M] bool: has ground truth (depth pairs: valid depth there;
+                          // homographies: every match, a warp that leaves the image is wrong)
+};
+CheckedMatches CheckMatches(const ModelConfig& config, const CoarsePass& pass,
+                            const torch::Tensor& expec_f, const PairGeometry& geometry,
+                            double precision_px);
+
 // One pair's supervision and predictions, as the losses saw them.
 struct PairSupervision {
   PairTargets targets;

@@ -465,8 +465,6 @@ ValidationMetrics Trainer::Validate() {
   BatchLossOptions lo;
   lo.supervision = SupervisionOptions::For(model_->config);
   lo.loss = options_.loss;
-  const double reach = model_->config.fine_reach();
-
   ValidationMetrics m;
   std::vector<ValidationPair> pairs;
   int64_t matches = 0, correct = 0, counted = 0, switch_right = 0;
@@ -487,11 +485,10 @@ ValidationMetrics Trainer::Validate() {
     m.loss_s += res.losses.loss_s.item<double>();
     if (res.losses.loss_d.defined()) m.loss_d += res.losses.loss_d.item<double>();
 
-    const auto src = pass.keypoints0.index({pass.i_ids});
-    const auto tgt = pass.keypoints1.index({pass.j_ids}) + sup.expec_f.narrow(1, 0, 2) * reach;
-    const Warp w = WarpPoints(batch.geometry[0], src, pass.switched ? 1 : 0);
-    const auto dist = (w.points - tgt).norm(2, 1);
-    const auto ok = w.valid & (dist < options_.validation_precision_px);
+    const CheckedMatches cm = CheckMatches(model_->config, pass, sup.expec_f, batch.geometry[0],
+                                           options_.validation_precision_px);
+    const auto& src = cm.source;
+    const auto& tgt = cm.target;
     ValidationPair vp;
     vp.name = tp.name;
     vp.geometry = tp.geometry;
@@ -499,15 +496,12 @@ ValidationMetrics Trainer::Validate() {
     vp.size1 = batch.valid1[0];
     vp.points0 = (pass.switched ? tgt : src).cpu();
     vp.points1 = (pass.switched ? src : tgt).cpu();
-    vp.correct = ok.cpu();
+    vp.correct = cm.correct.cpu();
     vp.switched = pass.switched;
     if (sup.targets.switch_.valid) vp.switch_gt = sup.targets.switch_.switch_;
-    const int64_t count = src.size(0);
-    matches += count;
-    correct += ok.sum().item<int64_t>();
-    // Depth pairs: matches without valid depth have no ground truth and are
-    // not counted; a homography warp that leaves the image is simply wrong.
-    counted += tp.geometry.has_depth() ? w.valid.sum().item<int64_t>() : count;
+    matches += src.size(0);
+    correct += cm.correct.sum().item<int64_t>();
+    counted += cm.counted.sum().item<int64_t>();
     if (vp.switch_gt) {
       ++m.switch_pairs;
       switch_right += (*vp.switch_gt == vp.switched) ? 1 : 0;
