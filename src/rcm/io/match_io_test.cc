@@ -43,7 +43,7 @@ Matches RandomMatches(std::size_t n, std::mt19937* rng) {
 MatchFileInfo Info() {
   MatchFileInfo info;
   info.method = "sift";
-  info.image0 = "/data/a b/graf1.png";  // spaces survive
+  info.image0 = "images/a b/graf1.png";  // spaces survive (stored only, never opened)
   info.image1 = "graf3.png";
   info.size0 = {800, 640};
   info.size1 = {801, 641};

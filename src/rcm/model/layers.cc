@@ -91,7 +91,6 @@ torch::Tensor AttentionWorkspace::Buffer(int thread, int64_t rows, int64_t cols,
 namespace {
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-#define RCM_AVX2_SOFTMAX 1
 // exp(x) for x <= 0, 8 lanes (inputs below −87.3 give ~1e-38): x = n·ln2 + r
 // with |r| <= ln2/2, e^r by Cephes' degree-6 expf polynomial, 2^n from the
 // exponent bits. Relative error about 2e-7, like the library's expf.

@@ -24,7 +24,7 @@ PhotoPack SmallPack() {
   for (int i = 0; i < 6; ++i) {
     PackedPhoto p;
     p.name = "sub/photo_" + std::to_string(i) + ".png";
-    p.folder = "/data/folder";
+    p.folder = "photos/folder";  // stored only, never opened
     p.split = i % 3 == 0 ? PhotoSplit::kVal : PhotoSplit::kTrain;
     p.pixels = torch::randint(0, 256, {10 + i, 20 - i}, torch::kUInt8);
     pack.photos.push_back(p);
