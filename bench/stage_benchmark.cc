@@ -59,7 +59,8 @@ int main(int argc, char** argv) {
       lap("1 extractor (both images)");
       const auto p = model->extractor->EstimateScale(f.cDa.narrow(0, 0, 1), f.cDa.narrow(0, 1, 1));
       lap("2 switcher");
-      const auto src = f.Slice(0), tgt = f.Slice(1);
+      const auto fs = f.Split();
+      const auto &src = fs[0], &tgt = fs[1];
       const auto kp = rcm::SelectKeypoints(src.scores[0], h, w, options);
       const auto d0 = model->extractor->SparseDescriptors(src, kp.xy);
       const auto d1 = model->extractor->DenseDescriptors(tgt);

@@ -10,6 +10,10 @@
 //
 //   rcm_train_benchmark [--threads 2] [--steps 4] [--size 320x240] [--batch 1]
 //                       [--variants rcm,rcm-lite] [--frozen both|yes|no]
+//                       [--profile trace.json]
+// --profile writes LibTorch's operator trace of the timed steps of the first
+// configuration, with input shapes (Chrome trace format: chrome://tracing or
+// any JSON reader).
 #include <chrono>
 #include <ctime>
 #include <cstdio>
@@ -19,17 +23,65 @@
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
 #include "rcm/train/synthetic_pair_source.h"
 #include "rcm/train/trainer.h"
 #include "rcm/util/malloc_tuning.h"
 
+namespace {
+
+namespace profiler = torch::autograd::profiler;
+
+void StartTrace() {
+  profiler::enableProfilerLegacy(
+      profiler::ProfilerConfig(profiler::ProfilerState::CPU, /*report_input_shapes=*/true));
+}
+
+// Pairs each operator's push and pop events (per thread) into one "X" event
+// whose args hold the input shapes.
+void WriteTrace(const std::string& path) {
+  const profiler::thread_event_lists lists = profiler::disableProfilerLegacy();
+  std::FILE* f = std::fopen(path.c_str(), "w");
+  if (f == nullptr) throw std::runtime_error("cannot write the trace " + path);
+  std::fprintf(f, "[\n");
+  bool first = true;
+  for (const auto& list : lists) {
+    std::vector<const profiler::LegacyEvent*> open;
+    for (const auto& e : list) {
+      if (e.kind() == profiler::EventKind::PushRange) {
+        open.push_back(&e);
+      } else if (e.kind() == profiler::EventKind::PopRange && !open.empty()) {
+        const profiler::LegacyEvent& start = *open.back();
+        open.pop_back();
+        std::string shapes;
+        for (const auto& shape : start.shapes()) {
+          shapes += shapes.empty() ? "[" : ",[";
+          for (size_t i = 0; i < shape.size(); ++i) {
+            shapes += (i ? "," : "") + std::to_string(shape[i]);
+          }
+          shapes += "]";
+        }
+        std::fprintf(f, "%s{\"name\":\"%s\",\"ph\":\"X\",\"ts\":%.3f,\"dur\":%.3f,"
+                     "\"tid\":%llu,\"pid\":0,\"args\":{\"shapes\":\"%s\"}}\n",
+                     first ? "" : ",", start.name(), start.cpuUs(), start.cpuElapsedUs(e),
+                     static_cast<unsigned long long>(start.threadId()), shapes.c_str());
+        first = false;
+      }
+    }
+  }
+  std::fprintf(f, "]\n");
+  std::fclose(f);
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   rcm::KeepFreedMemoryForReuse();
   CLI::App app{"Training throughput (seconds per step, pairs per second)"};
   int threads = 2, steps = 4, batch = 1, keypoints = 1024;
-  std::string size = "320x240", variants = "rcm,rcm-lite", frozen = "both";
+  std::string size = "320x240", variants = "rcm,rcm-lite", frozen = "both", profile;
   app.add_option("--threads", threads, "intra-op threads")->capture_default_str();
   app.add_option("--steps", steps, "timed steps (after one warm-up step)")->capture_default_str();
   app.add_option("--size", size, "WxH")->capture_default_str();
@@ -37,6 +89,7 @@ int main(int argc, char** argv) {
   app.add_option("--keypoints", keypoints, "source keypoints (and top-up)")->capture_default_str();
   app.add_option("--variants", variants, "comma-separated: rcm, rcm-lite")->capture_default_str();
   app.add_option("--frozen", frozen, "both, yes or no")->capture_default_str();
+  app.add_option("--profile", profile, "write an operator trace of the first configuration");
   CLI11_PARSE(app, argc, argv);
   int w = 0, h = 0;
   if (std::sscanf(size.c_str(), "%dx%d", &w, &h) != 2) return 2;
@@ -85,7 +138,9 @@ int main(int argc, char** argv) {
         for (int s = 0; s <= steps; ++s) batches.push_back(loader.Next());
       }
       double total = 0, best = 1e30, fwd = 0, loss = 0, bwd = 0, upd = 0, cpu = 0;
+      const bool tracing = !profile.empty();
       for (int s = 0; s <= steps; ++s) {
+        if (s == 1 && tracing) StartTrace();
         const std::clock_t c0 = std::clock();
         const rcm::StepStats st = trainer.Step(batches[s]);
         const double c = static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC;
@@ -97,6 +152,11 @@ int main(int argc, char** argv) {
         bwd += st.backward_seconds / steps;
         upd += st.update_seconds / steps;
         best = std::min(best, st.seconds);
+      }
+      if (tracing) {
+        WriteTrace(profile);
+        std::printf("operator trace: %s\n", profile.c_str());
+        profile.clear();
       }
       const double mean = total / steps;
       std::printf("%-9s %-8s %10.3f %10.3f %10.2f %10.3f   forward %.2f, losses+fine %.2f, "

@@ -13,7 +13,7 @@ torch::Tensor AssignmentImpl::forward(const torch::Tensor& desc0, const torch::T
                                       const torch::Tensor& dustbin, const torch::Tensor& mask1) {
   const auto d = torch::cat({desc1, dustbin.expand({desc1.size(0), -1, -1})}, 2);
   auto proj = assign_attn->proj;
-  auto s = torch::bmm(proj(desc0).transpose(1, 2), proj(d));
+  auto s = BatchedMatmul(proj(desc0).transpose(1, 2), proj(d));
   // In place when no gradient is needed: the [N, M+1] matrix is the largest
   // tensor of the matching stage.
   const bool in_place = !torch::GradMode::is_enabled();

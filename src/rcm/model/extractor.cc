@@ -8,9 +8,16 @@ namespace F = torch::nn::functional;
 namespace nn = torch::nn;
 using torch::indexing::Slice;
 
-ImageFeatures ImageFeatures::Slice(int64_t b) const {
-  auto s = [b](const torch::Tensor& t) { return t.defined() ? t.narrow(0, b, 1) : t; };
-  return {s(scores), s(d1), s(d2), s(cDa), s(d4), s(feat_f), s(logits)};
+std::vector<ImageFeatures> ImageFeatures::Split() const {
+  const int64_t n = scores.size(0);
+  auto split = [n](const torch::Tensor& t) {
+    return t.defined() ? t.split(1, 0) : std::vector<torch::Tensor>(n);
+  };
+  const auto s = split(scores), a = split(d1), b = split(d2), c = split(cDa), d = split(d4),
+             e = split(feat_f), l = split(logits);
+  std::vector<ImageFeatures> out;
+  for (int64_t i = 0; i < n; ++i) out.push_back({s[i], a[i], b[i], c[i], d[i], e[i], l[i]});
+  return out;
 }
 
 ExtractorImpl::ExtractorImpl(const ModelConfig& cfg) : config(cfg) {
@@ -202,7 +209,7 @@ torch::Tensor ExtractorImpl::EstimateScale(const torch::Tensor& cDa_a, const tor
   const auto bb = branch(cDa_b);
   const int64_t n = a.size(0), c = a.size(1);
   // corr[b, 20·Y+X, y, x] = Σ_c a[b,c,y,x] · b[b,c,Y,X]
-  const auto corr = torch::bmm(bb.reshape({n, c, 400}).transpose(1, 2), a.reshape({n, c, 400}))
+  const auto corr = BatchedMatmul(bb.reshape({n, c, 400}).transpose(1, 2), a.reshape({n, c, 400}))
                         .reshape({n, 400, 20, 20});
   return torch::softmax(scale->forward(corr).flatten(1), 1);
 }

@@ -20,8 +20,10 @@ struct ImageFeatures {
   torch::Tensor feat_f;  // [B, 64, H/2, W/2]   fine features d1 + cpe_f(d1)
   torch::Tensor logits;  // [B, 65, H/8, W/8]   detector logits (before the softmax; training)
 
-  // Rows [b, b+1) of every map.
-  ImageFeatures Slice(int64_t b) const;
+  // Every map split into its batch rows [b, b+1) (views). Under autograd the
+  // backward of a split is one concatenation, where a narrow per row would
+  // zero-fill a whole-batch gradient map for each.
+  std::vector<ImageFeatures> Split() const;
 };
 
 struct ExtractorImpl : torch::nn::Module {

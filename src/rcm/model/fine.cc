@@ -20,12 +20,15 @@ FineSparseLayerImpl::FineSparseLayerImpl() {
 
 torch::Tensor FineSparseLayerImpl::forward(const torch::Tensor& f_s, const torch::Tensor& f_t) {
   const int64_t m = f_s.size(0), ww = f_t.size(1);
-  const auto q = to_qk(f_s).view({m, 1, kHeads, kHeadDim}).transpose(1, 2);   // [M, 4, 1, 16]
-  const auto k = to_qk(f_t).view({m, ww, kHeads, kHeadDim}).transpose(1, 2);  // [M, 4, w², 16]
-  const auto v = to_v(f_t).view({m, ww, kHeads, kHeadDim}).transpose(1, 2);
-  const auto a = torch::softmax(torch::matmul(q, k.transpose(-1, -2)) / 4, -1).matmul(v);
-  const auto msg = to_out(a.transpose(1, 2).reshape({m, kDim}));
-  return f_s + ffn->forward(torch::cat({f_s, msg}, -1));
+  // One query per window against w² keys: broadcast products and sums, since
+  // batched matrix products of [1, 16]·[16, w²] cost a library call each.
+  const auto q = LinearForward(*to_qk, f_s).view({m, 1, kHeads, kHeadDim});   // [M, 1, 4, 16]
+  const auto k = LinearForward(*to_qk, f_t).view({m, ww, kHeads, kHeadDim});  // [M, w², 4, 16]
+  const auto v = LinearForward(*to_v, f_t).view({m, ww, kHeads, kHeadDim});
+  const auto p = torch::softmax((q * k).sum(-1) / 4, 1);      // [M, w², 4]
+  const auto a = (p.unsqueeze(-1) * v).sum(1);                // [M, 4, 16]
+  const auto msg = LinearForward(*to_out, a.reshape({m, kDim}));
+  return f_s + FeedForwardForward(*ffn, torch::cat({f_s, msg}, -1));
 }
 
 FineDenseLayerImpl::FineDenseLayerImpl() {
@@ -38,10 +41,15 @@ FineDenseLayerImpl::FineDenseLayerImpl() {
 torch::Tensor FineDenseLayerImpl::forward(const torch::Tensor& f_t, const torch::Tensor& f_s,
                                           int64_t window) {
   const int64_t m = f_t.size(0);
-  const auto msg = lin(f_s.unsqueeze(-1));  // [M, 64, 1]
-  const auto t = f_t.transpose(1, 2).reshape({m, kDim, window, window});
-  const auto z = torch::cat({t, msg.unsqueeze(-1).expand({m, kDim, window, window})}, 1);
-  return (t + mlp_dense->forward(z)).reshape({m, kDim, window * window}).transpose(1, 2);
+  // `lin` is a kernel-1 Conv1d on one point per window: a linear map.
+  const auto msg = torch::linear(f_s, lin->weight.squeeze(-1), lin->bias);  // [M, 64]
+  // The windows stay channels-last ([M, w, w, C] in memory), which is how
+  // f_t arrives and what the convolutions run fastest on (3-5× NCHW here
+  // for these 9×9 maps); no transposing copies either way.
+  const auto t = f_t.reshape({m, window, window, kDim});
+  const auto z = torch::cat({t, msg.view({m, 1, 1, kDim}).expand({m, window, window, kDim})}, -1);
+  const auto y = mlp_dense->forward(z.permute({0, 3, 1, 2}));  // [M, C, w, w], channels-last
+  return (t + y.permute({0, 2, 3, 1})).reshape({m, window * window, kDim});
 }
 
 FineGnnImpl::FineGnnImpl() {
@@ -77,7 +85,7 @@ torch::Tensor GatherWindows(const torch::Tensor& feat, const torch::Tensor& cy,
 }
 
 torch::Tensor FineExpectation(const torch::Tensor& f_s, const torch::Tensor& f_t, int64_t window) {
-  const auto h = torch::softmax(torch::matmul(f_t, f_s.unsqueeze(-1)).squeeze(-1) / 8, -1);
+  const auto h = torch::softmax((f_t * f_s.unsqueeze(1)).sum(-1) / 8, -1);  // [M, w²]
   const auto lin = torch::linspace(-1, 1, window, f_s.options());
   const auto gx = lin.view({1, -1}).expand({window, window}).reshape({-1});
   const auto gy = lin.view({-1, 1}).expand({window, window}).reshape({-1});

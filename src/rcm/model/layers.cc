@@ -73,6 +73,29 @@ torch::Tensor FeedForwardForward(nn::SequentialImpl& ffn, const torch::Tensor& x
   return LinearForward(*ffn.ptr<nn::LinearImpl>(3), h);
 }
 
+torch::Tensor BatchedMatmul(const torch::Tensor& a, const torch::Tensor& b) {
+  constexpr int64_t kMaxMatrices = 64;  // beyond this, per-call overheads dominate
+  TORCH_CHECK(a.dim() >= 2 && a.dim() == b.dim(), "BatchedMatmul: operands of ", a.sizes(),
+              " and ", b.sizes());
+  const int64_t n = a.size(-2), m = b.size(-1);
+  const int64_t count = a.numel() / std::max<int64_t>(1, n * a.size(-1));
+  if (!a.device().is_cpu() || a.dim() == 2 || count > kMaxMatrices || count == 0) {
+    return torch::matmul(a, b);
+  }
+  const auto a3 = a.reshape({count, n, a.size(-1)});
+  const auto b3 = b.reshape({count, b.size(-2), m});
+  std::vector<int64_t> shape(a.sizes().begin(), a.sizes().end());
+  shape.back() = m;
+  if (count == 1) return torch::mm(a3[0], b3[0]).view(shape);
+  // unbind, not a3[i]: the backward of select builds a zero tensor of the
+  // whole batch for each matrix, the backward of unbind one stack.
+  const auto as = a3.unbind(0), bs = b3.unbind(0);
+  std::vector<torch::Tensor> products;
+  products.reserve(count);
+  for (int64_t i = 0; i < count; ++i) products.push_back(torch::mm(as[i], bs[i]));
+  return torch::stack(products).view(shape);
+}
+
 void AttentionWorkspace::Reserve(int threads) {
   if (static_cast<int>(scores.size()) < threads) scores.resize(threads);
 }
@@ -157,20 +180,60 @@ void ExpRowsAvx2(float*, int64_t, int64_t, float*) {}
 
 }  // namespace
 
-torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
-                               const torch::Tensor& v, double scale, long block_elements,
-                               AttentionWorkspace* workspace) {
+namespace {
+
+// Query rows per CPU task: on the 2-core reference machine 128-row tasks with
+// single-threaded products run 25-30 % faster than whole-matrix products
+// split over both threads (the score block stays in cache, and the softmax
+// pass no longer goes to memory).
+constexpr int64_t kTaskRows = 128;
+
+// Rows of one score block: at most block_elements scores, and on the CPU at
+// most kTaskRows rows.
+int64_t BlockRows(int64_t nq, int64_t nk, long block_elements, bool cpu) {
+  int64_t rows = nq;
+  if (block_elements > 0) {
+    rows = std::min(nq, std::max<int64_t>(1, block_elements / nk));
+    if (cpu) rows = std::min(rows, kTaskRows);
+  }
+  return std::max<int64_t>(rows, 1);
+}
+
+// s [n, nk] (contiguous) := softmax of its rows, in place.
+void SoftmaxRowsInPlace(torch::Tensor& s, bool fused_exp) {
+  if (fused_exp) {
+    const int64_t n = s.size(0);
+    std::vector<float> sums(n);
+    ExpRowsAvx2(s.data_ptr<float>(), n, s.size(1), sums.data());
+    s.div_(torch::from_blob(sums.data(), {n, 1}));
+  } else {
+    at::_softmax_out(s, s, 1, false);
+  }
+}
+
+// Runs fn(begin, end) over [0, n) on LibTorch's threads on the CPU (each
+// worker under the caller's thread-local state: InferenceMode, grad mode),
+// in the calling thread elsewhere.
+template <typename Fn>
+void ParallelTasks(bool cpu, int64_t n, const Fn& fn) {
+  if (!cpu) {
+    fn(0, n);
+    return;
+  }
+  // Worker threads do not inherit the caller's InferenceMode or grad mode.
+  const at::ThreadLocalState caller_state;
+  at::parallel_for(0, n, 1, [&](int64_t begin, int64_t end) {
+    at::ThreadLocalStateGuard state_guard(caller_state);
+    fn(begin, end);
+  });
+}
+
+torch::Tensor BlockedAttentionForward(const torch::Tensor& q, const torch::Tensor& k,
+                                      const torch::Tensor& v, double scale, long block_elements,
+                                      AttentionWorkspace* workspace) {
   const int64_t nq = q.size(-2), nk = k.size(-2), d = q.size(-1), dv = v.size(-1);
   std::vector<int64_t> out_shape(q.sizes().begin(), q.sizes().end());
   out_shape.back() = dv;
-  if (nq == 0 || nk == 0) return torch::zeros(out_shape, q.options());
-  // Autograd needs the plain expression (the in-place softmax below is not
-  // differentiable); training sizes are small enough for it.
-  if (torch::GradMode::is_enabled() &&
-      (q.requires_grad() || k.requires_grad() || v.requires_grad())) {
-    // (The power-of-two scale on q is exact and spares a score-sized product.)
-    return torch::softmax(torch::matmul(q * scale, k.transpose(-1, -2)), -1).matmul(v);
-  }
   // A power-of-two scale is exact on either side of the product, so it is
   // applied to q (small) rather than to the scores (large).
   int exponent = 0;
@@ -180,18 +243,9 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
   const auto v3 = v.reshape({-1, nk, dv}).contiguous();
   const int64_t heads = q3.size(0);
   auto out = torch::empty({heads, nq, dv}, q.options());
-  // 128 query rows per task: on the 2-core reference machine 128-row tasks
-  // with single-threaded products run 25-30 % faster than whole-matrix
-  // products split over both threads (the score block stays in cache, and
-  // the softmax pass no longer goes to memory).
   // (A GPU wants few large products instead: there the blocks are only capped.)
-  constexpr int64_t kTaskRows = 128;
   const bool cpu = q.device().is_cpu();
-  int64_t rows = nq;
-  if (block_elements > 0) {
-    rows = std::min(nq, std::max<int64_t>(1, block_elements / nk));
-    if (cpu) rows = std::min(rows, kTaskRows);
-  }
+  const int64_t rows = BlockRows(nq, nk, block_elements, cpu);
   const int64_t tasks_per_head = (nq + rows - 1) / rows;
   AttentionWorkspace local;
   AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
@@ -221,17 +275,94 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
       }
     }
   };
-  if (cpu) {
-    // Worker threads do not inherit the caller's InferenceMode or grad mode.
-    const at::ThreadLocalState caller_state;
-    at::parallel_for(0, heads * tasks_per_head, 1, [&](int64_t begin, int64_t end) {
-      at::ThreadLocalStateGuard state_guard(caller_state);
-      run(at::get_thread_num(), begin, end);
-    });
-  } else {
-    run(0, 0, heads * tasks_per_head);
-  }
+  ParallelTasks(cpu, heads * tasks_per_head, [&](int64_t begin, int64_t end) {
+    run(cpu ? at::get_thread_num() : 0, begin, end);
+  });
   return out.view(out_shape);
+}
+
+// Attention with a memory-light backward pass (as in FlashAttention): the
+// forward keeps only q, k, v and the output; the backward recomputes each
+// block's probabilities P and forms, per head and query block,
+//   dV += Pᵀ·dO,  dS = P ∘ (dO·Vᵀ − rowsum(dO ∘ O)),  dQ = dS·K·scale,
+//   dK += dSᵀ·Q·scale,
+// with the blocks in cache and the heads spread over the threads. Against
+// LibTorch's autograd of softmax(q·kᵀ)·v this spares the score-sized
+// tensors of every layer (kept for the backward, and stacked per head).
+class AttentionFunction : public torch::autograd::Function<AttentionFunction> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& q,
+                               const torch::Tensor& k, const torch::Tensor& v, double scale,
+                               int64_t block_elements) {
+    const auto out = BlockedAttentionForward(q, k, v, scale, block_elements, nullptr);
+    ctx->save_for_backward({q, k, v, out});
+    ctx->saved_data["scale"] = scale;
+    ctx->saved_data["block_elements"] = block_elements;
+    return out;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const double scale = ctx->saved_data["scale"].toDouble();
+    const long block_elements = ctx->saved_data["block_elements"].toInt();
+    const auto &q = saved[0], &k = saved[1], &v = saved[2], &out = saved[3];
+    const int64_t nq = q.size(-2), nk = k.size(-2), d = q.size(-1), dv = v.size(-1);
+    const auto q3 = q.reshape({-1, nq, d}).contiguous();
+    const auto k3 = k.reshape({-1, nk, d}).contiguous();
+    const auto v3 = v.reshape({-1, nk, dv}).contiguous();
+    const auto o3 = out.reshape({-1, nq, dv}).contiguous();
+    const auto do3 = grads[0].reshape({-1, nq, dv}).contiguous();
+    const int64_t heads = q3.size(0);
+    auto dq = torch::empty_like(q3), dk = torch::zeros_like(k3), dvv = torch::zeros_like(v3);
+    const bool cpu = q.device().is_cpu();
+    const bool fused_exp = cpu && HaveAvx2() && q.scalar_type() == torch::kFloat;
+    const int64_t rows = BlockRows(nq, nk, block_elements, cpu);
+    // One head per task: its dK and dV collect every query block.
+    ParallelTasks(cpu, heads, [&](int64_t begin, int64_t end) {
+      auto p = torch::empty({rows, nk}, q.options()), ds = torch::empty({rows, nk}, q.options());
+      for (int64_t h = begin; h < end; ++h) {
+        const auto kh = k3[h], vh = v3[h];
+        auto dkh = dk[h], dvh = dvv[h];
+        for (int64_t start = 0; start < nq; start += rows) {
+          const int64_t n = std::min(rows, nq - start);
+          const auto qb = q3[h].narrow(0, start, n), dob = do3[h].narrow(0, start, n);
+          auto pb = p.narrow(0, 0, n), dsb = ds.narrow(0, 0, n);
+          torch::mm_out(pb, qb, kh.t());
+          pb.mul_(scale);
+          SoftmaxRowsInPlace(pb, fused_exp);
+          dvh.addmm_(pb.t(), dob);
+          torch::mm_out(dsb, dob, vh.t());
+          const auto rowdot = (dob * o3[h].narrow(0, start, n)).sum(1, true);
+          dsb.sub_(rowdot).mul_(pb);
+          auto dqb = dq[h].narrow(0, start, n);
+          torch::mm_out(dqb, dsb, kh);
+          dqb.mul_(scale);
+          dkh.addmm_(dsb.t(), qb, 1.0, scale);
+        }
+      }
+    });
+    return {dq.view(q.sizes()), dk.view(k.sizes()), dvv.view(v.sizes()), torch::Tensor(),
+            torch::Tensor()};
+  }
+};
+
+}  // namespace
+
+torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
+                               const torch::Tensor& v, double scale, long block_elements,
+                               AttentionWorkspace* workspace) {
+  const int64_t nq = q.size(-2), nk = k.size(-2);
+  if (nq == 0 || nk == 0) {
+    std::vector<int64_t> out_shape(q.sizes().begin(), q.sizes().end());
+    out_shape.back() = v.size(-1);
+    return torch::zeros(out_shape, q.options());
+  }
+  if (torch::GradMode::is_enabled() &&
+      (q.requires_grad() || k.requires_grad() || v.requires_grad())) {
+    return AttentionFunction::apply(q, k, v, scale, static_cast<int64_t>(block_elements));
+  }
+  return BlockedAttentionForward(q, k, v, scale, block_elements, workspace);
 }
 
 }  // namespace rcm

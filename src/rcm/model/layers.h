@@ -43,6 +43,15 @@ torch::Tensor LinearForward(torch::nn::LinearImpl& linear, const torch::Tensor& 
 // A FeedForward sequence applied with LinearForward for its two linears.
 torch::Tensor FeedForwardForward(torch::nn::SequentialImpl& ffn, const torch::Tensor& x);
 
+// a·b for a [.., n, k] and b [.., k, m] with the same leading dimensions,
+// like torch::matmul. On the CPU it runs one torch::mm per matrix: LibTorch
+// 1.13's CPU bmm is up to 10× slower than mm when there are several matrices
+// and one operand is a transposed view (4 heads of 1024×64·64×1024: 55 ms
+// against 4.4 ms here), and in training it is 5× slower with the backward
+// pass. Autograd flows through the products. For many small matrices (the
+// fine windows) a broadcast product and sum is faster than either.
+torch::Tensor BatchedMatmul(const torch::Tensor& a, const torch::Tensor& b);
+
 // Reusable scratch memory for attention scores. Fresh multi-megabyte
 // allocations are expensive (every page faults on first touch), so one buffer
 // per worker thread is kept and grown as needed; not shared between

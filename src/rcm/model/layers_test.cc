@@ -45,6 +45,62 @@ TEST(BlockedAttentionTest, ThreadedBlocksEqualThePlainExpression) {
   torch::set_num_threads(saved);
 }
 
+// With autograd: the blocked backward (recomputed probabilities, heads over
+// threads) gives the gradients of the plain expression in double precision,
+// for query counts that are not multiples of the block, a batch of two, and
+// scales on either side of the product.
+TEST(BlockedAttentionTest, GradientsEqualThePlainExpression) {
+  const int saved = torch::get_num_threads();
+  torch::set_num_threads(2);
+  torch::manual_seed(1);
+  for (double scale : {1.0 / 8, 0.3}) {
+    for (long block : {0L, 16L << 20, 600L * 50}) {
+      const auto q = torch::randn({2, 4, 300, 64}), k = torch::randn({2, 4, 600, 64}),
+                 v = torch::randn({2, 4, 600, 64}), g = torch::randn({2, 4, 300, 64});
+      const auto qg = q.clone().requires_grad_(true), kg = k.clone().requires_grad_(true),
+                 vg = v.clone().requires_grad_(true);
+      const auto out = BlockedAttention(qg, kg, vg, scale, block);
+      out.backward(g);
+      const auto qd = q.to(torch::kDouble).requires_grad_(true),
+                 kd = k.to(torch::kDouble).requires_grad_(true),
+                 vd = v.to(torch::kDouble).requires_grad_(true);
+      const auto ref = torch::softmax(torch::matmul(qd * scale, kd.transpose(-1, -2)), -1).matmul(vd);
+      ref.backward(g.to(torch::kDouble));
+      EXPECT_LT(MaxAbsDiff(out, ref), 1e-5) << scale << " " << block;
+      EXPECT_LT(MaxAbsDiff(qg.grad(), qd.grad()), 1e-4) << scale << " " << block;
+      EXPECT_LT(MaxAbsDiff(kg.grad(), kd.grad()), 1e-4) << scale << " " << block;
+      EXPECT_LT(MaxAbsDiff(vg.grad(), vd.grad()), 1e-4) << scale << " " << block;
+    }
+  }
+  // Gradients reach inputs that are views of a larger tensor (as the heads are).
+  const auto x = torch::randn({1, 200, 4, 64}).requires_grad_(true);
+  const auto qkv = x.transpose(1, 2);
+  BlockedAttention(qkv, qkv, qkv, 1.0 / 8, 16L << 20).sum().backward();
+  EXPECT_EQ(x.grad().sizes(), x.sizes());
+  EXPECT_TRUE(torch::isfinite(x.grad()).all().item<bool>());
+  torch::set_num_threads(saved);
+}
+
+// BatchedMatmul equals torch::matmul, with gradients, for transposed views.
+TEST(BatchedMatmulTest, EqualsMatmul) {
+  torch::manual_seed(2);
+  for (int64_t batch : {1, 4, 100}) {
+    const auto a = torch::randn({batch, 64, 50}).requires_grad_(true);
+    const auto b = torch::randn({batch, 70, 64}).requires_grad_(true);
+    const auto ar = a.detach().clone().requires_grad_(true);
+    const auto br = b.detach().clone().requires_grad_(true);
+    const auto y = BatchedMatmul(a.transpose(1, 2), b.transpose(1, 2));
+    const auto yr = torch::matmul(ar.transpose(1, 2), br.transpose(1, 2));
+    EXPECT_EQ(y.sizes(), yr.sizes());
+    EXPECT_LT(MaxAbsDiff(y, yr), 1e-4) << batch;
+    const auto g = torch::randn(y.sizes());
+    y.backward(g);
+    yr.backward(g);
+    EXPECT_LT(MaxAbsDiff(a.grad(), ar.grad()), 1e-4) << batch;
+    EXPECT_LT(MaxAbsDiff(b.grad(), br.grad()), 1e-4) << batch;
+  }
+}
+
 // The oneDNN route of LinearForward gives linear->forward's values and
 // gradients, for inputs above and below its row threshold.
 TEST(LinearForwardTest, EqualsTheModuleForward) {

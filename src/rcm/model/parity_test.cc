@@ -76,7 +76,8 @@ TEST_P(ParityTest, ExtractorSwitcherAndBranches) {
   const bool switched = probs[0][0].item<float>() > 0.5f;
   EXPECT_EQ(switched, GetParam().switched);
   EXPECT_EQ(switched, Ref("switch")[0].item<bool>());
-  const auto src = f.Slice(switched ? 1 : 0), tgt = f.Slice(switched ? 0 : 1);
+  const auto fs = f.Split();
+  const auto &src = fs[switched ? 1 : 0], &tgt = fs[switched ? 0 : 1];
 
   // Keypoints: same set and order, scores within float noise.
   const auto kp = SelectKeypoints(src.scores[0], img0.size(2), img0.size(3), options_);
@@ -152,7 +153,8 @@ TEST_P(ParityTest, FineFromFixtureMatches) {
   const bool switched = GetParam().switched;
   const auto img0 = Ref("in.image0"), img1 = Ref("in.image1");
   const auto f = model_->extractor->Forward(torch::cat({img0, img1}), options_.nms_radius);
-  const auto src = f.Slice(switched ? 1 : 0), tgt = f.Slice(switched ? 0 : 1);
+  const auto fs = f.Split();
+  const auto &src = fs[switched ? 1 : 0], &tgt = fs[switched ? 0 : 1];
   const int64_t grid_w = img0.size(3) / model_->config.coarse_stride();
   const auto expec = model_->Refine(src.feat_f, tgt.feat_f, Ref("desc0"), Ref("desc1"),
                                     Ref("keypoints0")[0], Ref("i_ids"), Ref("j_ids"), grid_w);

@@ -157,9 +157,10 @@ std::vector<PairOutput> RcmModelImpl::Match(const torch::Tensor& images0,
   const auto f1 = extractor->Forward(images1, options.nms_radius, options.encoder_strip_elements);
   const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
   const ImageSize full{images0.size(2), images0.size(3)};
+  const auto f0s = f0.Split(), f1s = f1.Split();
   std::vector<PairOutput> outputs;
   for (int64_t i = 0; i < b; ++i) {
-    outputs.push_back(MatchFeatures(f0.Slice(i), f1.Slice(i), probs[i],
+    outputs.push_back(MatchFeatures(f0s[i], f1s[i], probs[i],
                                     valid0.empty() ? full : valid0[i],
                                     valid1.empty() ? full : valid1[i], options));
   }

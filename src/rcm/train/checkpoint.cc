@@ -107,7 +107,8 @@ CheckpointInfo LoadCheckpoint(const std::string& path, torch::nn::Module& model,
       RCM_CHECK(it->second.sizes() == np.second.sizes(), path, ": ", k, name, " has shape ",
                 it->second.sizes(), ", the parameter ", np.second.sizes());
       optim_keys.erase(k + name);
-      return it->second.to(np.second.options()).clone();
+      // In the parameter's layout (channels-last convolutions), as AdamW made it.
+      return it->second.to(np.second.options()).clone(np.second.suggest_memory_format());
     };
     auto s = std::make_unique<torch::optim::AdamWParamState>();
     s->exp_avg(get("exp_avg"));

@@ -82,6 +82,7 @@ std::vector<CoarsePass> ForwardCoarse(RcmModelImpl& model, const torch::Tensor& 
     labels = CornerLabels(torch::cat({images0, images1}, 0), *options.detector_labels, valid);
   }
 
+  const std::vector<ImageFeatures> per_image = f.Split();
   std::vector<CoarsePass> passes;
   for (int64_t b = 0; b < batch; ++b) {
     CoarsePass pass;
@@ -89,8 +90,8 @@ std::vector<CoarsePass> ForwardCoarse(RcmModelImpl& model, const torch::Tensor& 
     pass.switched = !force_switch.empty() && force_switch[b].has_value()
                         ? *force_switch[b]
                         : decisions[b].item<bool>();
-    const auto src = f.Slice(pass.switched ? batch + b : b);
-    const auto tgt = f.Slice(pass.switched ? b : batch + b);
+    const ImageFeatures& src = per_image[pass.switched ? batch + b : b];
+    const ImageFeatures& tgt = per_image[pass.switched ? b : batch + b];
     const ImageSize v0 = valid0.empty() ? full : valid0[b];
     const ImageSize v1 = valid1.empty() ? full : valid1[b];
     const ImageSize valid_s = pass.switched ? v1 : v0, valid_t = pass.switched ? v0 : v1;
