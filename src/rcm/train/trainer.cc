@@ -95,57 +95,71 @@ void TrainerOptions::Check() const {
   }
 }
 
+namespace {
+
+// Every plain field of TrainerOptions once, under its JSON group ("" for the
+// top level) and key, for ToJson and FromJson alike. (The two enums, variant
+// and loss.coarse_type, are converted by name in those functions.)
+template <typename Options, typename Visit>
+void ForEachJsonField(Options& o, Visit&& field) {
+  field("", "init_weights", o.init_weights);
+  field("", "he_init", o.he_init);
+  field("", "steps", o.steps);
+  field("", "batch_size", o.batch_size);
+  field("", "lr", o.lr);
+  field("", "weight_decay", o.weight_decay);
+  field("", "beta1", o.beta1);
+  field("", "beta2", o.beta2);
+  field("", "adam_eps", o.adam_eps);
+  field("", "warmup_steps", o.warmup_steps);
+  field("", "final_lr_ratio", o.final_lr_ratio);
+  field("", "grad_clip_norm", o.grad_clip_norm);
+  field("", "seed", o.seed);
+  field("", "max_keypoints", o.max_keypoints);
+  field("", "pad_keypoints_to", o.pad_keypoints_to);
+  field("", "freeze_extractor", o.freeze_extractor);
+  field("loss", "focal_alpha", o.loss.focal_alpha);
+  field("loss", "focal_gamma", o.loss.focal_gamma);
+  field("loss", "probability_epsilon", o.loss.probability_epsilon);
+  field("loss", "coarse_pos_weight", o.loss.coarse_pos_weight);
+  field("loss", "coarse_neg_weight", o.loss.coarse_neg_weight);
+  field("loss", "switch_gamma", o.loss.switch_gamma);
+  field("loss", "coarse_weight", o.loss.coarse_weight);
+  field("loss", "fine_weight", o.loss.fine_weight);
+  field("loss", "switch_weight", o.loss.switch_weight);
+  field("loss", "detector_weight", o.loss.detector_weight);
+  field("detector_labels", "image_sigma", o.detector_labels.image_sigma);
+  field("detector_labels", "window_sigma", o.detector_labels.window_sigma);
+  field("detector_labels", "relative_threshold", o.detector_labels.relative_threshold);
+  field("detector_labels", "absolute_threshold", o.detector_labels.absolute_threshold);
+  field("detector_labels", "nms_radius", o.detector_labels.nms_radius);
+  field("detector_labels", "border", o.detector_labels.border);
+  field("detector_labels", "cell", o.detector_labels.cell);
+  field("fine_sampling", "max_ratio", o.fine_sampling.max_ratio);
+  field("fine_sampling", "min_gt_pad", o.fine_sampling.min_gt_pad);
+  field("", "attention_block_elements", o.attention_block_elements);
+  field("", "match_threshold", o.match_threshold);
+  field("", "output_dir", o.output_dir);
+  field("", "checkpoint_every", o.checkpoint_every);
+  field("", "keep_checkpoints", o.keep_checkpoints);
+  field("", "validate_every", o.validate_every);
+  field("", "validation_pairs", o.validation_pairs);
+  field("", "validation_precision_px", o.validation_precision_px);
+  field("", "max_seconds", o.max_seconds);
+  field("", "workers", o.workers);
+  field("", "prefetch", o.prefetch);
+  field("", "device", o.device);
+}
+
+}  // namespace
+
 std::string TrainerOptions::ToJson() const {
   Json j;
   j["variant"] = VariantName(variant);
-  j["init_weights"] = init_weights;
-  j["he_init"] = he_init;
-  j["steps"] = steps;
-  j["batch_size"] = batch_size;
-  j["lr"] = lr;
-  j["weight_decay"] = weight_decay;
-  j["beta1"] = beta1;
-  j["beta2"] = beta2;
-  j["adam_eps"] = adam_eps;
-  j["warmup_steps"] = warmup_steps;
-  j["final_lr_ratio"] = final_lr_ratio;
-  j["grad_clip_norm"] = grad_clip_norm;
-  j["seed"] = seed;
-  j["max_keypoints"] = max_keypoints;
-  j["pad_keypoints_to"] = pad_keypoints_to;
-  j["freeze_extractor"] = freeze_extractor;
-  j["loss"] = {{"coarse_type", loss.coarse_type == CoarseLossType::kNll ? "nll" : "focal"},
-               {"focal_alpha", loss.focal_alpha},
-               {"focal_gamma", loss.focal_gamma},
-               {"probability_epsilon", loss.probability_epsilon},
-               {"coarse_pos_weight", loss.coarse_pos_weight},
-               {"coarse_neg_weight", loss.coarse_neg_weight},
-               {"switch_gamma", loss.switch_gamma},
-               {"coarse_weight", loss.coarse_weight},
-               {"fine_weight", loss.fine_weight},
-               {"switch_weight", loss.switch_weight},
-               {"detector_weight", loss.detector_weight}};
-  j["detector_labels"] = {{"image_sigma", detector_labels.image_sigma},
-                          {"window_sigma", detector_labels.window_sigma},
-                          {"relative_threshold", detector_labels.relative_threshold},
-                          {"absolute_threshold", detector_labels.absolute_threshold},
-                          {"nms_radius", detector_labels.nms_radius},
-                          {"border", detector_labels.border},
-                          {"cell", detector_labels.cell}};
-  j["fine_sampling"] = {{"max_ratio", fine_sampling.max_ratio},
-                        {"min_gt_pad", fine_sampling.min_gt_pad}};
-  j["attention_block_elements"] = attention_block_elements;
-  j["match_threshold"] = match_threshold;
-  j["output_dir"] = output_dir;
-  j["checkpoint_every"] = checkpoint_every;
-  j["keep_checkpoints"] = keep_checkpoints;
-  j["validate_every"] = validate_every;
-  j["validation_pairs"] = validation_pairs;
-  j["validation_precision_px"] = validation_precision_px;
-  j["max_seconds"] = max_seconds;
-  j["workers"] = workers;
-  j["prefetch"] = prefetch;
-  j["device"] = device;
+  j["loss"]["coarse_type"] = loss.coarse_type == CoarseLossType::kNll ? "nll" : "focal";
+  ForEachJsonField(*this, [&j](const char* group, const char* key, const auto& value) {
+    (*group != 0 ? j[group][key] : j[key]) = value;
+  });
   return j.dump(2);
 }
 
@@ -157,70 +171,20 @@ TrainerOptions TrainerOptions::FromJson(const std::string& text) {
     RCM_THROW("cannot parse trainer options: ", e.what());
   }
   TrainerOptions o;
-  auto get = [&](const Json& obj, const char* key, auto& field) {
-    if (obj.contains(key)) field = obj.at(key).get<std::decay_t<decltype(field)>>();
-  };
   try {
     if (j.contains("variant")) o.variant = ParseVariant(j.at("variant").get<std::string>());
-    get(j, "init_weights", o.init_weights);
-    get(j, "he_init", o.he_init);
-    get(j, "steps", o.steps);
-    get(j, "batch_size", o.batch_size);
-    get(j, "lr", o.lr);
-    get(j, "weight_decay", o.weight_decay);
-    get(j, "beta1", o.beta1);
-    get(j, "beta2", o.beta2);
-    get(j, "adam_eps", o.adam_eps);
-    get(j, "warmup_steps", o.warmup_steps);
-    get(j, "final_lr_ratio", o.final_lr_ratio);
-    get(j, "grad_clip_norm", o.grad_clip_norm);
-    get(j, "seed", o.seed);
-    get(j, "max_keypoints", o.max_keypoints);
-    get(j, "pad_keypoints_to", o.pad_keypoints_to);
-    get(j, "freeze_extractor", o.freeze_extractor);
-    if (j.contains("loss")) {
-      const Json& l = j.at("loss");
-      if (l.contains("coarse_type")) {
-        o.loss.coarse_type =
-            l.at("coarse_type") == "nll" ? CoarseLossType::kNll : CoarseLossType::kFocal;
+    if (j.contains("loss") && j.at("loss").contains("coarse_type")) {
+      o.loss.coarse_type =
+          j.at("loss").at("coarse_type") == "nll" ? CoarseLossType::kNll : CoarseLossType::kFocal;
+    }
+    // Absent fields keep their defaults (files from older versions).
+    ForEachJsonField(o, [&j](const char* group, const char* key, auto& value) {
+      const Json* obj = &j;
+      if (*group != 0) obj = j.contains(group) ? &j.at(group) : nullptr;
+      if (obj != nullptr && obj->contains(key)) {
+        value = obj->at(key).get<std::decay_t<decltype(value)>>();
       }
-      get(l, "focal_alpha", o.loss.focal_alpha);
-      get(l, "focal_gamma", o.loss.focal_gamma);
-      get(l, "probability_epsilon", o.loss.probability_epsilon);
-      get(l, "coarse_pos_weight", o.loss.coarse_pos_weight);
-      get(l, "coarse_neg_weight", o.loss.coarse_neg_weight);
-      get(l, "switch_gamma", o.loss.switch_gamma);
-      get(l, "coarse_weight", o.loss.coarse_weight);
-      get(l, "fine_weight", o.loss.fine_weight);
-      get(l, "switch_weight", o.loss.switch_weight);
-      get(l, "detector_weight", o.loss.detector_weight);
-    }
-    if (j.contains("detector_labels")) {
-      const Json& d = j.at("detector_labels");
-      get(d, "image_sigma", o.detector_labels.image_sigma);
-      get(d, "window_sigma", o.detector_labels.window_sigma);
-      get(d, "relative_threshold", o.detector_labels.relative_threshold);
-      get(d, "absolute_threshold", o.detector_labels.absolute_threshold);
-      get(d, "nms_radius", o.detector_labels.nms_radius);
-      get(d, "border", o.detector_labels.border);
-      get(d, "cell", o.detector_labels.cell);
-    }
-    if (j.contains("fine_sampling")) {
-      get(j.at("fine_sampling"), "max_ratio", o.fine_sampling.max_ratio);
-      get(j.at("fine_sampling"), "min_gt_pad", o.fine_sampling.min_gt_pad);
-    }
-    get(j, "attention_block_elements", o.attention_block_elements);
-    get(j, "match_threshold", o.match_threshold);
-    get(j, "output_dir", o.output_dir);
-    get(j, "checkpoint_every", o.checkpoint_every);
-    get(j, "keep_checkpoints", o.keep_checkpoints);
-    get(j, "validate_every", o.validate_every);
-    get(j, "validation_pairs", o.validation_pairs);
-    get(j, "validation_precision_px", o.validation_precision_px);
-    get(j, "max_seconds", o.max_seconds);
-    get(j, "workers", o.workers);
-    get(j, "prefetch", o.prefetch);
-    get(j, "device", o.device);
+    });
   } catch (const nlohmann::json::exception& e) {
     RCM_THROW("bad trainer options: ", e.what());
   }

@@ -79,8 +79,25 @@ TEST(TrainerOptionsTest, JsonRoundTripAndCompatibility) {
   o.loss.coarse_type = CoarseLossType::kNll;
   o.loss.detector_weight = 0.5;
   o.detector_labels.relative_threshold = 0.02;
+  o.fine_sampling.min_gt_pad = 17;
   const TrainerOptions back = TrainerOptions::FromJson(o.ToJson());
   EXPECT_EQ(back.ToJson(), o.ToJson());
+  EXPECT_EQ(back.variant, Variant::kRcmLite);
+  EXPECT_EQ(back.output_dir, "x");
+  EXPECT_DOUBLE_EQ(back.lr, 3e-4);
+  EXPECT_FALSE(back.freeze_extractor);
+  EXPECT_EQ(back.loss.coarse_type, CoarseLossType::kNll);
+  EXPECT_DOUBLE_EQ(back.loss.detector_weight, 0.5);
+  EXPECT_DOUBLE_EQ(back.detector_labels.relative_threshold, 0.02);
+  EXPECT_EQ(back.fine_sampling.min_gt_pad, 17);
+  // Fields a file lacks keep their defaults; nested groups may be partial.
+  const TrainerOptions partial =
+      TrainerOptions::FromJson(R"({"steps": 12, "loss": {"fine_weight": 2.5}})");
+  EXPECT_EQ(partial.steps, 12);
+  EXPECT_DOUBLE_EQ(partial.loss.fine_weight, 2.5);
+  EXPECT_DOUBLE_EQ(partial.loss.focal_alpha, TrainerOptions().loss.focal_alpha);
+  EXPECT_EQ(partial.batch_size, TrainerOptions().batch_size);
+  EXPECT_THROW(TrainerOptions::FromJson(R"({"steps": "many"})"), Error);
   EXPECT_EQ(back.FirstIncompatibleField(o), "");
   TrainerOptions longer = o;
   longer.steps = 5 * o.steps;
