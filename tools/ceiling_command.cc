@@ -183,7 +183,7 @@ void RunCeiling(CeilingCommandOptions o) {
   RcmModel model{nullptr};
   Variant variant = o.variant == "rcm-lite" ? Variant::kRcmLite : Variant::kRcm;
   if (!o.weights.empty()) {
-    model = LoadModelOrCheckpoint(o.weights, torch::Device(o.device));
+    model = LoadRcmModel(o.weights, torch::Device(o.device));
     RCM_CHECK(o.variant.empty() || model->config.variant == variant, "--variant ", o.variant,
               " does not match the weights ", o.weights, " (", VariantName(model->config.variant),
               ")");

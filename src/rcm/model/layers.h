@@ -66,8 +66,10 @@ struct AttentionWorkspace {
 };
 
 // softmax(q·kᵀ·scale)·v for q [.., Nq, d], k, v [.., Nk, d], exact (softmax
-// rows are independent). Without autograd it runs per head in query blocks
-// whose scores hold at most `block_elements` floats (0: one block per head).
+// rows are independent). It runs per head in query blocks whose scores hold
+// at most `block_elements` floats (0: one block per head); under autograd the
+// backward pass recomputes each block's probabilities instead of keeping the
+// scores (as FlashAttention does), with the heads spread over the threads.
 // On the CPU the blocks are also at most 128 rows, and they are spread over
 // LibTorch's threads as independent tasks with single-threaded matrix
 // products, so that each score block stays in cache. Keys and values are

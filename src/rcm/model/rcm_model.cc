@@ -1,5 +1,6 @@
 #include "rcm/model/rcm_model.h"
 
+#include <cstring>
 #include <fstream>
 
 #include "rcm/io/safetensors.h"
@@ -190,12 +191,24 @@ Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights) {
 RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
                        const std::string& source_name) {
   RCM_CHECK(!weights.empty(), "no tensors in ", source_name);
-  const std::string prefix = "matcher.";
-  bool prefixed = true;
-  for (const auto& kv : weights) prefixed = prefixed && kv.first.rfind(prefix, 0) == 0;
-  if (prefixed) {
+  auto starts = [](const std::string& key, const char* prefix) {
+    return key.rfind(prefix, 0) == 0;
+  };
+  // Our training checkpoints (rcm/train/checkpoint.h) hold the model under
+  // "model/" (no module of the model is called that) beside the optimizer
+  // and trainer state; the authors' Lightning checkpoints prefix every key
+  // with "matcher.".
+  bool any_model = false, all_matcher = true;
+  for (const auto& kv : weights) {
+    any_model = any_model || starts(kv.first, "model/");
+    all_matcher = all_matcher && starts(kv.first, "matcher.");
+  }
+  const char* prefix = any_model ? "model/" : all_matcher ? "matcher." : "";
+  if (*prefix != 0) {
     std::map<std::string, torch::Tensor> stripped;
-    for (auto& kv : weights) stripped[kv.first.substr(prefix.size())] = kv.second;
+    for (auto& kv : weights) {
+      if (starts(kv.first, prefix)) stripped[kv.first.substr(std::strlen(prefix))] = kv.second;
+    }
     weights = std::move(stripped);
   }
   RcmModel model(ModelConfig(DetectVariant(weights)));

@@ -98,13 +98,15 @@ Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights);
 
 // Builds the model the weights describe and loads them strictly (a missing,
 // unexpected or wrongly shaped tensor is an error naming it). Keys prefixed
-// `matcher.` (the authors' Lightning checkpoints) are accepted. F16/BF16 are
+// `matcher.` (the authors' Lightning checkpoints) are accepted, and so are
+// our training checkpoints (rcm/train/checkpoint.h: the model under
+// `model/`, the optimizer under `optim/`, which is ignored). F16/BF16 are
 // upcast to float32. `source_name` names the weights in errors.
 RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
                        const std::string& source_name);
 
-// Reads a safetensors file and builds the model (see BuildRcmModel), in eval
-// mode on `device`.
+// Reads a safetensors file (inference weights or a training checkpoint) and
+// builds the model (see BuildRcmModel), in eval mode on `device`.
 RcmModel LoadRcmModel(const std::string& path, const torch::Device& device = torch::kCPU);
 
 }  // namespace rcm

@@ -267,14 +267,14 @@ TEST_F(CeilingTest, LoadsWeightsAndTrainingCheckpoints) {
   info.step = 3;
   const std::string ckpt = (dir / "step_00000003.safetensors").string();
   SaveCheckpoint(ckpt, *model, named, optimizer, info);
-  const RcmModel from_ckpt = LoadModelOrCheckpoint(ckpt);
+  const RcmModel from_ckpt = LoadRcmModel(ckpt);
   EXPECT_TRUE(from_ckpt->config.lite());
   EXPECT_TRUE(torch::equal(from_ckpt->dustbin, model->dustbin));
   const std::string weights = (dir / "w.safetensors").string();
   ExportWeights(weights, *model);
-  const RcmModel from_weights = LoadModelOrCheckpoint(weights);
+  const RcmModel from_weights = LoadRcmModel(weights);
   EXPECT_TRUE(torch::allclose(from_weights->dustbin, model->dustbin, 1e-2, 1e-3));
-  ExpectError([&] { LoadModelOrCheckpoint((dir / "none.safetensors").string()); },
+  ExpectError([&] { LoadRcmModel((dir / "none.safetensors").string()); },
               "cannot open weights file");
   std::filesystem::remove_all(dir);
 }

@@ -178,30 +178,4 @@ void ExportWeights(const std::string& path, const torch::nn::Module& model,
   WriteSafetensors(path, ToDtype(StateDict(model), torch::kHalf), metadata);
 }
 
-RcmModel LoadModelOrCheckpoint(const std::string& path, const torch::Device& device) {
-  {
-    std::ifstream in(path, std::ios::binary);
-    RCM_CHECK(in.good(), "cannot open weights file ", path);
-    char magic[2] = {0, 0};
-    in.read(magic, 2);
-    // A PyTorch zip: LoadRcmModel explains how to convert it.
-    if (magic[0] == 'P' && magic[1] == 'K') return LoadRcmModel(path, device);
-  }
-  SafetensorsFile file = ReadSafetensors(path);
-  bool checkpoint = false;
-  for (const auto& kv : file.tensors) checkpoint = checkpoint || kv.first.rfind("model/", 0) == 0;
-  std::map<std::string, torch::Tensor> weights;
-  if (checkpoint) {
-    for (auto& kv : file.tensors) {
-      if (kv.first.rfind("model/", 0) == 0) weights[kv.first.substr(6)] = std::move(kv.second);
-    }
-  } else {
-    weights = std::move(file.tensors);
-  }
-  RcmModel model =
-      BuildRcmModel(std::move(weights), checkpoint ? path + " (training checkpoint)" : path);
-  model->to(device);
-  return model;
-}
-
 }  // namespace rcm

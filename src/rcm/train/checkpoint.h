@@ -79,9 +79,7 @@ class CheckpointDir {
 void ExportWeights(const std::string& path, const torch::nn::Module& model,
                    const std::map<std::string, std::string>& metadata = {});
 
-// Loads inference weights (LoadRcmModel: the model's state dict, F16 or F32)
-// or the model part of a training checkpoint (keys "model/…", above), in
-// eval mode on `device`; a PyTorch zip gets LoadRcmModel's conversion hint.
-RcmModel LoadModelOrCheckpoint(const std::string& path, const torch::Device& device = torch::kCPU);
+// (LoadRcmModel, rcm/model/rcm_model.h, loads the model part of a checkpoint
+// as well as exported weights.)
 
 }  // namespace rcm
