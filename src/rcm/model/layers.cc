@@ -199,6 +199,11 @@ int64_t BlockRows(int64_t nq, int64_t nk, long block_elements, bool cpu) {
   return std::max<int64_t>(rows, 1);
 }
 
+// Whether score blocks for q can take the AVX2 exp kernel (CPU floats).
+bool UseFusedExp(const torch::Tensor& q) {
+  return q.device().is_cpu() && HaveAvx2() && q.scalar_type() == torch::kFloat;
+}
+
 // s [n, nk] (contiguous) := softmax of its rows, in place.
 void SoftmaxRowsInPlace(torch::Tensor& s, bool fused_exp) {
   if (fused_exp) {
@@ -207,6 +212,7 @@ void SoftmaxRowsInPlace(torch::Tensor& s, bool fused_exp) {
     ExpRowsAvx2(s.data_ptr<float>(), n, s.size(1), sums.data());
     s.div_(torch::from_blob(sums.data(), {n, 1}));
   } else {
+    // In place: the row softmax reads each element before writing it.
     at::_softmax_out(s, s, 1, false);
   }
 }
@@ -254,7 +260,7 @@ torch::Tensor BlockedAttentionForward(const torch::Tensor& q, const torch::Tenso
   // Each thread's buffer is sized before the parallel region (no allocation
   // races); inside it the products and the softmax run single-threaded.
   for (int t = 0; t < threads; ++t) ws.Buffer(t, rows, nk, q.options());
-  const bool fused_exp = cpu && HaveAvx2() && q.scalar_type() == torch::kFloat;
+  const bool fused_exp = UseFusedExp(q);
   auto run = [&](int thread, int64_t begin, int64_t end) {
     for (int64_t task = begin; task < end; ++task) {
       const int64_t h = task / tasks_per_head, start = (task % tasks_per_head) * rows;
@@ -269,8 +275,7 @@ torch::Tensor BlockedAttentionForward(const torch::Tensor& q, const torch::Tenso
         torch::mm_out(o, s, v3[h]);
         o.div_(torch::from_blob(sums.data(), {n, 1}));
       } else {
-        // In place: the row softmax reads each element before writing it.
-        at::_softmax_out(s, s, 1, false);
+        SoftmaxRowsInPlace(s, false);
         torch::mm_out(o, s, v3[h]);
       }
     }
@@ -316,7 +321,7 @@ class AttentionFunction : public torch::autograd::Function<AttentionFunction> {
     const int64_t heads = q3.size(0);
     auto dq = torch::empty_like(q3), dk = torch::zeros_like(k3), dvv = torch::zeros_like(v3);
     const bool cpu = q.device().is_cpu();
-    const bool fused_exp = cpu && HaveAvx2() && q.scalar_type() == torch::kFloat;
+    const bool fused_exp = UseFusedExp(q);
     const int64_t rows = BlockRows(nq, nk, block_elements, cpu);
     // One head per task: its dK and dV collect every query block.
     ParallelTasks(cpu, heads, [&](int64_t begin, int64_t end) {

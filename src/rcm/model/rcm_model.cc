@@ -195,15 +195,15 @@ RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
     return key.rfind(prefix, 0) == 0;
   };
   // Our training checkpoints (rcm/train/checkpoint.h) hold the model under
-  // "model/" (no module of the model is called that) beside the optimizer
-  // and trainer state; the authors' Lightning checkpoints prefix every key
-  // with "matcher.".
+  // kCheckpointModelPrefix (no module of the model is called "model") beside
+  // the optimizer and trainer state; the authors' Lightning checkpoints
+  // prefix every key with "matcher.".
   bool any_model = false, all_matcher = true;
   for (const auto& kv : weights) {
-    any_model = any_model || starts(kv.first, "model/");
+    any_model = any_model || starts(kv.first, kCheckpointModelPrefix);
     all_matcher = all_matcher && starts(kv.first, "matcher.");
   }
-  const char* prefix = any_model ? "model/" : all_matcher ? "matcher." : "";
+  const char* prefix = any_model ? kCheckpointModelPrefix : all_matcher ? "matcher." : "";
   if (*prefix != 0) {
     std::map<std::string, torch::Tensor> stripped;
     for (auto& kv : weights) {

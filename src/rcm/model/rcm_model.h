@@ -105,6 +105,10 @@ Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights);
 RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
                        const std::string& source_name);
 
+// Prefix of the model's tensors in a training checkpoint
+// (rcm/train/checkpoint.h writes it, BuildRcmModel recognises it).
+inline constexpr char kCheckpointModelPrefix[] = "model/";
+
 // Reads a safetensors file (inference weights or a training checkpoint) and
 // builds the model (see BuildRcmModel), in eval mode on `device`.
 RcmModel LoadRcmModel(const std::string& path, const torch::Device& device = torch::kCPU);

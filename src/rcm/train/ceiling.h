@@ -34,7 +34,6 @@
 
 #include "rcm/model/config.h"
 #include "rcm/model/rcm_model.h"
-#include "rcm/train/checkpoint.h"
 #include "rcm/train/detector_labels.h"
 #include "rcm/train/pair_source.h"
 #include "rcm/train/supervision.h"

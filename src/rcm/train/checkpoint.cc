@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -32,7 +33,7 @@ void SaveCheckpoint(const std::string& path, const torch::nn::Module& model,
                     const NamedParameters& optimized, const torch::optim::AdamW& optimizer,
                     const CheckpointInfo& info) {
   std::map<std::string, torch::Tensor> tensors;
-  for (auto& kv : StateDict(model)) tensors["model/" + kv.first] = kv.second;
+  for (auto& kv : StateDict(model)) tensors[kCheckpointModelPrefix + kv.first] = kv.second;
   const auto& state = optimizer.state();
   for (const auto& np : optimized) {
     const auto it = state.find(StateKey(np.second));
@@ -84,8 +85,8 @@ CheckpointInfo LoadCheckpoint(const std::string& path, torch::nn::Module& model,
   std::map<std::string, torch::Tensor> model_tensors;
   std::set<std::string> optim_keys;
   for (const auto& kv : file.tensors) {
-    if (kv.first.rfind("model/", 0) == 0) {
-      model_tensors[kv.first.substr(6)] = kv.second;
+    if (kv.first.rfind(kCheckpointModelPrefix, 0) == 0) {
+      model_tensors[kv.first.substr(std::strlen(kCheckpointModelPrefix))] = kv.second;
     } else if (kv.first.rfind("optim/", 0) == 0) {
       optim_keys.insert(kv.first);
     } else {
