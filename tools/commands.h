@@ -27,6 +27,9 @@ void AddPackCommand(CLI::App& app);
 // `rcm train --photos PACK --output DIR ...` (tools/train_command.cc).
 void AddTrainCommand(CLI::App& app);
 
+// `rcm import-base FILE --output BASE` (tools/import_base_command.cc).
+void AddImportBaseCommand(CLI::App& app);
+
 // `rcm ceiling --photos PACK ...` (tools/ceiling_command.cc).
 void AddCeilingCommand(CLI::App& app);
 

@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   rcm::AddEvalCommand(app);
   rcm::AddPackCommand(app);
 #endif
+  rcm::AddImportBaseCommand(app);
   rcm::AddTrainCommand(app);
   rcm::AddCeilingCommand(app);
 

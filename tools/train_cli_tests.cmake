@@ -14,3 +14,21 @@ rcm_cli_test(train_corrupt_pack 1 "rcm: error: .*corrupt_pack\\.safetensors"
 rcm_cli_test(train_bad_variant 1 "rcm: error: .*--variant takes rcm or rcm-lite"
              COMMAND train --variant big --photos x --output ${train_out}/run_c)
 # (Run-folder safety, resume and --force are tested in src/rcm/train/trainer_test.cc.)
+
+# `rcm import-base`: bad inputs are one clear error line, and nothing is
+# overwritten (the conversion itself is tested in src/rcm/model/extractor_base_test.cc).
+set(base_out ${out}/import_base)
+file(MAKE_DIRECTORY ${base_out})
+rcm_cli_test(import_base_missing 1 "rcm: error: .*base file .*no_such_base\\.safetensors does not exist"
+             COMMAND import-base ${base_out}/no_such_base.safetensors --output ${base_out}/a.safetensors)
+file(WRITE ${base_out}/corrupt_base.safetensors "not a safetensors file")
+rcm_cli_test(import_base_corrupt 1 "rcm: error: .*corrupt_base\\.safetensors"
+             COMMAND import-base ${base_out}/corrupt_base.safetensors --output ${base_out}/b.safetensors)
+file(WRITE ${base_out}/existing.safetensors "an earlier conversion")
+rcm_cli_test(import_base_existing_output 1 "rcm: error: .*existing\\.safetensors exists; pass --force"
+             COMMAND import-base ${base_out}/corrupt_base.safetensors --output ${base_out}/existing.safetensors)
+rcm_cli_test(import_base_output_is_input 1 "rcm: error: .*refusing to write --output over the input"
+             COMMAND import-base ${base_out}/corrupt_base.safetensors --output ${base_out}/corrupt_base.safetensors)
+rcm_cli_test(train_missing_base 1 "rcm: error: .*--init-extractor .*no_such_base\\.safetensors does not exist"
+             COMMAND train --photos ${train_out}/corrupt_pack.safetensors --output ${train_out}/run_d
+                     --init-extractor ${base_out}/no_such_base.safetensors)

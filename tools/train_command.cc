@@ -12,6 +12,7 @@
 #include <torch/torch.h>
 
 #if RCM_WITH_OPENCV
+#include "rcm/eval/training_validation.h"
 #include "rcm/geometry/homography.h"
 #endif
 #include "rcm/train/homography_pairs.h"
@@ -30,6 +31,12 @@ struct TrainCommandOptions {
   std::string size = "320x240";
   double max_scale = HomographyPairOptions().max_scale;
   int threads = 2;
+  std::string coarse_loss = "focal";
+  // Real-data validation (OpenCV builds only).
+  std::vector<std::string> real_homography;
+  std::string real_pose_pairs, real_pose_images;
+  int64_t real_every = 0;
+  std::vector<std::string> real_baselines = {"orb", "akaze"};
   TrainerOptions trainer;
 };
 
@@ -68,10 +75,35 @@ ValidationExtension HomographyAccuracy(double threshold) {
   };
   return ext;
 }
+
+// Homography accuracy on the synthetic pairs, and, when asked, the real-data
+// benchmarks (rcm/eval/training_validation.h) in one extension.
+ValidationExtension MakeValidation(const TrainCommandOptions& o) {
+  ValidationExtension ext = HomographyAccuracy(3.0);
+  if (o.real_homography.empty() && o.real_pose_pairs.empty()) return ext;
+  RealDataValidationOptions r;
+  for (const auto& d : o.real_homography) r.homography_dirs.emplace_back(d);
+  r.pose_pairs = o.real_pose_pairs;
+  r.pose_images = o.real_pose_images;
+  r.every = o.real_every;
+  r.baselines = o.real_baselines;
+  ValidationExtension real = RealDataValidation(r, o.trainer.steps);
+  ext.metric_names.insert(ext.metric_names.end(), real.metric_names.begin(),
+                          real.metric_names.end());
+  ext.evaluate_model = real.evaluate_model;
+  ext.plotted = real.plotted;
+  ext.plotted.push_back("hom_acc");
+  ext.reference_lines = real.reference_lines;
+  return ext;
+}
 #else
 // Without OpenCV (a GPU machine's LibTorch build) there is no RANSAC: the
 // validation reports matches, precision and switcher accuracy only.
-ValidationExtension HomographyAccuracy(double) { return {}; }
+ValidationExtension MakeValidation(const TrainCommandOptions& o) {
+  RCM_CHECK(o.real_homography.empty() && o.real_pose_pairs.empty(),
+            "real-data validation needs the OpenCV build of rcm");
+  return {};
+}
 #endif
 
 void RunTrain(TrainCommandOptions o) {
@@ -89,6 +121,11 @@ void RunTrain(TrainCommandOptions o) {
       pairs.width <= 0 || pairs.height <= 0) {
     RCM_THROW("--size takes WxH, got '", o.size, "'");
   }
+  if (o.coarse_loss == "nll") {
+    t.loss.coarse_type = CoarseLossType::kNll;
+  } else if (o.coarse_loss != "focal") {
+    RCM_THROW("--coarse-loss takes focal or nll, got '", o.coarse_loss, "'");
+  }
   pairs.max_scale = o.max_scale;
   pairs.Check();
   t.Check();
@@ -101,6 +138,8 @@ void RunTrain(TrainCommandOptions o) {
               o.export_f16, ": folder ", dir.string(), " does not exist");
   }
   RCM_CHECK(std::filesystem::exists(o.photos), "photo pack ", o.photos, " does not exist");
+  RCM_CHECK(t.init_extractor.empty() || std::filesystem::exists(t.init_extractor),
+            "--init-extractor ", t.init_extractor, " does not exist");
   const PhotoPack pack = ReadPhotoPack(o.photos);
   auto train_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kTrain));
   auto val_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kVal));
@@ -114,8 +153,13 @@ void RunTrain(TrainCommandOptions o) {
   }
   std::cerr << "rcm train: " << VariantName(t.variant) << ", " << train->Describe() << ", "
             << train_photos->size() << " train / " << val_photos->size() << " val photos, "
-            << (t.freeze_extractor ? "extractor frozen" : "all parameters trained") << std::endl;
-  Trainer trainer(t, train, val, HomographyAccuracy(3.0));
+            << (t.freeze_extractor ? "base frozen" : "all parameters trained")
+            << (t.init_extractor.empty() ? "" : ", base " + t.init_extractor) << std::endl;
+  Trainer trainer(t, train, val, MakeValidation(o));
+  std::cerr << "rcm train: base parts:";
+  for (const auto& m : trainer.base_modules()) std::cerr << " " << m;
+  std::cerr << (t.freeze_extractor ? " (frozen)" : "") << "; " << trainer.trained_parameters().size()
+            << " parameter tensors trained" << std::endl;
   const TrainResult r = trainer.Run();
   std::cerr << "rcm train: step " << r.last_step << "/" << t.steps << ", checkpoint "
             << r.last_checkpoint << std::endl;
@@ -157,8 +201,18 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--pad-keypoints", t.pad_keypoints_to,
                   "top keypoints up to this many with random points (0: off)")
       ->capture_default_str();
+  cmd->add_option("--init-extractor", t.init_extractor,
+                  "pretrained base (MagicPoint, SuperPoint or RCM extractor tensors, see rcm "
+                  "import-base): its encoder and detector (and descriptor head) are loaded and "
+                  "frozen");
   cmd->add_flag("--freeze-extractor,!--no-freeze-extractor", t.freeze_extractor,
-                "freeze encoder, detector and descriptor head (the paper) or train everything")
+                "freeze the base (encoder, detector, and the descriptor head unless the base "
+                "lacks one; the paper) or train everything")
+      ->capture_default_str();
+  cmd->add_option("--base-lr-ratio", t.base_lr_ratio,
+                  "with --no-freeze-extractor: the base's learning rate as a share of --lr")
+      ->capture_default_str();
+  cmd->add_option("--coarse-loss", o->coarse_loss, "focal (the paper) or nll")
       ->capture_default_str();
   cmd->add_option("--detector-weight", t.loss.detector_weight,
                   "weight of the detector loss against corner labels (needs "
@@ -186,6 +240,19 @@ void AddTrainCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--device", t.device, "cpu, cuda, cuda:N")->capture_default_str();
   cmd->add_option("--export-f16", o->export_f16, "write the final weights here (F16 safetensors)");
+  cmd->add_option("--real-homography", o->real_homography,
+                  "validate on these HPatches-layout folders too (as rcm eval homography)")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
+  cmd->add_option("--real-pose-pairs", o->real_pose_pairs,
+                  "validate on this pose pairs file too (as rcm eval pose; needs --real-pose-images)");
+  cmd->add_option("--real-pose-images", o->real_pose_images, "image root of --real-pose-pairs");
+  cmd->add_option("--real-every", o->real_every,
+                  "real-data validation at validation steps that are multiples of this (0: all)")
+      ->capture_default_str();
+  cmd->add_option("--real-baselines", o->real_baselines,
+                  "OpenCV methods measured once on the real data, drawn as reference lines")
+      ->delimiter(',')
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   cmd->callback([o] { RunTrain(*o); });
 }
 

@@ -77,9 +77,19 @@ std::vector<Point2f> ToPoints(const torch::Tensor& xy, const NetworkImage& image
 class RcmMatcher : public Matcher {
  public:
   explicit RcmMatcher(const MatcherOptions& options)
-      : options_(options), device_(ParseDevice(options.device)) {
+      : RcmMatcher(options, nullptr) {}
+
+  // `model` null: loads options.weights on options.device.
+  RcmMatcher(const MatcherOptions& options, RcmModel model)
+      : options_(options), device_(torch::kCPU) {
     if (options.threads > 0) torch::set_num_threads(options.threads);
-    model_ = LoadRcmModel(options.weights, device_);
+    if (model) {
+      model_ = std::move(model);
+      device_ = model_->parameters().front().device();
+    } else {
+      device_ = ParseDevice(options.device);
+      model_ = LoadRcmModel(options.weights, device_);
+    }
     inference_.max_keypoints = options.max_keypoints;
     inference_.match_threshold = options.match_threshold;
     inference_.keypoint_threshold = options.keypoint_threshold;
@@ -123,6 +133,11 @@ std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options) {
   RCM_CHECK(!options.weights.empty(), "no weights file given for ",
             MatcherMethodName(options.method));
   return std::make_unique<RcmMatcher>(options);
+}
+
+std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options, RcmModel model) {
+  RCM_CHECK(model, "CreateRcmMatcher: no model given");
+  return std::make_unique<RcmMatcher>(options, std::move(model));
 }
 
 }  // namespace rcm

@@ -10,6 +10,7 @@
 
 #include "rcm/matching/matcher.h"
 #include "rcm/model/config.h"
+#include "rcm/model/rcm_model.h"
 
 namespace rcm {
 
@@ -37,5 +38,11 @@ NetworkImage PrepareImage(const cv::Mat& image, int stride, int resize_long_side
 // (the variant is taken from its keys). Throws rcm::Error when the weights are
 // missing, corrupt or mismatched, or the device is unavailable.
 std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options);
+
+// The same matcher over a model already in memory (e.g. one being trained,
+// for validation on real data): options.weights and options.device are
+// ignored, the model's device is used, and the model is shared, not copied
+// (the caller keeps it in eval mode while matching).
+std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options, RcmModel model);
 
 }  // namespace rcm

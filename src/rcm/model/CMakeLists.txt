@@ -1,7 +1,8 @@
 # model/: the RCM network, one file per part of the spec.
 target_sources(rcm_core PRIVATE config.cc layers.cc extractor.cc attention.cc assignment.cc fine.cc
-                                rcm_model.cc)
+                                rcm_model.cc extractor_base.cc)
 rcm_add_test(model parity SOURCES parity_test.cc LIBS rcm_core)
+rcm_add_test(model extractor_base SOURCES extractor_base_test.cc LIBS rcm_core)
 rcm_add_test(model layers SOURCES layers_test.cc LIBS rcm_core)
 # layers.cc spreads attention blocks over LibTorch's threads with at::parallel_for,
 # which is only parallel in a translation unit compiled with OpenMP.

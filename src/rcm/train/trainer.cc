@@ -1,5 +1,6 @@
 #include "rcm/train/trainer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -8,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "rcm/io/safetensors.h"
+#include "rcm/model/extractor_base.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -18,15 +20,19 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-// The extractor parts the paper takes from SuperPoint and freezes.
-const char* const kFrozenModules[] = {"conv1a", "conv1b", "conv2a", "conv2b", "conv3a", "conv3b",
-                                      "conv4a", "conv4b", "convPa", "convPb", "convDa", "convDb"};
-
-bool IsFrozenName(const std::string& name) {
-  for (const char* m : kFrozenModules) {
-    if (name.rfind(std::string("extractor.") + m + ".", 0) == 0) return true;
+// Whether `name` (a state-dict key) belongs to one of the extractor `modules`.
+bool IsInModules(const std::string& name, const std::vector<std::string>& modules) {
+  for (const auto& m : modules) {
+    if (name.rfind("extractor." + m + ".", 0) == 0) return true;
   }
   return false;
+}
+
+// The paper's base: SuperPoint's encoder, detector and descriptor head.
+std::vector<std::string> PaperBaseModules() {
+  std::vector<std::string> m = kBaseEncoderDetectorModules;
+  m.insert(m.end(), kBaseDescriptorModules.begin(), kBaseDescriptorModules.end());
+  return m;
 }
 
 Variant ParseVariant(const std::string& name) {
@@ -74,6 +80,8 @@ void TrainerOptions::Check() const {
   loss.Check();
   RCM_CHECK(loss.detector_weight == 0 || !freeze_extractor,
             "a detector loss weight > 0 trains the detector, which freeze_extractor freezes");
+  RCM_CHECK(base_lr_ratio > 0 && std::isfinite(base_lr_ratio),
+            "base_lr_ratio must be > 0, got ", base_lr_ratio);
   detector_labels.Check();
   fine_sampling.Check();
   RCM_CHECK(attention_block_elements >= 0, "attention_block_elements must be >= 0");
@@ -103,6 +111,7 @@ namespace {
 template <typename Options, typename Visit>
 void ForEachJsonField(Options& o, Visit&& field) {
   field("", "init_weights", o.init_weights);
+  field("", "init_extractor", o.init_extractor);
   field("", "he_init", o.he_init);
   field("", "steps", o.steps);
   field("", "batch_size", o.batch_size);
@@ -118,6 +127,7 @@ void ForEachJsonField(Options& o, Visit&& field) {
   field("", "max_keypoints", o.max_keypoints);
   field("", "pad_keypoints_to", o.pad_keypoints_to);
   field("", "freeze_extractor", o.freeze_extractor);
+  field("", "base_lr_ratio", o.base_lr_ratio);
   field("loss", "focal_alpha", o.loss.focal_alpha);
   field("loss", "focal_gamma", o.loss.focal_gamma);
   field("loss", "probability_epsilon", o.loss.probability_epsilon);
@@ -193,7 +203,9 @@ TrainerOptions TrainerOptions::FromJson(const std::string& text) {
 
 std::string TrainerOptions::FirstIncompatibleField(const TrainerOptions& other) const {
   Json a = Json::parse(ToJson()), b = Json::parse(other.ToJson());
-  for (const char* free : {"steps", "output_dir", "init_weights", "checkpoint_every",
+  // init_extractor is free (its path may differ on another machine); which
+  // parts it makes the base is checked through the optimizer state on resume.
+  for (const char* free : {"steps", "output_dir", "init_weights", "init_extractor", "checkpoint_every",
                            "keep_checkpoints", "validate_every", "validation_pairs",
                            "validation_precision_px", "max_seconds", "workers", "prefetch",
                            "device"}) {
@@ -241,8 +253,14 @@ Trainer::Trainer(const TrainerOptions& options, std::shared_ptr<const PairSource
   RCM_CHECK(train_->size() > 0, "the training pair source is empty: ", train_->Describe());
   RCM_CHECK(validation_ == nullptr || validation_->size() > 0,
             "the validation pair source is empty: ", validation_->Describe());
-  RCM_CHECK(!extension_.evaluate || !extension_.metric_names.empty(),
+  RCM_CHECK((!extension_.evaluate && !extension_.evaluate_model) ||
+                !extension_.metric_names.empty(),
             "a validation extension must name its metrics");
+  for (const auto& name : extension_.plotted) {
+    RCM_CHECK(std::find(extension_.metric_names.begin(), extension_.metric_names.end(), name) !=
+                  extension_.metric_names.end(),
+              "plotted metric '", name, "' is not one of the extension's metrics");
+  }
 
   // 1. The output folder: checks only, nothing is changed yet.
   const fs::path out(options_.output_dir);
@@ -291,22 +309,42 @@ Trainer::Trainer(const TrainerOptions& options, std::shared_ptr<const PairSource
     // 0.19 s instead of 0.32 s here, and the decoder's backward gains too.
     model_->extractor->UseChannelsLast();
   }
+  base_modules_ = PaperBaseModules();
+  if (!options_.init_extractor.empty()) {
+    const ExtractorBase base = ReadExtractorBase(options_.init_extractor);
+    LoadExtractorBase(base, *model_);
+    base_modules_ = base.modules;
+  }
   model_->to(device_);
+  // Two parameter groups: the rest at the schedule's rate, then the base
+  // parts at base_lr_ratio of it (when they train at all). trained_ lists
+  // them in the optimizer's order.
+  NamedParameters rest, base;
   for (auto& kv : model_->named_parameters()) {
-    if (options_.freeze_extractor && IsFrozenName(kv.key())) {
+    const bool in_base = IsInModules(kv.key(), base_modules_);
+    if (options_.freeze_extractor && in_base) {
       kv.value().requires_grad_(false);
     } else {
       kv.value().requires_grad_(true);
-      trained_.emplace_back(kv.key(), kv.value());
+      (in_base ? base : rest).emplace_back(kv.key(), kv.value());
     }
   }
-  std::vector<torch::Tensor> params;
-  for (const auto& np : trained_) params.push_back(np.second);
-  optimizer_ = std::make_unique<torch::optim::AdamW>(
-      params, torch::optim::AdamWOptions(options_.lr)
-                  .betas({options_.beta1, options_.beta2})
-                  .eps(options_.adam_eps)
-                  .weight_decay(options_.weight_decay));
+  const auto adamw = torch::optim::AdamWOptions(options_.lr)
+                         .betas({options_.beta1, options_.beta2})
+                         .eps(options_.adam_eps)
+                         .weight_decay(options_.weight_decay);
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  for (const NamedParameters* part : {&rest, &base}) {
+    if (part->empty()) continue;
+    std::vector<torch::Tensor> params;
+    for (const auto& np : *part) {
+      params.push_back(np.second);
+      trained_.push_back(np);
+    }
+    groups.emplace_back(params, std::make_unique<torch::optim::AdamWOptions>(adamw));
+  }
+  base_group_ = base.empty() ? -1 : static_cast<int>(groups.size()) - 1;
+  optimizer_ = std::make_unique<torch::optim::AdamW>(std::move(groups), adamw);
 
   // 3. Resume.
   if (resume_from) {
@@ -338,7 +376,7 @@ void Trainer::SetTrainMode() {
   if (options_.freeze_extractor) {
     // Frozen parts in eval mode (BatchNorm statistics, were there any, stay put).
     for (auto& kv : model_->extractor->named_children()) {
-      for (const char* m : kFrozenModules) {
+      for (const auto& m : base_modules_) {
         if (kv.key() == m) kv.value()->eval();
       }
     }
@@ -401,8 +439,11 @@ StepStats Trainer::Step(const Batch& batch_in) {
   s.skipped = !std::isfinite(s.loss) || !std::isfinite(s.grad_norm);
   lap(s.backward_seconds);
   if (!s.skipped) {
-    for (auto& group : optimizer_->param_groups()) {
-      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(s.lr);
+    auto& groups = optimizer_->param_groups();
+    for (size_t g = 0; g < groups.size(); ++g) {
+      const bool base = static_cast<int>(g) == base_group_;
+      static_cast<torch::optim::AdamWOptions&>(groups[g].options())
+          .lr(base ? s.lr * options_.base_lr_ratio : s.lr);
     }
     optimizer_->step();
   }
@@ -486,6 +527,9 @@ ValidationMetrics Trainer::Validate() {
   m.loss_s /= n;
   m.loss_d /= n;
   if (extension_.evaluate) m.extra = extension_.evaluate(pairs);
+  if (extension_.evaluate_model) {
+    for (const auto& kv : extension_.evaluate_model(model_, step_)) m.extra[kv.first] = kv.second;
+  }
   SetTrainMode();
   return m;
 }
@@ -508,7 +552,15 @@ void Trainer::ExportModel(const std::string& path) const {
                  {"step", std::to_string(step_)},
                  {"trained_by", "rcm train"},
                  {"freeze_extractor", options_.freeze_extractor ? "true" : "false"},
+                 {"init_extractor", options_.init_extractor},
                  {"train_data", train_->Describe()}});
+}
+
+LossCurveOptions Trainer::CurveOptions() const {
+  LossCurveOptions o;
+  for (const auto& name : extension_.plotted) o.metric_columns.push_back("val_" + name);
+  o.reference_lines = extension_.reference_lines;
+  return o;
 }
 
 std::vector<std::string> Trainer::CsvColumns() const {
@@ -619,12 +671,12 @@ TrainResult Trainer::Run(std::optional<int64_t> stop_at) {
     if (options_.checkpoint_every > 0 && step_ % options_.checkpoint_every == 0) {
       result.last_checkpoint = SaveCheckpointNow();
       last_checkpoint_step = step_;
-      WriteLossCurveSvg(csv, svg);
+      WriteLossCurveSvg(csv, svg, CurveOptions());
     }
   }
   elapsed_ = Seconds(start, Clock::now());
   if (last_checkpoint_step != step_) result.last_checkpoint = SaveCheckpointNow();
-  if (!result.steps.empty() || fs::exists(csv)) WriteLossCurveSvg(csv, svg);
+  if (!result.steps.empty() || fs::exists(csv)) WriteLossCurveSvg(csv, svg, CurveOptions());
   if (bar) bar->Finish();
   result.last_step = step_;
   return result;

@@ -42,6 +42,13 @@ struct TrainerOptions {
   // Initial weights (safetensors, e.g. a detector pre-trained elsewhere);
   // empty: random initialisation seeded by `seed`.
   std::string init_weights;
+  // A pretrained base for the extractor (rcm/model/extractor_base.h:
+  // MagicPoint, SuperPoint or RCM layout), loaded over the initial weights:
+  // the encoder and detector, and the descriptor head when the base has one.
+  // These are then the "base" parts that freeze_extractor freezes (MagicPoint
+  // has no descriptor head, so that head trains). Empty: the base parts are
+  // the paper's SuperPoint set (encoder, detector, descriptor head).
+  std::string init_extractor;
   // Random initialisation only: He-initialise the extractor's convolutions
   // (InitializeExtractorForTraining) instead of LibTorch's default.
   bool he_init = true;
@@ -68,11 +75,15 @@ struct TrainerOptions {
   // they are topped up to with random points of score 0 (0: no top-up).
   int max_keypoints = 1024;
   int pad_keypoints_to = 1024;
-  // The paper's setting: the SuperPoint encoder, detector and descriptor head
-  // (extractor.conv1a..conv4b, convPa/Pb, convDa/Db) do not train; they get
-  // requires_grad false, so the forward through them records no graph and
-  // the backward stops at the decoder. False fine-tunes everything.
+  // The paper's setting: the base parts (see init_extractor; by default the
+  // SuperPoint encoder, detector and descriptor head, extractor.conv1a..conv4b,
+  // convPa/Pb, convDa/Db) do not train; they get requires_grad false, so the
+  // forward through them records no graph and the backward stops above them.
+  // False fine-tunes everything.
   bool freeze_extractor = true;
+  // With freeze_extractor false: the base parts' learning rate as a share of
+  // the schedule's (e.g. 0.1 fine-tunes a pretrained encoder gently).
+  double base_lr_ratio = 1.0;
   // The losses (focal coarse loss, fine and switch terms; spec §9; and the
   // detector term, which needs freeze_extractor false).
   LossOptions loss;
@@ -185,6 +196,15 @@ struct ValidationMetrics {
 struct ValidationExtension {
   std::vector<std::string> metric_names;
   std::function<std::map<std::string, double>(const std::vector<ValidationPair>&)> evaluate;
+  // Metrics of the model itself (e.g. real-data benchmarks, run through the
+  // same code as `rcm eval`), called at each validation with the model in
+  // eval mode and the step; it may return only some of metric_names (or none,
+  // to skip a step): the others stay empty in the CSV.
+  std::function<std::map<std::string, double>(RcmModel model, int64_t step)> evaluate_model;
+  // Metrics (of metric_names, values in [0, 1]) drawn in the loss curve's
+  // validation panel, and dashed reference lines there (label, value).
+  std::vector<std::string> plotted;
+  std::vector<std::pair<std::string, double>> reference_lines;
 };
 
 struct TrainResult {
@@ -231,11 +251,14 @@ class Trainer {
   const TrainerOptions& options() const { return options_; }
   // The names of the parameters being trained.
   const NamedParameters& trained_parameters() const { return trained_; }
+  // The extractor modules counted as the base (frozen or at base_lr_ratio).
+  const std::vector<std::string>& base_modules() const { return base_modules_; }
 
  private:
   void PrepareOutput();
   void SetTrainMode();
   std::vector<std::string> CsvColumns() const;
+  LossCurveOptions CurveOptions() const;
 
   TrainerOptions options_;
   torch::Device device_;
@@ -243,6 +266,8 @@ class Trainer {
   ValidationExtension extension_;
   RcmModel model_{nullptr};
   NamedParameters trained_;
+  std::vector<std::string> base_modules_;
+  int base_group_ = -1;  // the optimizer's group of trained base parts, or -1
   std::unique_ptr<torch::optim::AdamW> optimizer_;
   std::unique_ptr<CheckpointDir> checkpoints_;
   int64_t step_ = 0;

@@ -8,6 +8,7 @@
 #include <fstream>
 
 #include "rcm/io/safetensors.h"
+#include "rcm/model/extractor_base.h"
 #include "rcm/train/synthetic_pair_source.h"
 #include "rcm/util/check.h"
 #include "rcm/util/testing.h"
@@ -277,6 +278,67 @@ TEST_F(TrainerTest, FrozenExtractorGetsNoGradientAndDoesNotMove) {
   const auto w0 = u.model()->named_parameters()["extractor.conv1a.weight"].clone();
   u.Run();
   EXPECT_FALSE(torch::equal(w0, u.model()->named_parameters()["extractor.conv1a.weight"]));
+}
+
+// A MagicPoint-like base (encoder + detector, no descriptor head) in RCM's
+// names, written by the test: loaded, frozen; the descriptor head trains.
+TEST_F(TrainerTest, PretrainedBaseIsLoadedAndFrozenAndTheDescriptorHeadTrains) {
+  RcmModel donor(ModelConfig(Variant::kRcm));
+  std::map<std::string, torch::Tensor> base;
+  for (const auto& kv : donor->named_parameters()) {
+    for (const auto& m : kBaseEncoderDetectorModules) {
+      if (kv.key().rfind("extractor." + m + ".", 0) == 0) base[kv.key()] = kv.value().detach() * 0.5;
+    }
+  }
+  const std::string base_path = Dir("base.safetensors");
+  WriteSafetensors(base_path, base);
+  auto o = TinyOptions(Dir("frozen_base"));
+  o.steps = 2;
+  o.init_extractor = base_path;
+  Trainer t(o, TinyPairs());
+  EXPECT_EQ(t.base_modules(), kBaseEncoderDetectorModules);
+  auto params = t.model()->named_parameters();
+  for (const auto& kv : base) {
+    EXPECT_TRUE(torch::equal(params[kv.first], kv.second)) << kv.first;  // loaded
+  }
+  const auto da = params["extractor.convDa.weight"].clone();
+  t.Run();
+  params = t.model()->named_parameters();
+  for (const auto& kv : base) {
+    EXPECT_FALSE(params[kv.first].requires_grad()) << kv.first;
+    EXPECT_TRUE(torch::equal(params[kv.first], kv.second)) << kv.first;  // frozen
+  }
+  EXPECT_TRUE(params["extractor.convDa.weight"].requires_grad());
+  EXPECT_FALSE(torch::equal(params["extractor.convDa.weight"], da));  // trained
+
+  // Fine-tuned at a lower rate: a tiny ratio barely moves the base, the
+  // rest moves as before (AdamW's first steps move each weight by ~lr).
+  auto f = TinyOptions(Dir("finetuned_base"));
+  f.steps = 1;
+  f.init_extractor = base_path;
+  f.freeze_extractor = false;
+  f.weight_decay = 0;
+  f.base_lr_ratio = 1e-3;
+  Trainer u(f, TinyPairs());
+  const auto w0 = u.model()->named_parameters()["extractor.conv2a.weight"].clone();
+  const auto q0 = u.model()->named_parameters()["gnn.cross_layers.0.to_qk.weight"].clone();
+  u.Run();
+  const auto dw = (u.model()->named_parameters()["extractor.conv2a.weight"] - w0).abs().max();
+  const auto dq =
+      (u.model()->named_parameters()["gnn.cross_layers.0.to_qk.weight"] - q0).abs().max();
+  EXPECT_GT(dw.item<double>(), 0);
+  EXPECT_LT(dw.item<double>(), 2 * f.lr * f.base_lr_ratio);
+  EXPECT_GT(dq.item<double>(), 0.5 * f.lr);
+  // Resuming with the same base works; with a base of other parts it does not.
+  f.resume = true;
+  f.steps = 2;
+  Trainer(f, TinyPairs()).Run();
+
+  auto bad = TinyOptions(Dir("bad_base"));
+  bad.init_extractor = Dir("missing.safetensors");
+  testing::ExpectError([&] { Trainer(bad, TinyPairs()); }, "does not exist");
+  bad.base_lr_ratio = 0;
+  testing::ExpectError([&] { bad.Check(); }, "base_lr_ratio must be > 0");
 }
 
 TEST_F(TrainerTest, ExportedWeightsLoadForInference) {

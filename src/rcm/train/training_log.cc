@@ -432,6 +432,15 @@ void WriteLossCurveSvg(const std::string& csv_path, const std::string& svg_path,
     q.y1 = mhi * 1.05;
     q.y0 = 0;
     DrawPanel(svg, q, {}, metrics, "validation", false, /*legend_bottom=*/true);
+    for (size_t i = 0; i < options.reference_lines.size(); ++i) {
+      const auto& [label, value] = options.reference_lines[i];
+      if (!std::isfinite(value) || value < q.y0 || value > q.y1) continue;
+      const double y = q.Y(value);
+      svg << "<line x1='" << q.left << "' y1='" << y << "' x2='" << q.left + q.width << "' y2='"
+          << y << "' stroke='#777' stroke-dasharray='6,4'/>\n";
+      svg << "<text x='" << q.left + 6 << "' y='" << y - 3 << "' fill='#555' font-size='10'>"
+          << Escape(label) << "</text>\n";
+    }
     svg << "<text x='" << left + q.width / 2 << "' y='" << H - 12
         << "' text-anchor='middle'>step</text>\n";
   }

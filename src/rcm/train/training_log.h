@@ -78,6 +78,9 @@ struct LossCurveOptions {
   // Columns drawn in the bottom panel (validation metrics in [0, 1]), when
   // present and not empty everywhere.
   std::vector<std::string> metric_columns = {"val_precision", "val_switch_acc", "val_hom_acc"};
+  // Horizontal dashed lines in the validation panel: (label, value), e.g. a
+  // baseline's figure that the run is meant to pass.
+  std::vector<std::pair<std::string, double>> reference_lines;
   // Logarithmic y axis for the loss panel.
   bool log_y = true;
   // The loss lines are running means over this many steps (raw values drawn
