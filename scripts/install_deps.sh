@@ -12,6 +12,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev
   python3-torch python3-numpy   # checkpoint converter (scripts/convert_checkpoint.py)
+  pybind11-dev python3-dev python3-pytest python3-opencv   # `import rcm` (python/), its tests and example
   opencv-doc              # real sample pairs (graf, box) for the README's first command
 )
 missing=()

@@ -23,7 +23,9 @@ rcm_cli_test(eval_bad_pairs 1 "rcm: error: .*bad_pairs\\.txt line 2: 7 fields, e
 set(K "500 0 320 0 500 240 0 0 1")
 file(WRITE ${eval_out}/missing_pairs.txt
      "missing0.png missing1.png 0 0 ${K} ${K} 1 0 0 1 0 1 0 0 0 0 1 0 0 0 0 1\n")
-rcm_cli_test(eval_pose_missing_images 0 "sift: 1 of 1 pairs failed.*missing0\\.png does not exist"
+# Every pair failed: the table and JSON are still written, and the exit status says so.
+rcm_cli_test(eval_pose_missing_images 1
+             "sift: 1 of 1 pairs failed.*missing0\\.png does not exist.*rcm: error: .*every pair failed"
              FILES ${eval_out}/missing.json
              COMMAND eval pose --method sift ${eval_out}/missing_pairs.txt ${eval_out}
                      --json ${eval_out}/missing.json)

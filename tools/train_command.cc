@@ -30,6 +30,8 @@ struct TrainCommandOptions {
   std::string variant = "rcm";
   std::string size = "320x240";
   double max_scale = HomographyPairOptions().max_scale;
+  double max_rotation = HomographyPairOptions().max_rotation_deg;
+  double max_perspective = HomographyPairOptions().max_perspective;
   int threads = 2;
   std::string coarse_loss = "focal";
   // Real-data validation (OpenCV builds only).
@@ -127,6 +129,8 @@ void RunTrain(TrainCommandOptions o) {
     RCM_THROW("--coarse-loss takes focal or nll, got '", o.coarse_loss, "'");
   }
   pairs.max_scale = o.max_scale;
+  pairs.max_rotation_deg = o.max_rotation;
+  pairs.max_perspective = o.max_perspective;
   pairs.Check();
   t.Check();
   if (!o.export_f16.empty()) {
@@ -223,6 +227,11 @@ void AddTrainCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--size", o->size, "training image size WxH")->capture_default_str();
   cmd->add_option("--max-scale", o->max_scale, "largest scale change of the pairs")
+      ->capture_default_str();
+  cmd->add_option("--max-rotation", o->max_rotation, "in-plane rotation of each view, degrees")
+      ->capture_default_str();
+  cmd->add_option("--max-perspective", o->max_perspective,
+                  "perspective of each view (corner shift as a share of the half-size)")
       ->capture_default_str();
   cmd->add_flag("--resume", t.resume, "continue the run in --output from its latest checkpoint");
   cmd->add_flag("--force", t.force, "replace the run in --output (deletes its checkpoints)");

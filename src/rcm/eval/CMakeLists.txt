@@ -1,7 +1,7 @@
 # eval/: the benchmarks behind `rcm eval` (homography, relative pose), their
 # runs, tables and plots. Part of rcm_cv (matchers, image io, geometry).
 target_sources(rcm_cv PRIVATE homography_benchmark.cc pose_benchmark.cc runner.cc plot.cc
-                              report.cc training_validation.cc)
+                              report.cc training_validation.cc evaluation.cc)
 rcm_add_test(eval homography_benchmark SOURCES homography_benchmark_test.cc LIBS rcm_cv)
 rcm_add_test(eval pose_benchmark SOURCES pose_benchmark_test.cc LIBS rcm_cv)
 rcm_add_test(eval report SOURCES report_test.cc LIBS rcm_cv)

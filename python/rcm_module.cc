@@ -1,0 +1,406 @@
+// `import rcm`: the C++ engine for numpy users (issue 11). A thin pybind11
+// layer over the library's own calls: CreateMatcher (the matcher `rcm match`
+// builds), EvaluateHomography / EvaluatePose (what `rcm eval` runs). Links
+// LibTorch's C++ library, so no PyTorch is needed at run time.
+//
+// Errors: missing files raise FileNotFoundError, bad arguments and arrays of
+// the wrong dtype, rank or channel count ValueError, everything else (corrupt
+// files, mismatched weights, ...) RuntimeError, with rcm's message.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <cstring>
+#include <iostream>
+#include <filesystem>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "rcm/eval/evaluation.h"
+#include "rcm/io/image.h"
+#include "rcm/matching/matcher.h"
+#include "rcm/util/check.h"
+
+namespace py = pybind11;
+
+namespace rcm {
+namespace {
+
+namespace fs = std::filesystem;
+
+[[noreturn]] void ThrowFileNotFound(const std::string& what) {
+  PyErr_SetString(PyExc_FileNotFoundError, what.c_str());
+  throw py::error_already_set();
+}
+
+// Runs `fn`, turning rcm::Error into ValueError (for option checks).
+template <typename Fn>
+auto AsValueError(Fn fn) {
+  try {
+    return fn();
+  } catch (const Error& e) {
+    throw py::value_error(e.what());
+  }
+}
+
+void CheckFileExists(const std::string& path, const char* what) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) ThrowFileNotFound(std::string(what) + " " + path + " does not exist");
+}
+
+// A str or os.PathLike as a path, or nullopt.
+std::optional<std::string> AsPath(const py::handle& h) {
+  if (py::isinstance<py::str>(h)) return h.cast<std::string>();
+  if (py::hasattr(h, "__fspath__")) return h.attr("__fspath__")().cast<std::string>();
+  return std::nullopt;
+}
+
+// An image argument: a path (read as `rcm match` reads it) or a numpy array,
+// uint8 or float32 in [0, 1], H×W, H×W×1 or H×W×3 (BGR). Copied into a
+// cv::Mat that owns its pixels (so the GIL can be released afterwards).
+cv::Mat ToImage(const py::handle& h, const char* name) {
+  if (const auto path = AsPath(h)) {
+    CheckFileExists(*path, "image");
+    return ReadGrayImage(*path);
+  }
+  if (!py::isinstance<py::array>(h)) {
+    throw py::value_error(std::string(name) + " must be a numpy array or a path, got " +
+                          py::str(py::type::of(h)).cast<std::string>());
+  }
+  const auto a = py::reinterpret_borrow<py::array>(h);
+  if (a.ndim() != 2 && a.ndim() != 3) {
+    throw py::value_error(std::string(name) + " must be H×W or H×W×C, got " +
+                          std::to_string(a.ndim()) + " dimensions");
+  }
+  const int64_t rows = a.shape(0), cols = a.shape(1), ch = a.ndim() == 3 ? a.shape(2) : 1;
+  if (ch != 1 && ch != 3) {
+    throw py::value_error(std::string(name) + " must have 1 or 3 channels (gray or BGR), got " +
+                          std::to_string(ch));
+  }
+  if (rows == 0 || cols == 0) throw py::value_error(std::string(name) + " is empty");
+  const bool u8 = a.dtype().is(py::dtype::of<uint8_t>());
+  const bool f32 = a.dtype().is(py::dtype::of<float>());
+  if (!u8 && !f32) {
+    throw py::value_error(std::string(name) + " must be uint8 or float32, got " +
+                          py::str(a.dtype()).cast<std::string>());
+  }
+  cv::Mat out(static_cast<int>(rows), static_cast<int>(cols), ch == 3 ? CV_8UC3 : CV_8UC1);
+  if (u8) {
+    const auto c = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(a);
+    std::memcpy(out.data, c.data(), static_cast<size_t>(rows * cols * ch));
+  } else {
+    const auto c = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(a);
+    const float* p = c.data();
+    for (int64_t i = 0; i < rows * cols * ch; ++i) {
+      if (!(p[i] >= 0.f && p[i] <= 1.f)) {
+        throw py::value_error(std::string(name) +
+                              ": float32 images must hold values in [0, 1] (found " +
+                              std::to_string(p[i]) + ")");
+      }
+      out.data[i] = static_cast<uint8_t>(std::lround(p[i] * 255.f));
+    }
+  }
+  return out;
+}
+
+py::array_t<float> PointsArray(const std::vector<Point2f>& points) {
+  py::array_t<float> a({static_cast<py::ssize_t>(points.size()), static_cast<py::ssize_t>(2)});
+  auto m = a.mutable_unchecked<2>();
+  for (size_t i = 0; i < points.size(); ++i) {
+    m(i, 0) = points[i].x;
+    m(i, 1) = points[i].y;
+  }
+  return a;
+}
+
+// What .match returns: numpy copies of one Matches.
+struct PyMatches {
+  py::array_t<float> points0, points1, confidence, keypoints;
+  bool switched = false;
+  float switch_probability = 0.f;
+};
+
+PyMatches ToPython(const Matches& m) {
+  PyMatches p;
+  p.points0 = PointsArray(m.points0);
+  p.points1 = PointsArray(m.points1);
+  p.confidence = py::array_t<float>(static_cast<py::ssize_t>(m.confidence.size()),
+                                    m.confidence.data());
+  p.keypoints = PointsArray(m.source_keypoints);
+  p.switched = m.switched;
+  p.switch_probability = m.switch_probability;
+  return p;
+}
+
+// Matcher options from the Python arguments (ValueError on bad ones).
+MatcherOptions MakeOptions(const std::string& method, std::optional<std::string> weights,
+                           int max_keypoints, float match_threshold, std::optional<int> resize,
+                           const std::string& device, std::optional<int> threads) {
+  MatcherOptions o;
+  o.method = AsValueError([&] { return ParseMatcherMethod(method); });
+  o.max_keypoints = max_keypoints;
+  o.match_threshold = match_threshold;
+  if (resize) {
+    if (*resize <= 0) throw py::value_error("resize must be a positive long side, or None");
+    o.resize_long_side = *resize;
+  }
+  o.device = device;
+  if (threads) {
+    if (*threads <= 0) throw py::value_error("threads must be >= 1, or None");
+    o.threads = *threads;
+  }
+  AsValueError([&] {
+    o.Check();
+    return 0;
+  });
+  const bool learned = o.method == MatcherMethod::kRcm || o.method == MatcherMethod::kRcmLite;
+  if (weights && !learned) throw py::value_error("method " + method + " takes no weights");
+  if (weights) {
+    CheckFileExists(*weights, "weights file");
+    o.weights = *weights;
+  } else if (learned) {
+    try {
+      o.weights = DefaultWeightsPath(o.method);
+    } catch (const Error& e) {
+      ThrowFileNotFound(e.what());
+    }
+  }
+  return o;
+}
+
+// One matcher; calls from several threads are serialised by a mutex (the
+// network keeps reusable workspaces), with the GIL released while matching.
+class PyMatcher {
+ public:
+  explicit PyMatcher(const MatcherOptions& options)
+      : options_(options), matcher_(CreateMatcher(options)) {}
+
+  PyMatches Match(const py::handle& image0, const py::handle& image1) {
+    const cv::Mat a = ToImage(image0, "image0"), b = ToImage(image1, "image1");
+    Matches m;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      m = matcher_->Match(a, b);
+    }
+    return ToPython(m);
+  }
+
+  const MatcherOptions& options() const { return options_; }
+  std::string name() const { return matcher_->Name(); }
+
+ private:
+  MatcherOptions options_;
+  std::unique_ptr<Matcher> matcher_;
+  std::mutex mutex_;
+};
+
+py::object JsonToPython(const nlohmann::ordered_json& j) {
+  return py::module_::import("json").attr("loads")(j.dump());
+}
+
+// The shared keyword arguments of eval_homography and eval_pose.
+EvaluationOptions MakeEvaluation(const std::vector<std::string>& methods,
+                                 const std::vector<std::string>& weights, int max_keypoints,
+                                 float match_threshold, int max_features, float ratio,
+                                 const std::string& device, std::optional<int> threads,
+                                 const std::string& ransac, std::optional<double> ransac_threshold,
+                                 int seed, int max_pairs, std::optional<std::string> json,
+                                 std::optional<std::string> report,
+                                 std::optional<std::string> results, bool resume, bool progress) {
+  EvaluationOptions o;
+  for (const auto& m : methods) {
+    AsValueError([&] { return ParseMatcherMethod(m); });
+  }
+  o.methods = methods;
+  for (const auto& w : weights) {
+    const auto eq = w.find('=');
+    CheckFileExists(eq == std::string::npos ? w : w.substr(eq + 1), "weights file");
+  }
+  o.weights = weights;
+  o.matcher.max_keypoints = max_keypoints;
+  o.matcher.match_threshold = match_threshold;
+  o.matcher.max_features = max_features;
+  o.matcher.ratio = ratio;
+  o.matcher.device = device;
+  if (threads) {
+    if (*threads <= 0) throw py::value_error("threads must be >= 1, or None");
+    o.matcher.threads = *threads;
+    cv::setNumThreads(*threads);
+  }
+  if (ransac != "ransac" && ransac != "magsac") {
+    throw py::value_error("ransac must be 'ransac' or 'magsac', got '" + ransac + "'");
+  }
+  o.ransac = ransac;
+  if (ransac_threshold) {
+    if (!(*ransac_threshold > 0)) throw py::value_error("ransac_threshold must be > 0, or None");
+    o.ransac_threshold = *ransac_threshold;
+  }
+  o.seed = seed;
+  if (max_pairs < 0) throw py::value_error("max_pairs must be >= 0");
+  o.max_pairs = max_pairs;
+  o.json = json.value_or("");
+  o.report = report.value_or("");
+  o.results = results.value_or("");
+  o.resume = resume;
+  o.progress = progress ? &std::cerr : nullptr;
+  AsValueError([&] {
+    o.matcher.Check();
+    return 0;
+  });
+  return o;
+}
+
+// Evaluation errors that are the caller's arguments become ValueError or
+// FileNotFoundError; checks of files and folders happen before matching.
+template <typename Fn>
+py::object RunEvaluation(Fn fn) {
+  EvaluationResult r;
+  {
+    py::gil_scoped_release release;
+    r = fn();
+  }
+  if (r.all_failed) {
+    throw std::runtime_error("every pair failed: nothing was measured (" +
+                             (r.notes.empty() ? std::string() : r.notes.front()) + ")");
+  }
+  return JsonToPython(r.json);
+}
+
+}  // namespace
+}  // namespace rcm
+
+PYBIND11_MODULE(rcm, m) {
+  using namespace rcm;
+  m.doc() =
+      "RCM feature matching (Lu & Du, ECCV 2024) in C++: rcm.Matcher(...).match(image0, image1), "
+      "rcm.eval_homography(...), rcm.eval_pose(...). No PyTorch needed.";
+#ifdef RCM_VERSION
+  m.attr("__version__") = RCM_VERSION;
+#endif
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const rcm::Error& e) {
+      PyErr_SetString(PyExc_RuntimeError, e.what());
+    }
+  });
+
+  py::class_<PyMatches>(m, "Matches",
+                        "Matches of one pair, in pixels of the images as given (pixel centres "
+                        "at integer coordinates)")
+      .def_readonly("points0", &PyMatches::points0, "N×2 float32: (x, y) in image 0")
+      .def_readonly("points1", &PyMatches::points1, "N×2 float32: (x, y) in image 1")
+      .def_readonly("confidence", &PyMatches::confidence, "N float32 in [0, 1]")
+      .def_readonly("keypoints", &PyMatches::keypoints,
+                    "K×2 float32: the source image's keypoints (image 1's when switched)")
+      .def_readonly("switched", &PyMatches::switched,
+                    "RCM: whether the view switcher made image 1 the source")
+      .def_readonly("switch_probability", &PyMatches::switch_probability)
+      .def("__len__", [](const PyMatches& p) { return p.points0.shape(0); })
+      .def("__repr__", [](const PyMatches& p) {
+        return "<rcm.Matches " + std::to_string(p.points0.shape(0)) + " matches, " +
+               (p.switched ? "switched" : "not switched") + ">";
+      });
+
+  py::class_<PyMatcher>(m, "Matcher",
+                        "A matcher: RCM / RCM-Lite (default: the shipped model) or OpenCV's "
+                        "SIFT / ORB / AKAZE with a ratio test, as `rcm match` builds them. One "
+                        "matcher may be used from several threads; calls run one at a time.")
+      .def(py::init([](std::optional<std::string> weights, int max_keypoints,
+                       float match_threshold, std::optional<int> resize, const std::string& device,
+                       std::optional<int> threads, const std::string& method) {
+             return std::make_unique<PyMatcher>(MakeOptions(method, weights, max_keypoints,
+                                                            match_threshold, resize, device,
+                                                            threads));
+           }),
+           py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
+           py::arg("match_threshold") = 0.2f, py::arg("resize") = py::none(),
+           py::arg("device") = "cpu", py::arg("threads") = py::none(),
+           py::arg("method") = "rcm")
+      .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
+           "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
+           "or paths. Returns rcm.Matches.")
+      .def_property_readonly("method", [](const PyMatcher& p) {
+        return MatcherMethodName(p.options().method);
+      })
+      .def_property_readonly("weights", [](const PyMatcher& p) { return p.options().weights; })
+      .def("__repr__", [](const PyMatcher& p) {
+        return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
+               (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";
+      });
+
+  m.def(
+      "eval_homography",
+      [](const std::vector<std::string>& dirs, const std::vector<std::string>& methods,
+         const std::vector<std::string>& weights, std::optional<int> resize, int max_keypoints,
+         float match_threshold, int max_features, float ratio, const std::string& device,
+         std::optional<int> threads, const std::string& ransac,
+         std::optional<double> ransac_threshold, int seed, int max_pairs,
+         std::optional<std::string> json, std::optional<std::string> report,
+         std::optional<std::string> results, bool resume, bool progress) {
+        HomographyEvaluationOptions o;
+        for (const auto& d : dirs) CheckFileExists(d, "folder");
+        o.dirs = dirs;
+        if (resize && *resize <= 0) throw py::value_error("resize must be > 0, or None");
+        o.resize_long_side = resize.value_or(0);
+        o.common = MakeEvaluation(methods, weights, max_keypoints, match_threshold, max_features,
+                                  ratio, device, threads, ransac, ransac_threshold, seed,
+                                  max_pairs, json, report, results, resume, progress);
+        return RunEvaluation([&] { return EvaluateHomography(o); });
+      },
+      py::arg("dirs"), py::kw_only(), py::arg("methods") = std::vector<std::string>{"rcm"},
+      py::arg("weights") = std::vector<std::string>{}, py::arg("resize") = py::none(),
+      py::arg("max_keypoints") = 2048, py::arg("match_threshold") = 0.2f,
+      py::arg("max_features") = 4096, py::arg("ratio") = 0.8f, py::arg("device") = "cpu",
+      py::arg("threads") = py::none(), py::arg("ransac") = "ransac",
+      py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("max_pairs") = 0,
+      py::arg("json") = py::none(), py::arg("report") = py::none(),
+      py::arg("results") = py::none(), py::arg("resume") = false, py::arg("progress") = false,
+      "`rcm eval homography`: returns the dict its --json writes ({method: summary}).");
+
+  m.def(
+      "eval_pose",
+      [](const std::string& pairs, const std::string& image_root,
+         const std::vector<std::string>& methods, const std::vector<std::string>& weights,
+         std::optional<int> resize, std::optional<double> epi_threshold, bool scannet,
+         int max_keypoints, float match_threshold, int max_features, float ratio,
+         const std::string& device, std::optional<int> threads, const std::string& ransac,
+         std::optional<double> ransac_threshold, int seed, int max_pairs,
+         std::optional<std::string> json, std::optional<std::string> report,
+         std::optional<std::string> results, bool resume, bool progress) {
+        PoseEvaluationOptions o;
+        CheckFileExists(pairs, "pairs file");
+        CheckFileExists(image_root, "image root");
+        o.pairs = pairs;
+        o.image_root = image_root;
+        if (resize && *resize <= 0) throw py::value_error("resize must be > 0, or None");
+        o.resize_long_side = resize.value_or(0);
+        if (epi_threshold && !(*epi_threshold > 0)) {
+          throw py::value_error("epi_threshold must be > 0, or None");
+        }
+        o.epi_threshold = epi_threshold.value_or(0.0);
+        o.scannet = scannet;
+        o.common = MakeEvaluation(methods, weights, max_keypoints, match_threshold, max_features,
+                                  ratio, device, threads, ransac, ransac_threshold, seed,
+                                  max_pairs, json, report, results, resume, progress);
+        return RunEvaluation([&] { return EvaluatePose(o); });
+      },
+      py::arg("pairs"), py::arg("image_root"), py::kw_only(),
+      py::arg("methods") = std::vector<std::string>{"rcm"},
+      py::arg("weights") = std::vector<std::string>{}, py::arg("resize") = py::none(),
+      py::arg("epi_threshold") = py::none(), py::arg("scannet") = false,
+      py::arg("max_keypoints") = 2048, py::arg("match_threshold") = 0.2f,
+      py::arg("max_features") = 4096, py::arg("ratio") = 0.8f, py::arg("device") = "cpu",
+      py::arg("threads") = py::none(), py::arg("ransac") = "ransac",
+      py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("max_pairs") = 0,
+      py::arg("json") = py::none(), py::arg("report") = py::none(),
+      py::arg("results") = py::none(), py::arg("resume") = false, py::arg("progress") = false,
+      "`rcm eval pose`: returns the dict its --json writes ({method: summary}).");
+}

@@ -1,0 +1,276 @@
+"""Tests of `import rcm` (issue 11): the same matches as `rcm match`, numpy in and
+out, errors as Python exceptions, flat memory over many calls, one matcher
+shared by threads, and the evaluation dicts of `rcm eval --json`.
+
+Run by ctest (python/pytest) with PYTHONPATH at the built module and RCM_CLI at
+the `rcm` executable; tests that need ../shared read RCM_SHARED_DIR.
+"""
+import json
+import os
+import pathlib
+import subprocess
+import threading
+
+import numpy as np
+import pytest
+
+import rcm
+
+SAMPLES = pathlib.Path("/usr/share/doc/opencv-doc/examples/data")
+GRAF1, GRAF3 = SAMPLES / "graf1.png", SAMPLES / "graf3.png"
+CLI = os.environ.get("RCM_CLI", "rcm")
+SHARED = os.environ.get("RCM_SHARED_DIR", "")
+
+needs_samples = pytest.mark.skipif(
+    not (GRAF1.exists() and GRAF3.exists()),
+    reason="OpenCV's sample images are missing (apt install opencv-doc)")
+needs_shared = pytest.mark.skipif(
+    not SHARED or not pathlib.Path(SHARED).exists(),
+    reason="RCM_SHARED_DIR is not set (CI sets it to ../shared)")
+
+
+def random_weights(lite=True):
+    name = "rcm_lite_random_weights" if lite else "rcm_random_weights"
+    return str(pathlib.Path(SHARED) / "parity" / f"{name}.safetensors")
+
+
+def cli_matches(tmp_path, *args):
+    """Runs `rcm match ... --output F.txt` and reads F back (N x 5)."""
+    out = tmp_path / "m.txt"
+    subprocess.run([CLI, "match", *map(str, args), "--output", str(out)], check=True,
+                   capture_output=True)
+    header = {}
+    for line in out.read_text().splitlines():
+        if line.startswith("# ") and ": " in line:
+            key, value = line[2:].split(": ", 1)
+            header[key] = value
+    data = np.loadtxt(out, ndmin=2).reshape(-1, 5).astype(np.float32)
+    return data, header
+
+
+def gray(path):
+    import cv2
+    return cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+
+
+@needs_samples
+@pytest.mark.parametrize("method", ["sift", "orb", "akaze"])
+def test_classical_matches_equal_the_cli(tmp_path, method):
+    m = rcm.Matcher(method=method, threads=1).match(str(GRAF1), str(GRAF3))
+    cli, _ = cli_matches(tmp_path, GRAF1, GRAF3, "--method", method, "--threads", "1")
+    assert m.points0.dtype == np.float32 and m.points0.shape == (len(cli), 2)
+    np.testing.assert_array_equal(m.points0, cli[:, 0:2])
+    np.testing.assert_array_equal(m.points1, cli[:, 2:4])
+    np.testing.assert_array_equal(m.confidence, cli[:, 4])
+    assert len(m) == len(cli) > 50
+
+
+@needs_samples
+@needs_shared
+def test_rcm_matches_equal_the_cli(tmp_path):
+    w = random_weights()
+    m = rcm.Matcher(weights=w, method="rcm-lite", resize=320, threads=2).match(GRAF1, GRAF3)
+    cli, header = cli_matches(tmp_path, GRAF1, GRAF3, "--method", "rcm-lite", "--weights", w,
+                              "--resize", "320", "--threads", "2")
+    np.testing.assert_array_equal(m.points0, cli[:, 0:2])
+    np.testing.assert_array_equal(m.points1, cli[:, 2:4])
+    np.testing.assert_array_equal(m.confidence, cli[:, 4])
+    assert m.switched == (header["switched"] == "true")
+    assert m.keypoints.ndim == 2 and m.keypoints.shape[1] == 2
+
+
+@needs_samples
+def test_arrays_and_paths_give_the_same_matches():
+    import cv2
+    matcher = rcm.Matcher(method="orb", threads=1)
+    by_path = matcher.match(GRAF1, str(GRAF3))
+    a, b = gray(GRAF1), gray(GRAF3)
+    by_array = matcher.match(a, b)
+    np.testing.assert_array_equal(by_path.points0, by_array.points0)
+    # BGR and float32 in [0, 1] are converted as the CLI converts files.
+    bgr = matcher.match(cv2.cvtColor(a, cv2.COLOR_GRAY2BGR), (b / 255.0).astype(np.float32))
+    np.testing.assert_array_equal(by_path.points1, bgr.points1)
+    assert by_path.points0.flags.c_contiguous
+
+
+def test_bad_arguments_raise_value_error():
+    with pytest.raises(ValueError, match="unknown matcher method"):
+        rcm.Matcher(method="surf")
+    with pytest.raises(ValueError, match="takes no weights"):
+        rcm.Matcher(method="sift", weights="x.safetensors")
+    with pytest.raises(ValueError, match="max_keypoints"):
+        rcm.Matcher(method="sift", max_keypoints=0)
+    with pytest.raises(ValueError, match="resize"):
+        rcm.Matcher(method="sift", resize=0)
+    with pytest.raises(ValueError, match="threads"):
+        rcm.Matcher(method="sift", threads=0)
+
+
+def test_bad_arrays_raise_value_error():
+    matcher = rcm.Matcher(method="sift")
+    img = np.zeros((64, 64), np.uint8)
+    cases = [
+        (np.zeros((64, 64), np.int16), "uint8 or float32"),
+        (np.zeros((2, 64, 64, 1), np.uint8), "dimensions"),
+        (np.zeros((64,), np.uint8), "dimensions"),
+        (np.zeros((64, 64, 2), np.uint8), "1 or 3 channels"),
+        (np.zeros((0, 64), np.uint8), "empty"),
+        (np.full((64, 64), 2.0, np.float32), r"\[0, 1\]"),
+        (np.full((64, 64), np.nan, np.float32), r"\[0, 1\]"),
+        ([[0, 1], [2, 3]], "numpy array or a path"),
+    ]
+    for bad, message in cases:
+        with pytest.raises(ValueError, match=message):
+            matcher.match(bad, img)
+        with pytest.raises(ValueError, match=message):
+            matcher.match(img, bad)
+
+
+def test_missing_and_corrupt_files(tmp_path):
+    matcher = rcm.Matcher(method="sift")
+    with pytest.raises(FileNotFoundError, match="no_such.png does not exist"):
+        matcher.match(tmp_path / "no_such.png", tmp_path / "no_such.png")
+    corrupt = tmp_path / "corrupt.png"
+    corrupt.write_bytes(b"not an image")
+    with pytest.raises(RuntimeError, match="corrupt"):
+        matcher.match(corrupt, corrupt)
+    with pytest.raises(FileNotFoundError, match="weights file .*missing.safetensors"):
+        rcm.Matcher(weights=str(tmp_path / "missing.safetensors"))
+    bad_weights = tmp_path / "bad.safetensors"
+    bad_weights.write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{}      ")
+    with pytest.raises(RuntimeError):
+        rcm.Matcher(weights=str(bad_weights))
+
+
+def test_zero_keypoints_give_zero_matches():
+    m = rcm.Matcher(method="sift").match(np.zeros((64, 80), np.uint8),
+                                         np.zeros((64, 80), np.uint8))
+    assert len(m) == 0 and m.points0.shape == (0, 2) and m.confidence.shape == (0,)
+
+
+def rss_kb():
+    for line in pathlib.Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise RuntimeError("no VmRSS")
+
+
+@needs_samples
+def test_memory_is_flat_over_200_calls():
+    import cv2
+    a = cv2.resize(gray(GRAF1), (320, 256))
+    b = cv2.resize(gray(GRAF3), (320, 256))
+    matcher = rcm.Matcher(method="sift", threads=1)
+    for _ in range(20):
+        matcher.match(a, b)
+    start = rss_kb()
+    for _ in range(200):
+        m = matcher.match(a, b)
+        del m
+    growth_mb = (rss_kb() - start) / 1024
+    assert growth_mb < 8, f"resident memory grew by {growth_mb:.1f} MB over 200 calls"
+
+
+@needs_samples
+@needs_shared
+def test_rcm_memory_is_flat_over_200_calls():
+    import cv2
+    a = cv2.resize(gray(GRAF1), (160, 128))
+    b = cv2.resize(gray(GRAF3), (160, 128))
+    matcher = rcm.Matcher(weights=random_weights(), method="rcm-lite", max_keypoints=256,
+                          threads=2)
+    for _ in range(20):
+        matcher.match(a, b)
+    start = rss_kb()
+    for _ in range(200):
+        matcher.match(a, b)
+    growth_mb = (rss_kb() - start) / 1024
+    assert growth_mb < 16, f"resident memory grew by {growth_mb:.1f} MB over 200 calls"
+
+
+@needs_samples
+def test_one_matcher_shared_by_threads_gives_the_sequential_results():
+    import cv2
+    images = [cv2.resize(gray(p), (320, 256)) for p in (GRAF1, GRAF3)]
+    matcher = rcm.Matcher(method="akaze", threads=1)
+    expected = matcher.match(images[0], images[1])
+    results, errors = [], []
+
+    def work():
+        try:
+            for _ in range(5):
+                results.append(matcher.match(images[0], images[1]))
+        except Exception as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    assert len(results) == 20
+    for r in results:
+        np.testing.assert_array_equal(r.points0, expected.points0)
+        np.testing.assert_array_equal(r.points1, expected.points1)
+
+
+@needs_samples
+def test_eval_homography_returns_the_cli_json(tmp_path):
+    import shutil
+    seq = tmp_path / "graf"
+    seq.mkdir()
+    shutil.copy(GRAF1, seq / "1.png")
+    shutil.copy(GRAF3, seq / "3.png")
+    (seq / "H_1_3").write_text(
+        (SAMPLES / "H1to3p.xml").read_text().split("<data>")[1].split("</data>")[0])
+    out = tmp_path / "cli.json"
+    subprocess.run([CLI, "eval", "homography", str(seq), "--method", "sift,orb", "--quiet",
+                    "--json", str(out)], check=True, capture_output=True)
+    got = rcm.eval_homography([str(seq)], methods=["sift", "orb"])
+    cli = json.loads(out.read_text())
+    for d in (got, cli):  # timing differs run to run
+        for method in d.values():
+            method.pop("seconds_per_pair")
+    assert got == cli
+    assert list(got) == ["sift", "orb"] and got["sift"]["pairs"] == 1
+
+
+def test_eval_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no_such_folder"):
+        rcm.eval_homography([str(tmp_path / "no_such_folder")], methods=["sift"])
+    with pytest.raises(ValueError, match="unknown matcher method"):
+        rcm.eval_homography([str(tmp_path)], methods=["surf"])
+    with pytest.raises(FileNotFoundError, match="pairs file"):
+        rcm.eval_pose(str(tmp_path / "pairs.txt"), str(tmp_path), methods=["sift"])
+    k = "500 0 320 0 500 240 0 0 1"
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text(f"a.png b.png 0 0 {k} {k} 1 0 0 1 0 1 0 0 0 0 1 0 0 0 0 1\n")
+    with pytest.raises(RuntimeError, match="every pair failed"):
+        rcm.eval_pose(str(pairs), str(tmp_path), methods=["sift"])
+
+
+@needs_shared
+def test_eval_pose_on_strecha_matches_the_cli(tmp_path):
+    root = pathlib.Path(SHARED) / "data" / "pose" / "strecha_entry_p10"
+    out = tmp_path / "cli.json"
+    subprocess.run([CLI, "eval", "pose", str(root / "pairs_with_gt.txt"), str(root / "images"),
+                    "--method", "orb", "--max-pairs", "4", "--quiet", "--json", str(out)],
+                   check=True, capture_output=True)
+    got = rcm.eval_pose(str(root / "pairs_with_gt.txt"), str(root / "images"), methods=["orb"],
+                        max_pairs=4)
+    cli = json.loads(out.read_text())
+    for d in (got, cli):
+        for method in d.values():
+            method.pop("seconds_per_pair")
+    assert got == cli
+
+
+@needs_samples
+def test_example_script_runs(tmp_path):
+    import sys
+    script = pathlib.Path(__file__).resolve().parent.parent / "examples" / "match_pair.py"
+    out = tmp_path / "matches.png"
+    r = subprocess.run([sys.executable, str(script), str(GRAF1), str(GRAF3), "--method", "sift",
+                        "--out", str(out)], capture_output=True, text=True, check=True)
+    assert "homography with" in r.stdout and out.stat().st_size > 0
