@@ -10,8 +10,9 @@ if(RCM_WITH_OPENCV)
     train_command.cc
     import_base_command.cc
     ceiling_command.cc
+    sfm_command.cc
   )
-  target_link_libraries(rcm PRIVATE rcm_cv CLI11::CLI11)
+  target_link_libraries(rcm PRIVATE rcm_sfm CLI11::CLI11)
   target_compile_definitions(rcm PRIVATE RCM_WITH_OPENCV=1)
 else()
   add_executable(rcm rcm.cc train_command.cc import_base_command.cc ceiling_command.cc)
@@ -67,6 +68,7 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   include(eval_cli_tests.cmake)  # rcm eval
   include(pack_cli_tests.cmake)  # rcm pack
   include(train_cli_tests.cmake)  # rcm train
+  include(sfm_cli_tests.cmake)  # rcm sfm, rcm eval sfm
   # rcm ceiling: a missing pack is one clear error line.
   rcm_cli_test(ceiling_missing_pack 1
                "rcm: error: .*photo pack .*no_such_pack\\.safetensors does not exist"

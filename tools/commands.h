@@ -27,6 +27,10 @@ void AddPackCommand(CLI::App& app);
 // `rcm train --photos PACK --output DIR ...` (tools/train_command.cc).
 void AddTrainCommand(CLI::App& app);
 
+// `rcm sfm IMAGES --output DIR` and `rcm eval sfm DIR CAMERAS` (tools/sfm_command.cc).
+void AddSfmCommand(CLI::App& app);
+void AddEvalSfmCommand(CLI::App& eval);
+
 // `rcm import-base FILE --output BASE` (tools/import_base_command.cc).
 void AddImportBaseCommand(CLI::App& app);
 

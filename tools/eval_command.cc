@@ -171,6 +171,8 @@ void AddEvalCommand(CLI::App& app) {
   AddCommonOptions(pcmd, p->common,
                    "RANSAC threshold in px, divided by the mean focal length (default 0.5)");
   pcmd->callback([p] { RunPoseCommand(*p); });
+
+  AddEvalSfmCommand(*eval);
 }
 
 }  // namespace rcm

@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   rcm::AddMatchCommand(app);
   rcm::AddEvalCommand(app);
   rcm::AddPackCommand(app);
+  rcm::AddSfmCommand(app);
 #endif
   rcm::AddImportBaseCommand(app);
   rcm::AddTrainCommand(app);

@@ -3,6 +3,7 @@
 #   rcm_core      io/safetensors, model/, matching/ (core), train/     LibTorch, no OpenCV
 #   rcm_geometry  geometry/                     OpenCV only
 #   rcm_cv        io/ (images, output), matching/ (OpenCV), eval/    OpenCV + rcm_core + rcm_geometry
+#   rcm_sfm       sfm/                          rcm_cv + SQLite (+ the colmap CLI at run time)
 
 add_library(rcm_util INTERFACE)
 target_include_directories(rcm_util INTERFACE ${PROJECT_SOURCE_DIR}/src)
@@ -32,4 +33,5 @@ add_subdirectory(train)
 if(RCM_WITH_OPENCV)
   add_subdirectory(geometry)
   add_subdirectory(eval)
+  add_subdirectory(sfm)  # rcm_sfm: above rcm_cv
 endif()

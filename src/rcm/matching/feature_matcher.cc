@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "rcm/io/image.h"
+#include "rcm/matching/image_set_matcher.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -119,12 +120,10 @@ class FeatureMatcher : public Matcher {
 
 }  // namespace
 
-Matches MatchFeatures(const cv::Mat& image0, const cv::Mat& image1, const MatcherOptions& options) {
-  options.Check();
-  cv::Ptr<cv::Feature2D> detector = CreateDetector(options);
-  const Features f0 = Detect(image0, "image 0", *detector, options);
-  const Features f1 = Detect(image1, "image 1", *detector, options);
+namespace {
 
+// The ratio-test matching of two images' features (MatchFeatures' second half).
+Matches MatchDetected(const Features& f0, const Features& f1, const MatcherOptions& options) {
   Matches matches;
   matches.source_keypoints.reserve(f0.keypoints.size());
   for (const cv::KeyPoint& k : f0.keypoints) matches.source_keypoints.push_back({k.pt.x, k.pt.y});
@@ -150,8 +149,77 @@ Matches MatchFeatures(const cv::Mat& image0, const cv::Mat& image1, const Matche
   return matches;
 }
 
+// Features once per image, the ratio test per pair.
+class FeatureImageSetMatcher : public ImageSetMatcher {
+ public:
+  FeatureImageSetMatcher(std::vector<std::string> paths, const ImageSetMatcherOptions& options)
+      : paths_(std::move(paths)),
+        options_(options),
+        detector_(CreateDetector(options.matcher)),
+        cache_(options.cache_images) {}
+
+  Matches Match(int i, int j) override {
+    ++stats_.pairs;
+    if (!options_.reuse) {
+      return MatchFeatures(ReadGrayImage(At(i)), ReadGrayImage(At(j)), options_.matcher);
+    }
+    const Entry& a = Get(i);
+    const Features fa = a.features;  // a copy: Get(j) may drop image i from a cache of 1
+    return MatchDetected(fa, Get(j).features, options_.matcher);
+  }
+  std::vector<Point2f> Keypoints(int i) override {
+    std::vector<Point2f> out;
+    for (const cv::KeyPoint& k : Get(i).features.keypoints) out.push_back({k.pt.x, k.pt.y});
+    return out;
+  }
+  cv::Size Size(int i) override { return Get(i).size; }
+  std::string Name() const override { return MatcherMethodName(options_.matcher.method); }
+
+ private:
+  struct Entry {
+    Features features;
+    cv::Size size;
+  };
+  const std::string& At(int i) const {
+    RCM_CHECK(i >= 0 && i < static_cast<int>(paths_.size()), "image index ", i, " out of range [0, ",
+              paths_.size(), ")");
+    return paths_[i];
+  }
+  const Entry& Get(int i) {
+    if (Entry* e = cache_.Find(i)) {
+      ++stats_.cache_hits;
+      return *e;
+    }
+    ++stats_.extractions;
+    const cv::Mat image = ReadGrayImage(At(i));
+    return cache_.Insert(i, Entry{Detect(image, At(i).c_str(), *detector_, options_.matcher),
+                                  image.size()});
+  }
+
+  std::vector<std::string> paths_;
+  ImageSetMatcherOptions options_;
+  cv::Ptr<cv::Feature2D> detector_;
+  ImageLru<Entry> cache_;
+};
+
+}  // namespace
+
+Matches MatchFeatures(const cv::Mat& image0, const cv::Mat& image1, const MatcherOptions& options) {
+  options.Check();
+  cv::Ptr<cv::Feature2D> detector = CreateDetector(options);
+  const Features f0 = Detect(image0, "image 0", *detector, options);
+  const Features f1 = Detect(image1, "image 1", *detector, options);
+  return MatchDetected(f0, f1, options);
+}
+
 std::unique_ptr<Matcher> CreateFeatureMatcher(const MatcherOptions& options) {
   return std::make_unique<FeatureMatcher>(options);
+}
+
+std::unique_ptr<ImageSetMatcher> CreateFeatureImageSetMatcher(
+    const std::vector<std::string>& paths, const ImageSetMatcherOptions& options) {
+  options.matcher.Check();
+  return std::make_unique<FeatureImageSetMatcher>(paths, options);
 }
 
 }  // namespace rcm

@@ -6,6 +6,8 @@
 #pragma once
 
 #include <memory>
+#include <string>
+#include <vector>
 #include <opencv2/core.hpp>
 
 #include "rcm/matching/matcher.h"
@@ -42,5 +44,12 @@ Matches MatchFeatures(const cv::Mat& image0, const cv::Mat& image1, const Matche
 // The same behind the Matcher interface (what CreateMatcher returns for these
 // methods). Throws rcm::Error when options fail Check() or name another method.
 std::unique_ptr<Matcher> CreateFeatureMatcher(const MatcherOptions& options);
+
+// The same over a set of images, features detected once per image
+// (rcm/matching/image_set_matcher.h).
+class ImageSetMatcher;
+struct ImageSetMatcherOptions;
+std::unique_ptr<ImageSetMatcher> CreateFeatureImageSetMatcher(
+    const std::vector<std::string>& paths, const ImageSetMatcherOptions& options);
 
 }  // namespace rcm

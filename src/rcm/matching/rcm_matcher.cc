@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "rcm/io/image.h"
+#include "rcm/matching/image_set_matcher.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/util/check.h"
 
@@ -74,6 +75,19 @@ std::vector<Point2f> ToPoints(const torch::Tensor& xy, const NetworkImage& image
   return points;
 }
 
+// The network's output for a pair as Matches in the callers' pixels.
+Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkImage& b) {
+  Matches m;
+  m.switched = out.switched;
+  m.switch_probability = out.switch_probs[0].item<float>();
+  m.points0 = ToPoints(out.mkpts0_f, a);
+  m.points1 = ToPoints(out.mkpts1_f, b);
+  const auto conf = out.mconf.to(torch::kCPU).contiguous();
+  m.confidence.assign(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel());
+  m.source_keypoints = ToPoints(out.keypoints0, out.switched ? b : a);
+  return m;
+}
+
 class RcmMatcher : public Matcher {
  public:
   explicit RcmMatcher(const MatcherOptions& options)
@@ -106,16 +120,12 @@ class RcmMatcher : public Matcher {
     const auto out = model_->MatchPair(a.tensor, b.tensor, inference_,
                                        {a.valid_height, a.valid_width},
                                        {b.valid_height, b.valid_width});
-    Matches m;
-    m.switched = out.switched;
-    m.switch_probability = out.switch_probs[0].item<float>();
-    m.points0 = ToPoints(out.mkpts0_f, a);
-    m.points1 = ToPoints(out.mkpts1_f, b);
-    const auto conf = out.mconf.to(torch::kCPU).contiguous();
-    m.confidence.assign(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel());
-    m.source_keypoints = ToPoints(out.keypoints0, out.switched ? b : a);
-    return m;
+    return ToMatches(out, a, b);
   }
+
+  RcmModel model() const { return model_; }
+  const InferenceOptions& inference() const { return inference_; }
+  const torch::Device& device() const { return device_; }
 
  private:
   MatcherOptions options_;
@@ -124,7 +134,78 @@ class RcmMatcher : public Matcher {
   InferenceOptions inference_;
 };
 
+// Extraction once per image (LRU), MatchExtracted per pair.
+class RcmImageSetMatcher : public ImageSetMatcher {
+ public:
+  RcmImageSetMatcher(std::vector<std::string> paths, const ImageSetMatcherOptions& options)
+      : paths_(std::move(paths)), options_(options), matcher_(options.matcher),
+        cache_(options.cache_images) {}
+
+  Matches Match(int i, int j) override {
+    ++stats_.pairs;
+    if (!options_.reuse) return matcher_.Match(ReadGrayImage(At(i)), ReadGrayImage(At(j)));
+    torch::InferenceMode guard;
+    // Copies of the cache entries (tensors share their storage): Get(j) may
+    // drop image i from a small cache.
+    const Entry a = Get(i);
+    const Entry b = Get(j);
+    const auto out = matcher_.model()->MatchExtracted(
+        a.features, b.features, matcher_.inference(),
+        {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
+    return ToMatches(out, a.image, b.image);
+  }
+  std::vector<Point2f> Keypoints(int i) override {
+    torch::InferenceMode guard;
+    const Entry& e = Get(i);
+    const rcm::Keypoints k = SelectKeypoints(e.features.scores[0], e.image.valid_height,
+                                        e.image.valid_width, matcher_.inference());
+    return ToPoints(k.xy, e.image);
+  }
+  cv::Size Size(int i) override { return Get(i).size; }
+  std::string Name() const override { return matcher_.Name(); }
+
+ private:
+  struct Entry {
+    NetworkImage image;  // scales and valid region (the tensor itself is dropped)
+    ImageFeatures features;
+    cv::Size size;
+  };
+  const std::string& At(int i) const {
+    RCM_CHECK(i >= 0 && i < static_cast<int>(paths_.size()), "image index ", i,
+              " out of range [0, ", paths_.size(), ")");
+    return paths_[i];
+  }
+  const Entry& Get(int i) {
+    if (Entry* e = cache_.Find(i)) {
+      ++stats_.cache_hits;
+      return *e;
+    }
+    ++stats_.extractions;
+    torch::InferenceMode guard;
+    const cv::Mat gray = ReadGrayImage(At(i));
+    Entry e;
+    e.size = gray.size();
+    e.image = PrepareImage(gray, matcher_.model()->config.size_multiple(),
+                           options_.matcher.resize_long_side, matcher_.device());
+    e.features = matcher_.model()->Extract(e.image.tensor, matcher_.inference());
+    e.image.tensor = torch::Tensor();
+    return cache_.Insert(i, std::move(e));
+  }
+
+  std::vector<std::string> paths_;
+  ImageSetMatcherOptions options_;
+  RcmMatcher matcher_;
+  ImageLru<Entry> cache_;
+};
+
 }  // namespace
+
+std::unique_ptr<ImageSetMatcher> CreateRcmImageSetMatcher(const std::vector<std::string>& paths,
+                                                          const ImageSetMatcherOptions& options) {
+  RCM_CHECK(!options.matcher.weights.empty(), "no weights file given for ",
+            MatcherMethodName(options.matcher.method));
+  return std::make_unique<RcmImageSetMatcher>(paths, options);
+}
 
 std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options) {
   RCM_CHECK(options.method == MatcherMethod::kRcm || options.method == MatcherMethod::kRcmLite,

@@ -4,6 +4,8 @@
 #pragma once
 
 #include <memory>
+#include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 #include <torch/torch.h>
@@ -44,5 +46,13 @@ std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options);
 // ignored, the model's device is used, and the model is shared, not copied
 // (the caller keeps it in eval mode while matching).
 std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options, RcmModel model);
+
+// The RCM matcher over a set of images: each image is prepared and run
+// through the extractor once (Extract), each pair through MatchExtracted
+// (rcm/matching/image_set_matcher.h).
+class ImageSetMatcher;
+struct ImageSetMatcherOptions;
+std::unique_ptr<ImageSetMatcher> CreateRcmImageSetMatcher(const std::vector<std::string>& paths,
+                                                          const ImageSetMatcherOptions& options);
 
 }  // namespace rcm

@@ -184,6 +184,28 @@ PairOutput RcmModelImpl::MatchPair(const torch::Tensor& image0, const torch::Ten
   return MatchFeatures(f0, f1, probs[0], valid0, valid1, options);
 }
 
+ImageFeatures RcmModelImpl::Extract(const torch::Tensor& image, const InferenceOptions& options) {
+  options.Check();
+  RCM_CHECK(image.dim() == 4 && image.size(0) == 1 && image.size(1) == 1,
+            "Extract takes a [1, 1, H, W] image, got ", image.sizes());
+  ImageFeatures f = extractor->Forward(image, options.nms_radius, options.encoder_strip_elements);
+  f.logits = torch::Tensor();  // training only; a cache of many images need not keep it
+  return f;
+}
+
+PairOutput RcmModelImpl::MatchExtracted(const ImageFeatures& f0, const ImageFeatures& f1,
+                                        const InferenceOptions& options, ImageSize valid0,
+                                        ImageSize valid1) {
+  options.Check();
+  RCM_CHECK(f0.scores.defined() && f1.scores.defined() && f0.scores.size(0) == 1 &&
+                f1.scores.size(0) == 1,
+            "MatchExtracted takes the features of one image each");
+  if (valid0.height == 0) valid0 = {f0.scores.size(1), f0.scores.size(2)};
+  if (valid1.height == 0) valid1 = {f1.scores.size(1), f1.scores.size(2)};
+  const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
+  return MatchFeatures(f0, f1, probs[0], valid0, valid1, options);
+}
+
 Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights) {
   return weights.count("extractor.conv5a.weight") ? Variant::kRcmLite : Variant::kRcm;
 }

@@ -59,6 +59,17 @@ struct RcmModelImpl : torch::nn::Module {
                        const InferenceOptions& options, ImageSize valid0 = {},
                        ImageSize valid1 = {});
 
+  // The two halves of MatchPair, for matching one image against many (rcm
+  // sfm): Extract runs the extractor on one image [1, 1, H, W] (encoder,
+  // detector, descriptor head, decoder; no training logits), MatchExtracted
+  // the switcher, attention, assignment and fine stage on two such results.
+  // MatchExtracted(Extract(a), Extract(b)) equals MatchPair(a, b) exactly.
+  // valid*: the unpadded region (default: the whole map).
+  ImageFeatures Extract(const torch::Tensor& image, const InferenceOptions& options);
+  PairOutput MatchExtracted(const ImageFeatures& f0, const ImageFeatures& f1,
+                            const InferenceOptions& options, ImageSize valid0 = {},
+                            ImageSize valid1 = {});
+
   // §6: position encoding and attention. desc* [1, 256, N*], keypoints [N*, 2],
   // scores [N*], image sizes for normalisation, mask1 [1, N1] or undefined.
   std::pair<torch::Tensor, torch::Tensor> Attend(

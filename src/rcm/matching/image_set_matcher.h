@@ -1,0 +1,90 @@
+// Matching many pairs among one set of images (rcm sfm): the per-image work
+// (loading, resizing and, for RCM, the extractor: encoder, detector,
+// descriptor head, decoder; for SIFT/ORB/AKAZE, detection and description) is
+// done once per image and kept in an LRU cache, and only the per-pair part
+// (RCM: view switcher, attention, assignment, fine stage; classical: the
+// ratio-test matching) runs per pair. The matches equal those of the plain
+// Matcher on the same two files (tested).
+#pragma once
+
+#include <cstdint>
+#include <list>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "rcm/matching/matcher.h"
+
+namespace rcm {
+
+struct ImageSetMatcherOptions {
+  // The matcher, as for CreateMatcher (method, weights, keypoints, resize, ...).
+  MatcherOptions matcher;
+  // Reuse per-image results across pairs; false runs every pair from scratch
+  // through the plain Matcher (the baseline of rcm_sfm_benchmark).
+  bool reuse = true;
+  // Images whose per-image results are kept (least recently used ones are
+  // dropped); RCM-Lite at 1024×683 keeps about 130 MB per image. >= 1.
+  int cache_images = 16;
+
+  void Check() const;
+};
+
+struct ImageSetMatcherStats {
+  int64_t pairs = 0;        // Match calls
+  int64_t extractions = 0;  // per-image computations (cache misses)
+  int64_t cache_hits = 0;
+};
+
+class ImageSetMatcher {
+ public:
+  virtual ~ImageSetMatcher() = default;
+  // Matches image i with image j of the set (indices into the paths given).
+  // Throws rcm::Error on a bad index or an image that cannot be read.
+  virtual Matches Match(int i, int j) = 0;
+  // The image's own detected keypoints, in its pixels: for RCM the keypoints
+  // it would take as the source of a pair (detector, NMS, top max_keypoints);
+  // for the classical methods its features' positions.
+  virtual std::vector<Point2f> Keypoints(int i) = 0;
+  // The size of image i as read.
+  virtual cv::Size Size(int i) = 0;
+  virtual std::string Name() const = 0;
+  const ImageSetMatcherStats& stats() const { return stats_; }
+
+ protected:
+  ImageSetMatcherStats stats_;
+};
+
+std::unique_ptr<ImageSetMatcher> CreateImageSetMatcher(const std::vector<std::string>& paths,
+                                                       const ImageSetMatcherOptions& options);
+
+// A least-recently-used cache of per-image values, for the implementations.
+template <typename Value>
+class ImageLru {
+ public:
+  explicit ImageLru(int capacity) : capacity_(capacity) {}
+  // The cached value of image i, or null (and then marks it most recent).
+  Value* Find(int i) {
+    for (auto it = order_.begin(); it != order_.end(); ++it) {
+      if (it->first == i) {
+        order_.splice(order_.begin(), order_, it);
+        return &order_.front().second;
+      }
+    }
+    return nullptr;
+  }
+  Value& Insert(int i, Value v) {
+    order_.emplace_front(i, std::move(v));
+    while (static_cast<int>(order_.size()) > capacity_) order_.pop_back();
+    return order_.front().second;
+  }
+  int size() const { return static_cast<int>(order_.size()); }
+
+ private:
+  int capacity_;
+  std::list<std::pair<int, Value>> order_;
+};
+
+}  // namespace rcm

@@ -1,0 +1,160 @@
+#include "rcm/sfm/colmap_model.h"
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+namespace fs = std::filesystem;
+
+Vec3 CameraPose::Centre() const {
+  Vec3 c{};
+  for (int i = 0; i < 3; ++i) {
+    for (int k = 0; k < 3; ++k) c[i] -= R[k][i] * t[k];
+  }
+  return c;
+}
+
+Mat3 QuaternionToRotation(double w, double x, double y, double z) {
+  const double n = std::sqrt(w * w + x * x + y * y + z * z);
+  RCM_CHECK(n > 0 && std::isfinite(n), "zero or non-finite quaternion");
+  w /= n, x /= n, y /= n, z /= n;
+  return {{{1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)},
+           {2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)},
+           {2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)}}};
+}
+
+namespace {
+
+// Lines of a text file without comments and blank lines, with their numbers.
+std::vector<std::pair<int, std::string>> DataLines(const fs::path& path, bool keep_blank = false) {
+  std::error_code ec;
+  RCM_CHECK(fs::is_regular_file(path, ec), path.string(), " does not exist");
+  std::ifstream in(path);
+  RCM_CHECK(in.good(), "cannot read ", path.string());
+  std::vector<std::pair<int, std::string>> lines;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (!line.empty() && line[0] == '#') continue;
+    if (!keep_blank && line.find_first_not_of(" \t") == std::string::npos) continue;
+    lines.emplace_back(n, line);
+  }
+  return lines;
+}
+
+std::vector<std::string> Fields(const std::string& line) {
+  std::istringstream in(line);
+  std::vector<std::string> f;
+  for (std::string s; in >> s;) f.push_back(s);
+  return f;
+}
+
+double Number(const std::string& s, const fs::path& path, int line) {
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  RCM_CHECK(end != s.c_str() && *end == 0 && std::isfinite(v), path.string(), " line ", line,
+            ": '", s, "' is not a finite number");
+  return v;
+}
+
+int64_t Integer(const std::string& s, const fs::path& path, int line) {
+  char* end = nullptr;
+  const long long v = std::strtoll(s.c_str(), &end, 10);
+  RCM_CHECK(end != s.c_str() && *end == 0, path.string(), " line ", line, ": '", s,
+            "' is not a whole number");
+  return v;
+}
+
+CameraPose PoseFrom(const std::vector<std::string>& f, size_t first, const fs::path& path,
+                    int line) {
+  CameraPose p;
+  const double qw = Number(f[first], path, line), qx = Number(f[first + 1], path, line),
+               qy = Number(f[first + 2], path, line), qz = Number(f[first + 3], path, line);
+  RCM_CHECK(qw != 0 || qx != 0 || qy != 0 || qz != 0, path.string(), " line ", line,
+            ": zero quaternion");
+  p.R = QuaternionToRotation(qw, qx, qy, qz);
+  for (int i = 0; i < 3; ++i) p.t[i] = Number(f[first + 4 + i], path, line);
+  return p;
+}
+
+}  // namespace
+
+std::vector<GroundTruthCamera> ReadGroundTruthCameras(const fs::path& path) {
+  std::vector<GroundTruthCamera> cams;
+  std::set<std::string> names;
+  for (const auto& [n, line] : DataLines(path)) {
+    const auto f = Fields(line);
+    RCM_CHECK(f.size() == 14, path.string(), " line ", n, ": ", f.size(),
+              " fields, expected 14 (NAME WIDTH HEIGHT FX FY CX CY QW QX QY QZ TX TY TZ)");
+    GroundTruthCamera c;
+    c.name = f[0];
+    c.width = static_cast<int>(Integer(f[1], path, n));
+    c.height = static_cast<int>(Integer(f[2], path, n));
+    c.fx = Number(f[3], path, n);
+    c.fy = Number(f[4], path, n);
+    c.cx = Number(f[5], path, n);
+    c.cy = Number(f[6], path, n);
+    c.pose = PoseFrom(f, 7, path, n);
+    RCM_CHECK(names.insert(c.name).second, path.string(), " line ", n, ": camera '", c.name,
+              "' listed twice");
+    cams.push_back(c);
+  }
+  RCM_CHECK(!cams.empty(), path.string(), " lists no cameras");
+  return cams;
+}
+
+ColmapModel ReadColmapTextModel(const fs::path& dir) {
+  ColmapModel m;
+  const fs::path cameras = dir / "cameras.txt", images = dir / "images.txt",
+                 points = dir / "points3D.txt";
+  for (const auto& [n, line] : DataLines(cameras)) {
+    const auto f = Fields(line);
+    RCM_CHECK(f.size() >= 5, cameras.string(), " line ", n, ": too few fields");
+    std::vector<double> params;
+    for (size_t i = 4; i < f.size(); ++i) params.push_back(Number(f[i], cameras, n));
+    m.camera_params[Integer(f[0], cameras, n)] = params;
+  }
+  // images.txt: two lines per image, the second (the 2-D points) may be empty.
+  const auto lines = DataLines(images, /*keep_blank=*/true);
+  for (size_t i = 0; i < lines.size();) {
+    const auto& [n, line] = lines[i];
+    const auto f = Fields(line);
+    if (f.empty()) {
+      ++i;
+      continue;
+    }
+    RCM_CHECK(f.size() == 10, images.string(), " line ", n, ": ", f.size(),
+              " fields, expected 10 (IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME)");
+    ColmapImage im;
+    im.id = Integer(f[0], images, n);
+    im.pose = PoseFrom(f, 1, images, n);
+    im.camera_id = Integer(f[8], images, n);
+    im.name = f[9];
+    if (i + 1 < lines.size()) {
+      const auto obs = Fields(lines[i + 1].second);
+      RCM_CHECK(obs.size() % 3 == 0, images.string(), " line ", lines[i + 1].first,
+                ": the points line needs X Y POINT3D_ID triples");
+      for (size_t k = 2; k < obs.size(); k += 3) im.observations += obs[k] != "-1";
+    }
+    m.images.push_back(im);
+    i += 2;
+  }
+  for (const auto& [n, line] : DataLines(points)) {
+    const auto f = Fields(line);
+    RCM_CHECK(f.size() >= 8 && (f.size() - 8) % 2 == 0, points.string(), " line ", n,
+              ": expected POINT3D_ID X Y Z R G B ERROR and (IMAGE_ID, POINT2D_IDX) pairs");
+    ColmapPoint p;
+    for (int k = 0; k < 3; ++k) p.xyz[k] = Number(f[1 + k], points, n);
+    p.error = Number(f[7], points, n);
+    p.track = static_cast<int64_t>((f.size() - 8) / 2);
+    m.points.push_back(p);
+  }
+  return m;
+}
+
+}  // namespace rcm

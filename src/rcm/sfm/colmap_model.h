@@ -1,0 +1,65 @@
+// Camera models on disk: COLMAP's text reconstruction (cameras.txt,
+// images.txt, points3D.txt) and ground-truth camera lists in the format of
+// ../shared/data/sfm/*/cameras.txt:
+//   NAME WIDTH HEIGHT FX FY CX CY QW QX QY QZ TX TY TZ
+// (pinhole intrinsics; world to camera x = R·X + t, R from the unit
+// quaternion, COLMAP's convention; '#' comments).
+#pragma once
+
+#include <array>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace rcm {
+
+using Vec3 = std::array<double, 3>;
+using Mat3 = std::array<std::array<double, 3>, 3>;
+
+// A camera pose, world to camera: x = R·X + t.
+struct CameraPose {
+  Mat3 R{};
+  Vec3 t{};
+  Vec3 Centre() const;  // −Rᵀ·t
+};
+
+// Rotation matrix of a quaternion (qw, qx, qy, qz), normalised first.
+Mat3 QuaternionToRotation(double qw, double qx, double qy, double qz);
+
+struct GroundTruthCamera {
+  std::string name;
+  int width = 0, height = 0;
+  double fx = 0, fy = 0, cx = 0, cy = 0;
+  CameraPose pose;
+};
+
+// Throws rcm::Error naming the file and line on a missing file, a line
+// without 14 fields, a non-number, a zero quaternion, or a repeated name.
+std::vector<GroundTruthCamera> ReadGroundTruthCameras(const std::filesystem::path& path);
+
+struct ColmapImage {
+  int64_t id = 0;
+  int64_t camera_id = 0;
+  std::string name;
+  CameraPose pose;
+  int64_t observations = 0;  // 2-D points with a 3-D point
+};
+
+struct ColmapPoint {
+  Vec3 xyz{};
+  double error = 0;    // mean reprojection error (px)
+  int64_t track = 0;   // observations
+};
+
+struct ColmapModel {
+  std::map<int64_t, std::vector<double>> camera_params;  // by camera id
+  std::vector<ColmapImage> images;
+  std::vector<ColmapPoint> points;
+};
+
+// Reads `dir`/{cameras,images,points3D}.txt. Throws rcm::Error naming the
+// file and line when one is missing or malformed.
+ColmapModel ReadColmapTextModel(const std::filesystem::path& dir);
+
+}  // namespace rcm

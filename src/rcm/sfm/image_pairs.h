@@ -1,0 +1,23 @@
+// Which image pairs an SfM run matches (rcm sfm --pairs): every pair, each
+// image with the next K, or a pairs file (hloc's format: one "name0 name1"
+// per line, '#' comments).
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace rcm {
+
+// A pair of indices into the image list, first < second.
+using ImagePair = std::pair<int, int>;
+
+// `spec` is "exhaustive", "sequential:K" (K >= 1) or the path of a pairs file
+// naming images of `names` (file names relative to the image folder). Pairs
+// are unique, first < second, in the order found. Throws rcm::Error on a bad
+// spec, a missing or unreadable file, a malformed line (naming the file and
+// line), a name not in `names` (naming it), or a pair of an image with itself.
+std::vector<ImagePair> SelectImagePairs(const std::vector<std::string>& names,
+                                        const std::string& spec);
+
+}  // namespace rcm

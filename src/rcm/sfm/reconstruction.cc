@@ -1,0 +1,388 @@
+#include "rcm/sfm/reconstruction.h"
+
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "rcm/eval/runner.h"
+#include "rcm/io/image.h"
+#include "rcm/io/match_io.h"
+#include "rcm/io/photo_folder.h"
+#include "rcm/matching/image_set_matcher.h"
+#include "rcm/sfm/colmap_model.h"
+#include "rcm/sfm/colmap_runner.h"
+#include "rcm/sfm/exif.h"
+#include "rcm/sfm/image_pairs.h"
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+namespace fs = std::filesystem;
+using Json = nlohmann::ordered_json;
+
+namespace {
+
+// What rcm sfm writes into its output folder (and --overwrite removes).
+const char* const kOutputs[] = {"database.db", "matches", "mapper", "sparse", "logs",
+                                "pairs.txt",   "image_list.txt", "run.json"};
+
+bool IsColmapSift(const SfmOptions& o) { return o.method == "colmap-sift"; }
+
+void Say(const SfmOptions& o, const std::string& line) {
+  if (o.progress) *o.progress << "rcm sfm: " << line << std::endl;
+}
+
+// The settings a resumed run must share with the matches on disk.
+Json Settings(const SfmOptions& o, const std::vector<std::string>& images) {
+  Json j;
+  j["method"] = o.method;
+  if (!IsColmapSift(o)) {
+    j["weights"] = o.matcher.weights;
+    j["max_keypoints"] = o.matcher.max_keypoints;
+    j["match_threshold"] = o.matcher.match_threshold;
+    j["resize_long_side"] = o.matcher.resize_long_side;
+    j["max_features"] = o.matcher.max_features;
+    j["ratio"] = o.matcher.ratio;
+  }
+  j["images"] = images;
+  return j;
+}
+
+void PrepareOutput(const SfmOptions& o, const Json& settings) {
+  const fs::path out(o.output);
+  std::error_code ec;
+  RCM_CHECK(!fs::exists(out, ec) || fs::is_directory(out, ec), "output ", o.output,
+            " exists and is not a folder");
+  const bool in_use = fs::exists(out, ec) && !fs::is_empty(out, ec);
+  if (in_use && o.overwrite) {
+    for (const char* name : kOutputs) fs::remove_all(out / name, ec);
+  } else if (in_use && o.resume) {
+    const fs::path run = out / "run.json";
+    RCM_CHECK(fs::exists(run, ec), "output folder ", o.output,
+              " holds no rcm sfm run (no run.json); refusing to resume into it");
+    std::ifstream in(run);
+    Json before;
+    try {
+      before = Json::parse(in);
+    } catch (const std::exception& e) {
+      RCM_THROW("cannot read ", run.string(), ": ", e.what());
+    }
+    RCM_CHECK(before == settings, "cannot resume the run in ", o.output,
+              ": its settings (run.json) differ from these (method, weights, matcher options "
+              "or images); use --overwrite to start over");
+  } else if (in_use) {
+    RCM_THROW("output folder ", o.output,
+              " exists and is not empty; pass --overwrite to replace what rcm sfm wrote there, "
+              "or --resume to continue its run");
+  }
+  fs::create_directories(out / "matches");
+  fs::create_directories(out / "logs");
+  for (const char* stale : {"database.db", "mapper", "sparse"}) fs::remove_all(out / stale, ec);
+  std::ofstream(out / "run.json") << settings.dump(2) << "\n";
+}
+
+std::vector<double> ParseNumbers(const std::string& s) {
+  std::vector<double> v;
+  std::stringstream in(s);
+  for (std::string part; std::getline(in, part, ',');) {
+    char* end = nullptr;
+    const double x = std::strtod(part.c_str(), &end);
+    RCM_CHECK(end != part.c_str() && *end == 0 && x > 0 && std::isfinite(x), "--camera '", s,
+              "': '", part, "' is not a positive number");
+    v.push_back(x);
+  }
+  return v;
+}
+
+ColmapCamera MakeCamera(const SfmOptions& o, const cv::Size& size,
+                        const std::optional<double>& exif_focal) {
+  ColmapCamera c;
+  c.width = size.width;
+  c.height = size.height;
+  const double cx = size.width / 2.0, cy = size.height / 2.0;  // COLMAP: pixel corners at integers
+  if (!o.camera.empty()) {
+    const auto v = ParseNumbers(o.camera);
+    RCM_CHECK(v.size() == 1 || v.size() == 2 || v.size() == 4, "--camera takes f, fx,fy or "
+              "fx,fy,cx,cy, got '", o.camera, "'");
+    c.model = ColmapCameraModel::kPinhole;
+    c.params = {v[0], v.size() >= 2 ? v[1] : v[0], v.size() == 4 ? v[2] : cx,
+                v.size() == 4 ? v[3] : cy};
+    c.prior_focal_length = true;
+  } else if (exif_focal) {
+    c.model = ColmapCameraModel::kSimpleRadial;
+    c.params = {*exif_focal, cx, cy, 0.0};
+    c.prior_focal_length = true;
+  } else {
+    c.model = ColmapCameraModel::kSimpleRadial;
+    c.params = {1.2 * std::max(size.width, size.height), cx, cy, 0.0};
+    c.prior_focal_length = false;
+  }
+  return c;
+}
+
+std::string PairFileName(const std::string& a, const std::string& b) {
+  return SafeFileName(a) + "__" + SafeFileName(b) + ".txt";
+}
+
+void WriteLines(const fs::path& path, const std::vector<std::string>& lines) {
+  std::ofstream out(path);
+  for (const auto& l : lines) out << l << "\n";
+  RCM_CHECK(out.good(), "cannot write ", path.string());
+}
+
+std::vector<std::string> ThreadArgs(const std::string& flag, int threads) {
+  if (threads <= 0) return {};
+  return {flag, std::to_string(threads)};
+}
+
+// The mapper's largest model as text in DIR/sparse; returns its images.
+int KeepLargestModel(const ColmapRunner& colmap, const fs::path& mapper, const fs::path& sparse,
+                     int* models) {
+  std::error_code ec;
+  int best = -1;
+  fs::path best_dir;
+  *models = 0;
+  std::vector<fs::path> dirs;
+  if (fs::is_directory(mapper, ec)) {
+    for (const auto& e : fs::directory_iterator(mapper)) {
+      if (e.is_directory() && fs::exists(e.path() / "images.bin")) dirs.push_back(e.path());
+    }
+  }
+  std::sort(dirs.begin(), dirs.end());
+  for (const fs::path& dir : dirs) {
+    ++*models;
+    const fs::path txt = dir.string() + "_txt";
+    fs::create_directories(txt);
+    colmap.Run("model_converter", {"--input_path", dir.string(), "--output_path", txt.string(),
+                                   "--output_type", "TXT"});
+    const int n = static_cast<int>(ReadColmapTextModel(txt).images.size());
+    if (n > best) best = n, best_dir = txt;
+  }
+  RCM_CHECK(best > 0, "colmap mapper registered no images (", *models,
+            " models); the matches do not connect the images well enough (see ",
+            (colmap.log_dir / "mapper.log").string(), ")");
+  fs::create_directories(sparse);
+  for (const char* f : {"cameras.txt", "images.txt", "points3D.txt"}) {
+    fs::copy_file(best_dir / f, sparse / f, fs::copy_options::overwrite_existing);
+  }
+  return best;
+}
+
+}  // namespace
+
+void SfmOptions::Check() const {
+  RCM_CHECK(!images.empty(), "no image folder given");
+  RCM_CHECK(!output.empty(), "no output folder given");
+  static const std::vector<std::string> methods = {"rcm", "rcm-lite", "sift", "orb", "akaze",
+                                                   "colmap-sift"};
+  RCM_CHECK(std::find(methods.begin(), methods.end(), method) != methods.end(),
+            "unknown method '", method, "' (rcm, rcm-lite, sift, orb, akaze or colmap-sift)");
+  RCM_CHECK(!(resume && overwrite), "--resume and --overwrite exclude each other");
+  RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+  RCM_CHECK(threads >= 0, "threads must be >= 0, got ", threads);
+  tracks.Check();
+  if (!IsColmapSift(*this)) {
+    MatcherOptions m = matcher;
+    m.method = ParseMatcherMethod(method);
+    m.Check();
+  }
+}
+
+SfmResult RunSfm(const SfmOptions& options) {
+  SfmOptions o = options;
+  o.Check();
+  SfmResult r;
+  std::error_code ec;
+  RCM_CHECK(fs::is_directory(o.images, ec), "image folder ", o.images, " does not exist");
+  RCM_CHECK(!fs::exists(o.output, ec) ||
+                fs::weakly_canonical(o.output) != fs::weakly_canonical(o.images),
+            "the output folder must not be the image folder");
+  // 1. Images: unreadable ones are skipped and reported.
+  std::vector<std::string> paths;
+  std::vector<cv::Size> sizes;
+  for (const std::string& name : ListPhotoFiles(o.images)) {
+    const std::string path = (fs::path(o.images) / name).string();
+    try {
+      const cv::Mat image = ReadGrayImage(path);
+      r.images.push_back(name);
+      paths.push_back(path);
+      sizes.push_back(image.size());
+    } catch (const Error& e) {
+      r.skipped.push_back(name + ": " + e.what());
+      Say(o, "skipping unreadable image " + name + " (" + e.what() + ")");
+    }
+  }
+  RCM_CHECK(r.images.size() >= 2, "fewer than two readable images in ", o.images, " (",
+            r.images.size(), " readable, ", r.skipped.size(), " skipped)");
+  const auto pairs = SelectImagePairs(r.images, o.pairs);
+  r.pairs = static_cast<int>(pairs.size());
+  if (!IsColmapSift(o)) {
+    o.matcher.method = ParseMatcherMethod(o.method);
+    if ((o.matcher.method == MatcherMethod::kRcm || o.matcher.method == MatcherMethod::kRcmLite) &&
+        o.matcher.weights.empty()) {
+      o.matcher.weights = DefaultWeightsPath(o.matcher.method);
+    }
+  }
+  PrepareOutput(o, Settings(o, r.images));
+  const fs::path out(o.output);
+  ColmapRunner colmap;
+  colmap.executable = o.colmap;
+  colmap.log_dir = out / "logs";
+  RCM_CHECK(colmap.Available(), "COLMAP executable '", o.colmap,
+            "' not found (Debian: apt install colmap; or pass --colmap PATH)");
+  {
+    std::vector<std::string> lines;
+    for (const auto& [a, b] : pairs) lines.push_back(r.images[a] + " " + r.images[b]);
+    WriteLines(out / "pairs.txt", lines);
+    WriteLines(out / "image_list.txt", r.images);
+  }
+  if (o.single_camera) {
+    for (const auto& s : sizes) {
+      RCM_CHECK(s == sizes[0], "images of different sizes (", sizes[0].width, "x",
+                sizes[0].height, " and ", s.width, "x", s.height,
+                ") cannot share one camera; pass --camera-per-image");
+    }
+  }
+  const std::string db_path = (out / "database.db").string();
+
+  if (IsColmapSift(o)) {
+    // COLMAP's own pipeline: SIFT extraction and matching on the CPU.
+    std::vector<std::string> args = {"--database_path", db_path, "--image_path", o.images,
+                                     "--image_list_path", (out / "image_list.txt").string(),
+                                     "--ImageReader.single_camera", o.single_camera ? "1" : "0",
+                                     "--SiftExtraction.use_gpu", "0"};
+    if (!o.camera.empty()) {
+      const ColmapCamera c = MakeCamera(o, sizes[0], std::nullopt);
+      std::ostringstream p;
+      p.precision(17);
+      p << c.params[0] << "," << c.params[1] << "," << c.params[2] << "," << c.params[3];
+      args.insert(args.end(), {"--ImageReader.camera_model", "PINHOLE",
+                               "--ImageReader.camera_params", p.str()});
+    }
+    const auto t = ThreadArgs("--SiftExtraction.num_threads", o.threads);
+    args.insert(args.end(), t.begin(), t.end());
+    Say(o, "colmap feature_extractor (SIFT, CPU)");
+    colmap.Run("feature_extractor", args);
+    std::vector<std::string> margs = {"--database_path", db_path, "--SiftMatching.use_gpu", "0"};
+    const auto mt = ThreadArgs("--SiftMatching.num_threads", o.threads);
+    margs.insert(margs.end(), mt.begin(), mt.end());
+    if (o.pairs == "exhaustive") {
+      Say(o, "colmap exhaustive_matcher");
+      colmap.Run("exhaustive_matcher", margs);
+    } else {
+      margs.insert(margs.end(), {"--match_list_path", (out / "pairs.txt").string(),
+                                 "--match_type", "pairs"});
+      Say(o, "colmap matches_importer (SIFT matching of the listed pairs)");
+      colmap.Run("matches_importer", margs);
+    }
+  } else {
+    // 3. Matching, each pair kept on disk as it completes.
+    ImageSetMatcherOptions so;
+    so.matcher = o.matcher;
+    so.cache_images = o.cache_images;
+    auto matcher = CreateImageSetMatcher(paths, so);
+    std::vector<PairMatches> raw;
+    Progress progress("sfm " + o.method, static_cast<int>(pairs.size()), o.progress);
+    const auto start = std::chrono::steady_clock::now();
+    for (const auto& pair : pairs) {
+      const fs::path file = out / "matches" / PairFileName(r.images[pair.first], r.images[pair.second]);
+      PairMatches pm{pair, {}};
+      bool loaded = false;
+      if (o.resume && fs::exists(file, ec)) {
+        try {
+          pm.matches = ReadMatches(file.string()).matches;
+          loaded = true;
+        } catch (const Error&) {
+          // cut short by the interruption: matched again below
+        }
+      }
+      if (!loaded) {
+        pm.matches = matcher->Match(pair.first, pair.second);
+        MatchFileInfo info;
+        info.method = o.method;
+        info.image0 = r.images[pair.first];
+        info.image1 = r.images[pair.second];
+        info.size0 = {sizes[pair.first].width, sizes[pair.first].height};
+        info.size1 = {sizes[pair.second].width, sizes[pair.second].height};
+        const std::string tmp = file.string() + ".tmp";
+        WriteMatches(tmp, pm.matches, info);
+        fs::rename(tmp, file);
+        ++r.pairs_matched;
+      } else {
+        ++r.pairs_resumed;
+      }
+      raw.push_back(std::move(pm));
+      progress.Step(false, loaded);
+    }
+    progress.Finish();
+    r.matching_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+    // 4. Tracks: the three modes side by side, the chosen one for COLMAP.
+    std::vector<std::vector<Point2f>> detected;
+    for (int i = 0; i < static_cast<int>(paths.size()); ++i) detected.push_back(matcher->Keypoints(i));
+    TrackGraph chosen;
+    for (TrackMerging mode : {TrackMerging::kNone, TrackMerging::kQuantize, TrackMerging::kSnap}) {
+      TrackOptions t = o.tracks;
+      t.merging = mode;
+      TrackGraph g = BuildTracks(detected, raw, t);
+      r.track_reports.push_back({mode, g.raw_matches, g.kept_matches, g.tracks, g.track_length_mean});
+      if (mode == o.tracks.merging) chosen = std::move(g);
+    }
+    // 5. The database.
+    ColmapDatabase db = ColmapDatabase::Create(db_path);
+    db.Begin();
+    std::vector<int64_t> ids(paths.size());
+    int64_t shared_camera = -1;
+    for (size_t i = 0; i < paths.size(); ++i) {
+      const auto exif = ExifFocalLengthPixels(paths[i], sizes[i].width, sizes[i].height);
+      if (!o.single_camera || shared_camera < 0) {
+        const int64_t cam = db.AddCamera(MakeCamera(o, sizes[i], exif));
+        if (o.single_camera) shared_camera = cam;
+        ids[i] = db.AddImage(r.images[i], cam);
+      } else {
+        ids[i] = db.AddImage(r.images[i], shared_camera);
+      }
+      db.SetKeypoints(ids[i], chosen.keypoints[i]);
+    }
+    for (size_t p = 0; p < pairs.size(); ++p) {
+      db.SetMatches(ids[pairs[p].first], ids[pairs[p].second], chosen.matches[p]);
+    }
+    db.Commit();
+    std::vector<std::string> vargs = {"--database_path", db_path, "--match_list_path",
+                                      (out / "pairs.txt").string(), "--match_type", "pairs",
+                                      "--SiftMatching.use_gpu", "0"};
+    const auto vt = ThreadArgs("--SiftMatching.num_threads", o.threads);
+    vargs.insert(vargs.end(), vt.begin(), vt.end());
+    Say(o, "colmap matches_importer (geometric verification of " + std::to_string(pairs.size()) +
+               " pairs)");
+    colmap.Run("matches_importer", vargs);
+  }
+  r.verified_matches = ColmapDatabase::Open(db_path).VerifiedMatches();
+  Say(o, std::to_string(r.verified_matches) + " verified matches; colmap mapper");
+  std::vector<std::string> args = {"--database_path", db_path, "--image_path", o.images,
+                                   "--output_path", (out / "mapper").string()};
+  const auto t = ThreadArgs("--Mapper.num_threads", o.threads);
+  args.insert(args.end(), t.begin(), t.end());
+  fs::create_directories(out / "mapper");
+  try {
+    colmap.Run("mapper", args);
+  } catch (const Error& e) {
+    // COLMAP's mapper exits 1 when it finds no initial pair: say what that means.
+    RCM_CHECK(!fs::is_empty(out / "mapper", ec), "colmap mapper registered no images: no "
+              "image pair had enough verified matches to start a model (", r.verified_matches,
+              " verified matches over ", r.pairs, " pairs). ", e.what());
+    throw;
+  }
+  r.model_dir = out / "sparse";
+  r.registered = KeepLargestModel(colmap, out / "mapper", r.model_dir, &r.models);
+  Say(o, std::to_string(r.registered) + " of " + std::to_string(r.images.size()) +
+             " images registered; model in " + r.model_dir.string());
+  return r;
+}
+
+}  // namespace rcm
