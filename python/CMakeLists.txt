@@ -1,9 +1,9 @@
 # python/: `import rcm` (issue 11), a pybind11 module over the OpenCV layer
-# (rcm_cv): the matchers and the benchmarks of `rcm eval`. Sits above src/ as
+# (rcm_cv) and rcm_sfm: the matchers, the benchmarks of `rcm eval`, rcm sfm. Sits above src/ as
 # tools/ does. Built when pybind11 and Python's headers are found.
 pybind11_add_module(rcm_python MODULE rcm_module.cc)
 set_target_properties(rcm_python PROPERTIES OUTPUT_NAME rcm)
-target_link_libraries(rcm_python PRIVATE rcm_cv)
+target_link_libraries(rcm_python PRIVATE rcm_sfm)
 target_compile_definitions(rcm_python PRIVATE RCM_VERSION="${PROJECT_VERSION}")
 target_compile_options(rcm_python PRIVATE ${RCM_WARNINGS})
 

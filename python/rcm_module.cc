@@ -23,6 +23,8 @@
 #include <opencv2/core.hpp>
 
 #include "rcm/eval/evaluation.h"
+#include "rcm/sfm/reconstruction.h"
+#include "rcm/sfm/sfm_evaluation.h"
 #include "rcm/io/image.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/util/check.h"
@@ -364,6 +366,89 @@ PYBIND11_MODULE(rcm, m) {
       py::arg("json") = py::none(), py::arg("report") = py::none(),
       py::arg("results") = py::none(), py::arg("resume") = false, py::arg("progress") = false,
       "`rcm eval homography`: returns the dict its --json writes ({method: summary}).");
+
+  m.def(
+      "sfm",
+      [](const std::string& images, const std::string& output, const std::string& method,
+         std::optional<std::string> weights, const std::string& pairs, const std::string& tracks,
+         std::optional<int> resize, int max_keypoints, bool single_camera,
+         std::optional<std::string> camera, bool resume, bool overwrite, int threads,
+         bool progress) {
+        SfmOptions o;
+        CheckFileExists(images, "image folder");
+        o.images = images;
+        o.output = output;
+        o.method = method;
+        if (weights) {
+          CheckFileExists(*weights, "weights file");
+          o.matcher.weights = *weights;
+        }
+        o.pairs = pairs;
+        o.tracks.merging = AsValueError([&] { return ParseTrackMerging(tracks); });
+        if (resize && *resize <= 0) throw py::value_error("resize must be > 0, or None");
+        o.matcher.resize_long_side = resize.value_or(0);
+        o.matcher.max_keypoints = max_keypoints;
+        o.single_camera = single_camera;
+        o.camera = camera.value_or("");
+        o.resume = resume;
+        o.overwrite = overwrite;
+        o.threads = threads;
+        o.matcher.threads = threads;
+        o.progress = progress ? &std::cerr : nullptr;
+        AsValueError([&] {
+          o.Check();
+          return 0;
+        });
+        SfmResult r;
+        {
+          py::gil_scoped_release release;
+          r = RunSfm(o);
+        }
+        py::dict d;
+        d["images"] = r.images;
+        d["skipped"] = r.skipped;
+        d["pairs"] = r.pairs;
+        d["pairs_matched"] = r.pairs_matched;
+        d["pairs_resumed"] = r.pairs_resumed;
+        d["verified_matches"] = r.verified_matches;
+        d["registered"] = r.registered;
+        d["models"] = r.models;
+        d["model_dir"] = r.model_dir.string();
+        py::list t;
+        for (const auto& tr : r.track_reports) {
+          py::dict x;
+          x["merging"] = TrackMergingName(tr.merging);
+          x["raw_matches"] = tr.raw_matches;
+          x["kept_matches"] = tr.kept_matches;
+          x["tracks"] = tr.tracks;
+          x["track_length_mean"] = tr.track_length_mean;
+          t.append(x);
+        }
+        d["tracks"] = t;
+        return d;
+      },
+      py::arg("images"), py::arg("output"), py::kw_only(), py::arg("method") = "rcm",
+      py::arg("weights") = py::none(), py::arg("pairs") = "exhaustive",
+      py::arg("tracks") = "snap", py::arg("resize") = py::none(),
+      py::arg("max_keypoints") = 2048, py::arg("single_camera") = true,
+      py::arg("camera") = py::none(), py::arg("resume") = false, py::arg("overwrite") = false,
+      py::arg("threads") = 0, py::arg("progress") = false,
+      "`rcm sfm`: photos to a COLMAP reconstruction in OUTPUT/sparse; returns a summary dict.");
+
+  m.def(
+      "eval_sfm",
+      [](const std::string& model, const std::string& cameras) {
+        CheckFileExists(model, "model folder");
+        CheckFileExists(cameras, "ground-truth cameras file");
+        SfmEvaluation e;
+        {
+          py::gil_scoped_release release;
+          e = EvaluateSfm(model, cameras);
+        }
+        return JsonToPython(ToJson(e));
+      },
+      py::arg("model"), py::arg("cameras"),
+      "`rcm eval sfm`: returns the dict its --json writes.");
 
   m.def(
       "eval_pose",

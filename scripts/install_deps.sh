@@ -14,6 +14,7 @@ PACKAGES=(
   python3-torch python3-numpy   # checkpoint converter (scripts/convert_checkpoint.py)
   pybind11-dev python3-dev python3-pytest python3-opencv   # `import rcm` (python/), its tests and example
   opencv-doc              # real sample pairs (graf, box) for the README's first command
+  colmap libsqlite3-dev   # rcm sfm: COLMAP 3.8's verification and mapper, its database
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

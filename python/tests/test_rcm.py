@@ -274,3 +274,25 @@ def test_example_script_runs(tmp_path):
     r = subprocess.run([sys.executable, str(script), str(GRAF1), str(GRAF3), "--method", "sift",
                         "--out", str(out)], capture_output=True, text=True, check=True)
     assert "homography with" in r.stdout and out.stat().st_size > 0
+
+
+@needs_shared
+def test_sfm_and_eval_sfm_match_the_cli(tmp_path):
+    import shutil
+    scene = pathlib.Path(SHARED) / "data" / "sfm" / "entry-P10"
+    if shutil.which("colmap") is None:
+        pytest.skip("colmap is not installed")
+    r = rcm.sfm(str(scene / "images"), str(tmp_path / "out"), method="sift", resize=640,
+                pairs="sequential:3", threads=2)
+    assert r["registered"] >= 3 and r["pairs"] == 24
+    got = rcm.eval_sfm(str(tmp_path / "out"), str(scene / "cameras.txt"))
+    out = tmp_path / "cli.json"
+    subprocess.run([CLI, "eval", "sfm", str(tmp_path / "out"), str(scene / "cameras.txt"),
+                    "--json", str(out)], check=True, capture_output=True)
+    assert got == json.loads(out.read_text())
+    with pytest.raises(RuntimeError, match="pass --overwrite"):
+        rcm.sfm(str(scene / "images"), str(tmp_path / "out"), method="sift")
+    with pytest.raises(ValueError, match="unknown track merging"):
+        rcm.sfm(str(scene / "images"), str(tmp_path / "o2"), method="sift", tracks="all")
+    with pytest.raises(FileNotFoundError):
+        rcm.eval_sfm(str(tmp_path / "none"), str(scene / "cameras.txt"))
