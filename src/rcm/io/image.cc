@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdint>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -100,8 +101,114 @@ void CheckComplete(const std::vector<std::uint8_t>& b, const std::string& path) 
   }
 }
 
-cv::Mat Decode(const std::string& path, int flags) {
+std::uint32_t LittleEndian32(const std::uint8_t* p) {
+  return std::uint32_t{p[0]} | (std::uint32_t{p[1]} << 8) | (std::uint32_t{p[2]} << 16) |
+         (std::uint32_t{p[3]} << 24);
+}
+
+// Width and height from the header of PNG, JPEG, BMP, PNM, WebP or TIFF
+// bytes; {0, 0} when the format is another or the header is cut short.
+cv::Size HeaderSize(const std::vector<std::uint8_t>& b) {
+  const std::size_t n = b.size();
+  static const std::uint8_t kPng[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
+  auto size = [](std::uint64_t w, std::uint64_t h) {
+    const std::uint64_t cap = 1u << 30;  // fits cv::Size; larger still counts as huge
+    return cv::Size(static_cast<int>(std::min(w, cap)), static_cast<int>(std::min(h, cap)));
+  };
+  if (n >= 24 && std::equal(kPng, kPng + 8, b.begin()) && std::equal(&b[12], &b[16], "IHDR")) {
+    return size(BigEndian32(&b[16]), BigEndian32(&b[20]));
+  }
+  if (n >= 4 && b[0] == 0xFF && b[1] == 0xD8) {  // JPEG: the first SOFn segment
+    std::size_t pos = 2;
+    while (pos + 9 < n && b[pos] == 0xFF) {
+      const std::uint8_t m = b[pos + 1];
+      if (m == 0xFF) {
+        ++pos;
+        continue;
+      }
+      const std::size_t len = (std::size_t{b[pos + 2]} << 8) | b[pos + 3];
+      if (m >= 0xC0 && m <= 0xCF && m != 0xC4 && m != 0xC8 && m != 0xCC) {
+        return size((std::size_t{b[pos + 7]} << 8) | b[pos + 8],
+                    (std::size_t{b[pos + 5]} << 8) | b[pos + 6]);
+      }
+      if (m == 0xDA || len < 2) break;
+      pos += 2 + len;
+    }
+    return {};
+  }
+  if (n >= 26 && b[0] == 'B' && b[1] == 'M') {
+    const auto w = static_cast<std::int32_t>(LittleEndian32(&b[18]));
+    const auto h = static_cast<std::int32_t>(LittleEndian32(&b[22]));
+    return size(static_cast<std::uint64_t>(std::abs(static_cast<std::int64_t>(w))),
+                static_cast<std::uint64_t>(std::abs(static_cast<std::int64_t>(h))));
+  }
+  if (n >= 3 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6') {  // PNM: "P5 W H ..."
+    std::uint64_t v[2] = {0, 0};
+    std::size_t pos = 2;
+    for (int k = 0; k < 2; ++k) {
+      while (pos < n && (std::isspace(b[pos]) || b[pos] == '#')) {
+        if (b[pos] == '#') {
+          while (pos < n && b[pos] != '\n') ++pos;
+        } else {
+          ++pos;
+        }
+      }
+      if (pos >= n || !std::isdigit(b[pos])) return {};
+      while (pos < n && std::isdigit(b[pos]) && v[k] < (1ull << 40)) v[k] = v[k] * 10 + (b[pos++] - '0');
+    }
+    return size(v[0], v[1]);
+  }
+  if (n >= 30 && std::equal(&b[0], &b[4], "RIFF") && std::equal(&b[8], &b[12], "WEBP")) {
+    if (std::equal(&b[12], &b[16], "VP8X")) {
+      return size(1 + (b[24] | (b[25] << 8) | (b[26] << 16)),
+                  1 + (b[27] | (b[28] << 8) | (b[29] << 16)));
+    }
+    if (std::equal(&b[12], &b[16], "VP8L") && n >= 25) {
+      const std::uint32_t bits = LittleEndian32(&b[21]);
+      return size((bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1);
+    }
+    if (std::equal(&b[12], &b[16], "VP8 ")) {
+      return size((b[26] | (b[27] << 8)) & 0x3FFF, (b[28] | (b[29] << 8)) & 0x3FFF);
+    }
+    return {};
+  }
+  if (n >= 8 && ((b[0] == 'I' && b[1] == 'I') || (b[0] == 'M' && b[1] == 'M'))) {  // TIFF IFD0
+    const bool le = b[0] == 'I';
+    auto u16 = [&](std::size_t at) -> std::uint32_t {
+      return le ? b[at] | (b[at + 1] << 8) : (b[at] << 8) | b[at + 1];
+    };
+    auto u32 = [&](std::size_t at) -> std::uint32_t {
+      return le ? LittleEndian32(&b[at]) : BigEndian32(&b[at]);
+    };
+    if (u16(2) != 42) return {};
+    const std::size_t ifd = u32(4);
+    if (ifd + 2 > n) return {};
+    std::uint64_t w = 0, h = 0;
+    const std::uint32_t count = u16(ifd);
+    for (std::uint32_t i = 0; i < count && ifd + 2 + 12 * (i + 1) <= n; ++i) {
+      const std::size_t e = ifd + 2 + 12 * i;
+      const std::uint32_t tag = u16(e), type = u16(e + 2);
+      const std::uint64_t value = type == 3 ? u16(e + 8) : u32(e + 8);
+      if (tag == 256) w = value;
+      if (tag == 257) h = value;
+    }
+    return size(w, h);
+  }
+  return {};
+}
+
+void CheckPixels(const cv::Size& s, long long max_pixels, const std::string& path) {
+  const long long pixels = static_cast<long long>(s.width) * s.height;
+  if (max_pixels > 0 && pixels > max_pixels) {
+    RCM_THROW("image file ", path, " is ", s.width, "x", s.height, " (", pixels,
+              " pixels), more than the limit of ", max_pixels,
+              " pixels; refusing to decode it (set RCM_MAX_IMAGE_PIXELS to raise the limit)");
+  }
+}
+
+cv::Mat Decode(const std::string& path, int flags, long long max_pixels) {
   const std::vector<std::uint8_t> bytes = ReadBytes(path);
+  CheckPixels(HeaderSize(bytes), max_pixels, path);
   CheckComplete(bytes, path);
   cv::Mat image;
   try {
@@ -112,6 +219,7 @@ cv::Mat Decode(const std::string& path, int flags) {
   if (image.empty()) {
     RCM_THROW("image file ", path, " is corrupt or not in a format OpenCV reads");
   }
+  CheckPixels(image.size(), max_pixels, path);
   return image;
 }
 
@@ -133,11 +241,25 @@ cv::Mat To8Bit(const cv::Mat& image, const char* what) {
 
 }  // namespace
 
-cv::Mat ReadGrayImage(const std::string& path) {
-  return ToGray(Decode(path, cv::IMREAD_GRAYSCALE));
+long long MaxImagePixels() {
+  const char* env = std::getenv("RCM_MAX_IMAGE_PIXELS");
+  if (env == nullptr || *env == 0) return kDefaultMaxImagePixels;
+  char* end = nullptr;
+  const long long v = std::strtoll(env, &end, 10);
+  RCM_CHECK(end != env && *end == 0 && v > 0, "RCM_MAX_IMAGE_PIXELS must be a positive whole "
+            "number, got '", env, "'");
+  return v;
 }
 
-cv::Mat ReadColorImage(const std::string& path) { return ToBgr(Decode(path, cv::IMREAD_COLOR)); }
+cv::Size ReadImageSize(const std::string& path) { return HeaderSize(ReadBytes(path)); }
+
+cv::Mat ReadGrayImage(const std::string& path, long long max_pixels) {
+  return ToGray(Decode(path, cv::IMREAD_GRAYSCALE, max_pixels));
+}
+
+cv::Mat ReadColorImage(const std::string& path, long long max_pixels) {
+  return ToBgr(Decode(path, cv::IMREAD_COLOR, max_pixels));
+}
 
 cv::Mat ToGray(const cv::Mat& image) {
   const cv::Mat image8 = To8Bit(image, "ToGray");

@@ -13,11 +13,23 @@ namespace rcm {
 // 8 bits. Throws rcm::Error naming the path when the file is missing, is not a
 // regular file, is empty, is truncated (PNG without IEND, JPEG without EOI),
 // or cannot be decoded.
-cv::Mat ReadGrayImage(const std::string& path);
+//
+// Images larger than `max_pixels` (width × height, read from the file's
+// header before decoding: PNG, JPEG, BMP, PNM, WebP, TIFF; other formats
+// after) are refused, so a small file claiming huge dimensions (a
+// decompression bomb) fails with a message instead of exhausting memory.
+// The default is kDefaultMaxImagePixels, or $RCM_MAX_IMAGE_PIXELS when set.
+inline constexpr long long kDefaultMaxImagePixels = 200'000'000;
+long long MaxImagePixels();  // the default as configured
+cv::Mat ReadGrayImage(const std::string& path, long long max_pixels = MaxImagePixels());
+
+// The image's size from its header, without decoding; {0, 0} for a format
+// not parsed here. Throws rcm::Error naming the path for a missing file.
+cv::Size ReadImageSize(const std::string& path);
 
 // Reads `path` as an 8-bit 3-channel BGR image (CV_8UC3); grey files are
 // replicated into three channels. Same checks and errors as ReadGrayImage.
-cv::Mat ReadColorImage(const std::string& path);
+cv::Mat ReadColorImage(const std::string& path, long long max_pixels = MaxImagePixels());
 
 // Converts an image with 1, 3 (BGR) or 4 (BGRA) channels of 8 or 16 bits to
 // 8-bit grey (16-bit values are divided by 257, so 65535 maps to 255). An 8-bit

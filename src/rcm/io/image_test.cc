@@ -132,6 +132,33 @@ TEST_F(ImageTest, TruncatedJpegIsRefused) {
   }
 }
 
+// A 46-byte PNG that claims 100000 × 100000 pixels (a decompression bomb's
+// header) is refused from its header, with rcm's message, not decoded.
+TEST_F(ImageTest, HugeDimensionsAreRefusedBeforeDecoding) {
+  std::vector<char> png = {'\x89', 'P', 'N', 'G', '\r', '\n', '\x1a', '\n',
+                           0, 0, 0, 13, 'I', 'H', 'D', 'R',
+                           0, 1, static_cast<char>(0x86), static_cast<char>(0xA0),  // width 100000
+                           0, 1, static_cast<char>(0x86), static_cast<char>(0xA0),  // height 100000
+                           8, 0, 0, 0, 0, 0, 0, 0, 0};
+  for (char c : std::vector<char>{0, 0, 0, 0, 'I', 'E', 'N', 'D', 0, 0, 0, 0}) png.push_back(c);
+  const fs::path bomb = dir_ / "bomb.png";
+  WriteBytes(bomb, png);
+  EXPECT_EQ(ReadImageSize(bomb.string()), cv::Size(100000, 100000));
+  EXPECT_ERROR_HAS(ReadGrayImage(bomb.string()), "is 100000x100000 (10000000000 pixels), more than the limit");
+  // The limit is the caller's: a real image above a small limit is refused too.
+  const fs::path small = dir_ / "small.png";
+  cv::imwrite(small.string(), Pattern(40, 50, CV_8UC1));
+  EXPECT_EQ(ReadImageSize(small.string()), cv::Size(50, 40));
+  EXPECT_ERROR_HAS(ReadGrayImage(small.string(), 1000), "is 50x40 (2000 pixels), more than the limit of 1000");
+  EXPECT_EQ(ReadGrayImage(small.string(), 2000).size(), cv::Size(50, 40));
+  // Header sizes of the other formats match what OpenCV decodes.
+  for (const char* ext : {".jpg", ".bmp", ".pgm", ".webp", ".tif"}) {
+    const fs::path f = dir_ / (std::string("p") + ext);
+    cv::imwrite(f.string(), Pattern(37, 61, CV_8UC1));
+    EXPECT_EQ(ReadImageSize(f.string()), cv::Size(61, 37)) << ext;
+  }
+}
+
 TEST_F(ImageTest, ToGrayConvertsChannelsAndDepths) {
   const cv::Mat gray = Pattern(8, 9, CV_8UC1);
   const cv::Mat same = ToGray(gray);

@@ -415,6 +415,13 @@ void LoadStateDict(torch::nn::Module& module, const std::map<std::string, torch:
     }
     const bool source_float = source.is_floating_point();
     const bool target_float = target.is_floating_point();
+    // NaN or Inf weights would load and make every score NaN: the matcher
+    // would then silently find nothing.
+    if (source_float && !torch::isfinite(source).all().item<bool>()) {
+      const auto bad = (~torch::isfinite(source)).sum().item<int64_t>();
+      RCM_THROW("weights '", source_name, "': tensor '", key, "' holds ", bad,
+                " NaN or infinite value(s)");
+    }
     const bool source_bool = source.scalar_type() == torch::kBool;
     const bool target_bool = target.scalar_type() == torch::kBool;
     if (source_float != target_float || source_bool != target_bool) {

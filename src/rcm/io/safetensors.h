@@ -53,7 +53,8 @@ std::string SafetensorsDtypeName(torch::Dtype dtype);
 // Nothing is copied unless everything matches. Values are converted to the
 // parameter's dtype and device (F16/BF16 upcast to F32 exactly); a floating
 // tensor for an integer buffer (or the reverse, or bool for non-bool) is an
-// error. Runs under torch::NoGradGuard.
+// error, and so is a floating tensor holding NaN or Inf (naming it). Runs
+// under torch::NoGradGuard.
 void LoadStateDict(torch::nn::Module& module, const std::map<std::string, torch::Tensor>& tensors,
                    const std::string& source_name);
 

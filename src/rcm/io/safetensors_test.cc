@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -392,6 +394,19 @@ TEST_F(SafetensorsTest, LoadStateDictWrongShapeOrDtype) {
   weights["bn.weight"] = torch::Tensor();
   ExpectError([&] { LoadStateDict(*net, weights, "tiny.safetensors"); },
               {"'bn.weight'", "undefined"});
+}
+
+TEST_F(SafetensorsTest, LoadStateDictRefusesNanAndInfNamingTheTensor) {
+  TinyNet net;
+  const auto before = net->named_parameters()["fc.weight"].clone();
+  for (const float bad : {std::numeric_limits<float>::quiet_NaN(),
+                          std::numeric_limits<float>::infinity()}) {
+    auto weights = RandomWeights();
+    weights["fc.weight"][1][2] = bad;
+    ExpectError([&] { LoadStateDict(*net, weights, "tiny.safetensors"); },
+                {"tiny.safetensors", "'fc.weight'", "1 NaN or infinite value"});
+  }
+  EXPECT_TRUE(torch::equal(net->named_parameters()["fc.weight"], before));  // nothing copied
 }
 
 TEST_F(SafetensorsTest, LoadStateDictIntoLinearWithoutBias) {

@@ -60,6 +60,8 @@ class Matcher {
   virtual ~Matcher() = default;
   // Matches two 8-bit images (grayscale or BGR; converted internally).
   // Throws rcm::Error on an empty image or one smaller than the method needs.
+  // Safe to call from several threads on one matcher: RCM serialises the
+  // calls (its network reuses workspaces), SIFT/ORB/AKAZE keep no state.
   virtual Matches Match(const cv::Mat& image0, const cv::Mat& image1) = 0;
   virtual std::string Name() const = 0;
 };

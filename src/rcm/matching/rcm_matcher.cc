@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <mutex>
 
 #include <opencv2/imgproc.hpp>
 
@@ -113,6 +114,9 @@ class RcmMatcher : public Matcher {
   std::string Name() const override { return VariantName(model_->config.variant); }
 
   Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
+    // One pair at a time: the network reuses workspaces (attention score
+    // blocks) between calls, so calls from several threads are serialised.
+    std::lock_guard<std::mutex> lock(mutex_);
     torch::InferenceMode guard;
     const int stride = model_->config.size_multiple();
     const auto a = PrepareImage(image0, stride, options_.resize_long_side, device_);
@@ -132,6 +136,7 @@ class RcmMatcher : public Matcher {
   torch::Device device_;
   RcmModel model_{nullptr};
   InferenceOptions inference_;
+  std::mutex mutex_;
 };
 
 // Extraction once per image (LRU), MatchExtracted per pair.

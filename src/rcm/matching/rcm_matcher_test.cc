@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <thread>
+
 #include <cmath>
 #include <fstream>
 
@@ -89,6 +91,30 @@ TEST_F(RcmMatcherTest, ReproducesFixtureThroughMatcherApi) {
     EXPECT_GE(close, 0.99 * m.size()) << name;
     EXPECT_EQ(m.confidence.size(), m.size());
     EXPECT_FALSE(m.source_keypoints.empty());
+  }
+}
+
+// One matcher shared by four threads gives every thread the matches of a
+// single-threaded call (calls are serialised inside).
+TEST_F(RcmMatcherTest, SharedByThreadsGivesTheSequentialMatches) {
+  const auto fx = ReadSafetensors(ParityPath("rcm_lite_outdoor_384x288")).tensors;
+  const cv::Mat a = ToMat(fx.at("in.image0")), b = ToMat(fx.at("in.image1"));
+  auto matcher = Create("rcm_lite_random_weights");
+  const Matches expected = matcher->Match(a, b);
+  std::vector<Matches> got(8);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      for (int k = 0; k < 2; ++k) got[2 * t + k] = matcher->Match(a, b);
+    });
+  }
+  for (auto& t : threads) t.join();
+  for (const Matches& m : got) {
+    ASSERT_EQ(m.size(), expected.size());
+    for (size_t i = 0; i < m.size(); ++i) {
+      EXPECT_EQ(m.points1[i].x, expected.points1[i].x);
+      EXPECT_EQ(m.points1[i].y, expected.points1[i].y);
+    }
   }
 }
 
