@@ -18,5 +18,14 @@ cp -r /usr/include/CLI /usr/include/nlohmann "$dest/prefix/include/"
 rcm=build/tools/rcm
 test -x "$rcm" || { echo "gpu_prepare: build rcm first ($rcm missing)" >&2; exit 1; }
 "$rcm" pack "$photos" --output "$dest/photos.pack.safetensors" --max-side 280 --force
+# The frozen base of the default model (MIT, 3.7 MB) and, when there is one,
+# the CPU run's latest weights as F16 (the optimizer state, ~140 MB, is too big
+# to carry: the GPU run starts its own from these weights).
+cp ../shared/pretrained/magicpoint_coco_s2.safetensors "$dest/"
+run="${RCM_RUN_DIR:-../runs/rcm-lite-magicpoint}"
+if [ -f "$run/checkpoints/latest" ]; then
+  "$rcm" export --weights "$run/checkpoints/$(cat "$run/checkpoints/latest")" --output "$dest/init_f16.safetensors" --force 2>/dev/null ||
+    echo "gpu_prepare: could not export the run's latest checkpoint; the GPU run starts from the base"
+fi
 du -sh "$dest"
 echo "gpu_prepare: carry .cache/gpu to the GPU machine and run scripts/gpu_train.sh there"

@@ -6,8 +6,10 @@
 #   RCM_GPU_BUDGET_S=540 OUT=/some/dir bash scripts/gpu_train.sh [extra rcm train flags]
 # RCM_DEVICE (default cuda) and RCM_PYTHON (default python3) override the
 # device and the Python whose torch provides LibTorch (e.g. a CPU dry run).
-# Starts easy (--max-scale 1.5: at 4x the coarse loss did not move in the
-# first 600 CPU steps); pass a wider --max-scale when resuming later leases.
+# Trains the default model's recipe (RCM-Lite on the frozen MagicPoint base)
+# from the CPU run's latest weights when gpu_prepare.sh exported them; pass a
+# wider --max-scale on later leases. Brings back F16 weights
+# ($OUT/model_f16.safetensors) small enough to carry.
 # Needs .cache/gpu/ from scripts/gpu_prepare.sh. A run folder already in
 # $OUT/run is resumed (the budget then adds to it).
 set -euo pipefail
@@ -30,9 +32,13 @@ test "$left" -ge 60 || { echo "gpu_train: the build took $((built - start)) s of
 echo "gpu_train: built in $((built - start)) s; training for $left s"
 resume=()
 test -f "$out/run/run.json" && resume=(--resume)
+init=()
+if [ -z "${resume[*]}" ] && [ -f "$gpu/init_f16.safetensors" ]; then init=(--init "$gpu/init_f16.safetensors"); fi
+# The default model's recipe (scripts/train_default_model.sh), on the GPU:
+# the same base and losses, more pairs per step.
 build-gpu/tools/rcm train --device "${RCM_DEVICE:-cuda}" --photos "$gpu/photos.pack.safetensors" --output "$out/run" \
-  --variant rcm-lite --no-freeze-extractor --detector-weight 1 --max-scale 1.5 --batch 4 --lr 6e-4 --warmup 200 \
-  --steps 20000 --max-keypoints 1024 --pad-keypoints 1024 --checkpoint-every 250 \
-  --validate-every 500 --validation-pairs 32 --workers 4 --threads 4 --max-seconds "$left" \
-  "${resume[@]}" "$@" 2>&1 | tr '\r' '\n' | tail -40
-echo "gpu_train: checkpoints in $out/run/checkpoints (latest: $(cat "$out/run/checkpoints/latest" 2>/dev/null))"
+  --variant rcm-lite --init-extractor "$gpu/magicpoint_coco_s2.safetensors" --max-scale 1.5 --batch 8 --lr 6e-4 \
+  --warmup 200 --steps 30000 --max-keypoints 512 --pad-keypoints 512 --checkpoint-every 250 \
+  --validate-every 500 --validation-pairs 32 --workers 8 --threads 8 --max-seconds "$left" \
+  --export-f16 "$out/model_f16.safetensors" "${init[@]}" "${resume[@]}" "$@" 2>&1 | tr '\r' '\n' | tail -40
+echo "gpu_train: weights (F16) in $out/model_f16.safetensors; checkpoints in $out/run/checkpoints"

@@ -31,6 +31,9 @@ void AddTrainCommand(CLI::App& app);
 void AddSfmCommand(CLI::App& app);
 void AddEvalSfmCommand(CLI::App& eval);
 
+// `rcm export --weights CHECKPOINT --output MODEL` (tools/export_command.cc).
+void AddExportCommand(CLI::App& app);
+
 // `rcm import-base FILE --output BASE` (tools/import_base_command.cc).
 void AddImportBaseCommand(CLI::App& app);
 

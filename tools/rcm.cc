@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   rcm::AddSfmCommand(app);
 #endif
   rcm::AddImportBaseCommand(app);
+  rcm::AddExportCommand(app);
   rcm::AddTrainCommand(app);
   rcm::AddCeilingCommand(app);
 

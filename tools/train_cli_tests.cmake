@@ -32,3 +32,12 @@ rcm_cli_test(import_base_output_is_input 1 "rcm: error: .*refusing to write --ou
 rcm_cli_test(train_missing_base 1 "rcm: error: .*--init-extractor .*no_such_base\\.safetensors does not exist"
              COMMAND train --photos ${train_out}/corrupt_pack.safetensors --output ${train_out}/run_d
                      --init-extractor ${base_out}/no_such_base.safetensors)
+
+# `rcm export`: bad inputs, nothing overwritten (the export itself is
+# ExportWeights, tested in src/rcm/train/trainer_test.cc).
+rcm_cli_test(export_missing 1 "rcm: error: .*weights file .*no_such_ckpt\\.safetensors does not exist"
+             COMMAND export --weights ${base_out}/no_such_ckpt.safetensors --output ${base_out}/m.safetensors)
+rcm_cli_test(export_existing_output 1 "rcm: error: .*existing\\.safetensors exists; pass --force"
+             COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/existing.safetensors)
+rcm_cli_test(export_corrupt 1 "rcm: error: .*corrupt_base\\.safetensors"
+             COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m2.safetensors)

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -331,6 +332,14 @@ SfmResult RunSfm(const SfmOptions& options) {
       t.merging = mode;
       TrackGraph g = BuildTracks(detected, raw, t);
       r.track_reports.push_back({mode, g.raw_matches, g.kept_matches, g.tracks, g.track_length_mean});
+      char line[160];
+      std::snprintf(line, sizeof(line),
+                    "tracks, %-8s: %lld matches, %.1f%% kept one-to-one, %lld tracks of mean "
+                    "length %.3f images%s",
+                    TrackMergingName(mode).c_str(), static_cast<long long>(g.raw_matches),
+                    100.0 * g.kept_share(), static_cast<long long>(g.tracks), g.track_length_mean,
+                    mode == o.tracks.merging ? " (used)" : "");
+      Say(o, line);
       if (mode == o.tracks.merging) chosen = std::move(g);
     }
     // 5. The database.

@@ -176,7 +176,17 @@ std::optional<std::string> CheckpointDir::Latest() const {
 
 void ExportWeights(const std::string& path, const torch::nn::Module& model,
                    const std::map<std::string, std::string>& metadata) {
-  WriteSafetensors(path, ToDtype(StateDict(model), torch::kHalf), metadata);
+  auto tensors = StateDict(model);
+  for (auto& [key, t] : tensors) {
+    if (!t.is_floating_point()) continue;
+    // A value beyond F16's range (±65504; e.g. a BatchNorm's running variance
+    // in the decoder) would become inf: such a tensor stays float32.
+    const torch::Tensor half = t.to(torch::kHalf);
+    if (torch::isfinite(half).all().item<bool>() || !torch::isfinite(t).all().item<bool>()) {
+      t = half;
+    }
+  }
+  WriteSafetensors(path, tensors, metadata);
 }
 
 }  // namespace rcm

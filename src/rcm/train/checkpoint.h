@@ -75,7 +75,8 @@ class CheckpointDir {
 
 // Writes the model's state dict (parameters and buffers, exactly the keys
 // LoadRcmModel expects) as F16 safetensors with `metadata` (e.g. variant,
-// step), atomically.
+// step), atomically. A tensor with values beyond F16's range (a BatchNorm's
+// running variance can be) is kept in float32 rather than turned into inf.
 void ExportWeights(const std::string& path, const torch::nn::Module& model,
                    const std::map<std::string, std::string>& metadata = {});
 

@@ -361,6 +361,18 @@ TEST_F(TrainerTest, ExportedWeightsLoadForInference) {
   }
   auto model = LoadRcmModel(path);
   EXPECT_EQ(model->config.variant, Variant::kRcmLite);
+  // A buffer beyond F16's range stays float32 instead of becoming inf.
+  {
+    torch::NoGradGuard no_grad;
+    t.model()->named_buffers()["extractor.up1.up.2.running_var"].fill_(1e6);
+  }
+  const std::string big = Dir("big.safetensors");
+  t.ExportModel(big);
+  const auto big_file = ReadSafetensors(big);
+  EXPECT_EQ(big_file.tensors.at("extractor.up1.up.2.running_var").scalar_type(), torch::kFloat);
+  EXPECT_EQ(big_file.tensors.at("extractor.up1.up.2.weight").scalar_type(), torch::kHalf);
+  EXPECT_FLOAT_EQ(LoadRcmModel(big)->named_buffers()["extractor.up1.up.2.running_var"][0].item<float>(),
+                  1e6f);
   const auto w = model->named_parameters()["gnn.cross_layers.0.to_qk.weight"];
   EXPECT_TRUE(torch::allclose(w, t.model()->named_parameters()["gnn.cross_layers.0.to_qk.weight"],
                               1e-3, 1e-3));

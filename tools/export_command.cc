@@ -1,0 +1,70 @@
+// `rcm export --weights CHECKPOINT --output MODEL`: a training checkpoint (or
+// any weights file LoadRcmModel reads) as the F16 inference weights that
+// models/ ships and `rcm match --weights` loads (state dict only, no
+// optimizer state: a fifth of the checkpoint's size).
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "rcm/io/safetensors.h"
+#include "rcm/model/rcm_model.h"
+#include "rcm/train/checkpoint.h"
+#include "rcm/util/check.h"
+#include "tools/commands.h"
+
+namespace rcm {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ExportOptions {
+  std::string weights, output;
+  bool force = false;
+};
+
+void RunExport(const ExportOptions& o) {
+  std::error_code ec;
+  RCM_CHECK(fs::exists(o.weights, ec), "weights file ", o.weights, " does not exist");
+  if (fs::exists(o.output, ec)) {
+    RCM_CHECK(!fs::equivalent(o.weights, o.output, ec), "refusing to write --output over the input ",
+              o.weights);
+    RCM_CHECK(o.force, "output ", o.output, " exists; pass --force to replace it");
+  }
+  const auto dir = fs::path(o.output).parent_path();
+  RCM_CHECK(dir.empty() || fs::is_directory(dir), "cannot write ", o.output, ": folder ",
+            dir.string(), " does not exist");
+  std::map<std::string, std::string> metadata;
+  std::string step = "?";
+  try {
+    const CheckpointInfo info = ReadCheckpointInfo(o.weights);
+    step = std::to_string(info.step);
+    metadata = info.metadata;
+    metadata.erase("format");
+  } catch (const Error&) {
+    metadata = ReadSafetensors(o.weights).metadata;  // already inference weights
+  }
+  const RcmModel model = LoadRcmModel(o.weights);
+  metadata["variant"] = VariantName(model->config.variant);
+  metadata["step"] = step;
+  metadata["exported_from"] = fs::path(o.weights).filename().string();
+  ExportWeights(o.output, *model, metadata);
+  std::cout << "rcm export: " << VariantName(model->config.variant) << " weights (step " << step
+            << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
+            << " MB)" << std::endl;
+}
+
+}  // namespace
+
+void AddExportCommand(CLI::App& app) {
+  auto o = std::make_shared<ExportOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "export", "Write a training checkpoint's model as F16 inference weights (for models/)");
+  cmd->add_option("--weights", o->weights, "checkpoint or weights (safetensors)")->required();
+  cmd->add_option("--output", o->output, "F16 weights file to write")->required();
+  cmd->add_flag("--force", o->force, "replace an existing --output");
+  cmd->callback([o] { RunExport(*o); });
+}
+
+}  // namespace rcm
