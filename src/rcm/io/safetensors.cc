@@ -152,7 +152,10 @@ std::string SafetensorsDtypeName(torch::Dtype dtype) {
 }
 
 SafetensorsFile ReadSafetensors(const std::string& path) {
-  const std::string bytes = ReadWholeFile(path);
+  return ParseSafetensors(ReadWholeFile(path), path);
+}
+
+SafetensorsFile ParseSafetensors(const std::string& bytes, const std::string& path) {
   const std::string file = "safetensors file '" + path + "'";
 
   if (bytes.size() < 8) {

@@ -31,6 +31,10 @@ struct SafetensorsFile {
 // the shape and dtype.
 SafetensorsFile ReadSafetensors(const std::string& path);
 
+// The same checks on a file's bytes already in memory (`name` in errors): what
+// ReadSafetensors does after reading the file, and the fuzz target's entry.
+SafetensorsFile ParseSafetensors(const std::string& bytes, const std::string& name);
+
 // Writes `tensors` (any supported dtype, any device, any strides: they are
 // copied to contiguous CPU memory) and `metadata` to `path`. The header is
 // padded with spaces to a multiple of 8 bytes and data is laid out in key

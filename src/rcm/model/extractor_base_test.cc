@@ -76,7 +76,7 @@ torch::Tensor OriginalLogits(const TensorMap& t, const torch::Tensor& image) {
 
 // The folded base loaded into an RCM-Lite model, its detector logits.
 torch::Tensor FoldedLogits(const ExtractorBase& base, const torch::Tensor& image) {
-  RcmModel model(ModelConfig(Variant::kRcmLite));
+  RcmModel model{ModelConfig(Variant::kRcmLite)};
   LoadExtractorBase(base, *model);
   model->eval();
   torch::NoGradGuard no_grad;
@@ -166,7 +166,7 @@ TEST(ExtractorBase, SharedMagicPointFoldsExactlyInTheInterior) {
 }
 
 TEST(ExtractorBase, SuperPointLayoutIsRenamedWithItsDescriptorHead) {
-  RcmModel reference(ModelConfig(Variant::kRcm));
+  RcmModel reference{ModelConfig(Variant::kRcm)};
   TensorMap t;
   for (const auto& kv : reference->named_parameters()) {
     const std::string& k = kv.key();
@@ -183,7 +183,7 @@ TEST(ExtractorBase, SuperPointLayoutIsRenamedWithItsDescriptorHead) {
   const ExtractorBase base = ReadExtractorBase(WriteTemp("superpoint.safetensors", t));
   EXPECT_EQ(base.layout, BaseLayout::kSuperPoint);
   EXPECT_TRUE(base.has_descriptor_head());
-  RcmModel model(ModelConfig(Variant::kRcm));
+  RcmModel model{ModelConfig(Variant::kRcm)};
   LoadExtractorBase(base, *model);
   const auto params = model->named_parameters();
   for (const auto& kv : t) {
@@ -246,7 +246,7 @@ TEST(ExtractorBase, LoadRefusesAModelWithOtherShapesAndCopiesNothing) {
   base.source = "test";
   base.tensors["extractor.conv1a.weight"] = torch::ones({64, 1, 3, 3});
   base.tensors["extractor.conv1b.weight"] = torch::ones({32, 64, 3, 3});
-  RcmModel model(ModelConfig(Variant::kRcm));
+  RcmModel model{ModelConfig(Variant::kRcm)};
   const auto before = model->extractor->conv1a->weight.clone();
   testing::ExpectError([&] { LoadExtractorBase(base, *model); },
                        "'extractor.conv1b.weight' has shape [32, 64, 3, 3], the model's is [64, 64, 3, 3]");

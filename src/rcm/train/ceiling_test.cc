@@ -214,7 +214,7 @@ TEST_F(CeilingTest, BadOptionsNameTheField) {
 }
 
 TEST_F(CeilingTest, ModelSettingsAreConsistent) {
-  RcmModel model(ModelConfig(Variant::kRcmLite));  // random weights
+  RcmModel model{ModelConfig(Variant::kRcmLite)};  // random weights
   const auto source = SmallSource(64);
   ModelCeilingOptions o;
   o.num_pairs = 2;
@@ -255,7 +255,7 @@ TEST_F(CeilingTest, ModelSettingsAreConsistent) {
 
 TEST_F(CeilingTest, LoadsWeightsAndTrainingCheckpoints) {
   const auto dir = testing::TempDir("ceiling");
-  RcmModel model(ModelConfig(Variant::kRcmLite));
+  RcmModel model{ModelConfig(Variant::kRcmLite)};
   NamedParameters named;
   std::vector<torch::Tensor> params;
   for (const auto& kv : model->named_parameters()) {

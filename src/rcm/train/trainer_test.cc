@@ -149,8 +149,8 @@ TEST(TrainerInitTest, HeInitialisationKeepsTheSignalThroughTheEncoder) {
     // Variation of the detector logits across cells, relative to their size.
     return (f.logits.std(/*dim=*/{2, 3}).mean() / f.logits.abs().mean()).item<double>();
   };
-  RcmModel plain(ModelConfig(Variant::kRcm));
-  RcmModel he(ModelConfig(Variant::kRcm));
+  RcmModel plain{ModelConfig(Variant::kRcm)};
+  RcmModel he{ModelConfig(Variant::kRcm)};
   InitializeExtractorForTraining(*he);
   const double a = spread(*plain), b = spread(*he);
   std::printf("logit spread across cells: default init %.3g, He init %.3g\n", a, b);
@@ -283,7 +283,7 @@ TEST_F(TrainerTest, FrozenExtractorGetsNoGradientAndDoesNotMove) {
 // A MagicPoint-like base (encoder + detector, no descriptor head) in RCM's
 // names, written by the test: loaded, frozen; the descriptor head trains.
 TEST_F(TrainerTest, PretrainedBaseIsLoadedAndFrozenAndTheDescriptorHeadTrains) {
-  RcmModel donor(ModelConfig(Variant::kRcm));
+  RcmModel donor{ModelConfig(Variant::kRcm)};
   std::map<std::string, torch::Tensor> base;
   for (const auto& kv : donor->named_parameters()) {
     for (const auto& m : kBaseEncoderDetectorModules) {

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The tests under AddressSanitizer and UndefinedBehaviorSanitizer (issue 12),
+# in build-asan/ (clang): by default the I/O, geometry, matching and sfm
+# suites, which CI runs next to the normal build within its time budget; pass
+# a ctest regex for others ("." for all, as docs/robustness.md reports).
+#   bash scripts/sanitize_tests.sh [CTEST_REGEX]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+regex="${1:-^(io|geometry|matching|sfm)/}"
+targets=$(grep -ohE 'rcm_add_test\((io|geometry|matching|sfm|model|train|eval) [a-z_]+' src/rcm/*/CMakeLists.txt |
+  awk '{sub(/rcm_add_test\(/, "", $1); print $1 "_" $2 "_test"}')
+if [ "$regex" != "." ]; then
+  targets=$(echo "$targets" | grep -E "^(io|geometry|matching|sfm)_")
+fi
+bash scripts/build_asan.sh $targets
+# Leak checking is off: LibTorch keeps allocations for the process's lifetime.
+export ASAN_OPTIONS="detect_leaks=0:allocator_may_return_null=1"
+export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
+ctest --test-dir build-asan -R "$regex" --output-on-failure -j2 --timeout 1500
