@@ -15,8 +15,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     (void)rcm::ReadGroundTruthCameras(path);
   } catch (const rcm::Error&) {
   }
-  static const fs::path model = fs::path(path).parent_path() / ("rcm_fuzz_model_" + std::to_string(getpid()));
-  fs::create_directories(model);
+  static const fs::path model = rcm::fuzz::ScratchFolder("model");
   for (const char* f : {"cameras.txt", "images.txt", "points3D.txt"}) {
     fs::copy_file(path, model / f, fs::copy_options::overwrite_existing);
   }

@@ -16,13 +16,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } catch (const rcm::Error&) {
   }
   // A sequence folder: 1.png (an empty stand-in; never decoded here) and H_1_2.
-  static const fs::path seq = fs::path(h).parent_path() / ("rcm_fuzz_seq_" + std::to_string(getpid()));
-  static const bool made = [] {
-    fs::create_directories(seq);
-    std::ofstream(seq / "1.png") << "x";
-    return true;
+  static const fs::path seq = [] {
+    const fs::path dir = rcm::fuzz::ScratchFolder("seq");
+    std::ofstream(dir / "1.png") << "x";
+    return dir;
   }();
-  (void)made;
   fs::copy_file(h, seq / "H_1_2", fs::copy_options::overwrite_existing);
   try {
     (void)rcm::LoadHomographySequence(seq);

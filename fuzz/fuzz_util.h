@@ -11,17 +11,30 @@
 
 namespace rcm::fuzz {
 
+// Where the scratch files and folders go.
+inline const std::filesystem::path& ScratchRoot() {
+  static const std::filesystem::path dir = std::filesystem::is_directory("/dev/shm")
+                                               ? std::filesystem::path("/dev/shm")
+                                               : std::filesystem::temp_directory_path();
+  return dir;
+}
+
 // A per-process scratch file with `suffix`, rewritten with the data each call.
 inline std::string WriteInput(const uint8_t* data, size_t size, const std::string& suffix) {
-  static const std::string dir =
-      std::filesystem::is_directory("/dev/shm") ? "/dev/shm" : std::filesystem::temp_directory_path().string();
-  const std::string path = dir + "/rcm_fuzz_" + std::to_string(getpid()) + suffix;
+  const std::string path = (ScratchRoot() / ("rcm_fuzz_" + std::to_string(getpid()) + suffix)).string();
   std::FILE* f = std::fopen(path.c_str(), "wb");
   if (f != nullptr) {
     if (size > 0) std::fwrite(data, 1, size, f);
     std::fclose(f);
   }
   return path;
+}
+
+// A per-process scratch folder `name`, created, for readers that take a folder.
+inline std::filesystem::path ScratchFolder(const std::string& name) {
+  const std::filesystem::path dir = ScratchRoot() / ("rcm_fuzz_" + name + "_" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  return dir;
 }
 
 }  // namespace rcm::fuzz

@@ -20,15 +20,16 @@ TEST(TrainingValidation, BenchmarkLabels) {
 }
 
 TEST(TrainingValidation, MissingDataIsNamedUpFront) {
+  const std::string missing = (testing::TempDir("training_validation") / "missing").string();
   RealDataValidationOptions o;
-  o.homography_dirs = {"/nonexistent/graf"};
+  o.homography_dirs = {missing + "/graf"};
   o.baselines = {};
-  testing::ExpectError([&] { RealDataValidation(o, 10); }, "/nonexistent/graf");
+  testing::ExpectError([&] { RealDataValidation(o, 10); }, missing + "/graf");
   o.homography_dirs = {};
-  o.pose_pairs = "/nonexistent/pairs.txt";
+  o.pose_pairs = missing + "/pairs.txt";
   testing::ExpectError([&] { RealDataValidation(o, 10); }, "needs both a pairs file and an image root");
-  o.pose_images = "/nonexistent/images";
-  testing::ExpectError([&] { RealDataValidation(o, 10); }, "/nonexistent/images");
+  o.pose_images = missing + "/images";
+  testing::ExpectError([&] { RealDataValidation(o, 10); }, missing + "/images");
   o = {};
   o.baselines = {"rcm"};
   testing::ExpectError([&] { o.Check(); }, "not an OpenCV method");
