@@ -3,6 +3,7 @@
 // reports resident memory over the first and last 100 pairs, that every bad
 // input surfaced as an rcm::Error (and no good one did), and throughput.
 //   rcm_soak --method rcm-lite --weights W [--pairs 1000] [--bad-every 10] [--keep-freed-memory]
+//            [--kernel-cache N]
 #include <CLI/CLI.hpp>
 #include <malloc.h>
 #include <opencv2/imgproc.hpp>
@@ -18,6 +19,7 @@
 
 #include "rcm/io/image.h"
 #include "rcm/matching/matcher.h"
+#include "rcm/model/kernel_cache.h"
 #include "rcm/util/check.h"
 #include "rcm/util/malloc_tuning.h"
 
@@ -90,9 +92,14 @@ int main(int argc, char** argv) {
   app.add_flag("--keep-freed-memory", keep_freed,
                "the allocator setting of the rcm tools (KeepFreedMemoryForReuse); by default glibc's, "
                "as a program linking the library has");
+  int kernel_cache = -1;
+  app.add_option("--kernel-cache", kernel_cache,
+                 "oneDNN kernel cache capacity (SetKernelCacheCapacity); -1 leaves oneDNN's (1024)")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (keep_freed) rcm::KeepFreedMemoryForReuse();
   try {
+    if (kernel_cache >= 0) rcm::SetKernelCacheCapacity(kernel_cache);
     std::vector<cv::Mat> images;
     for (const char* n : {"graf1.png", "graf3.png", "box.png", "box_in_scene.png"}) {
       images.push_back(rcm::ReadGrayImage(samples + "/" + n));
@@ -119,7 +126,7 @@ int main(int argc, char** argv) {
         return r;
       };
       a = sized(images[pick(rng)]);
-      b = is_bad ? BadInput(bad, o.method == rcm::MatcherMethod::kRcm || o.method == rcm::MatcherMethod::kRcmLite) : sized(images[pick(rng)]);
+      b = is_bad ? BadInput(bad, rcm::IsRcm(o.method)) : sized(images[pick(rng)]);
       try {
         const rcm::Matches m = matcher->Match(a, b);
         matches += static_cast<long long>(m.size());
@@ -154,6 +161,7 @@ int main(int argc, char** argv) {
     const int n = static_cast<int>(rss.size()), w = std::min(100, n);
     std::printf("%s, %d pairs (%d good, %d bad inputs), sides %d..%d px, %d threads\n",
                 method.c_str(), pairs, good + good_failed, bad, min_side, max_side, threads);
+    std::printf("oneDNN kernel cache capacity: %d\n", rcm::KernelCacheCapacity());
     std::printf("allocator: %s\n", keep_freed ? "freed memory kept for reuse (the rcm tools' setting)"
                                                : "glibc's defaults (a program linking the library)");
     std::printf("resident memory: first %d pairs %.1f MB (max %.1f), last %d pairs %.1f MB (max %.1f)\n",

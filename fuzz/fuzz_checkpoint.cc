@@ -18,14 +18,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } catch (const rcm::Error&) {
   }
   try {
-    auto tensors = rcm::ParseSafetensors(std::string(reinterpret_cast<const char*>(data), size),
-                                         "fuzz").tensors;
-    std::map<std::string, torch::Tensor> stripped;
-    const std::string prefix = rcm::kCheckpointModelPrefix;
-    for (auto& [k, v] : tensors) {
-      stripped[k.rfind(prefix, 0) == 0 ? k.substr(prefix.size()) : k] = v;
-    }
-    rcm::LoadStateDict(*model, stripped, "fuzz");
+    const auto tensors = rcm::ModelTensors(
+        rcm::ParseSafetensors(std::string(reinterpret_cast<const char*>(data), size), "fuzz")
+            .tensors);
+    rcm::LoadStateDict(*model, tensors, "fuzz");
   } catch (const rcm::Error&) {
   }
   return 0;

@@ -27,6 +27,7 @@
 #include "rcm/sfm/sfm_evaluation.h"
 #include "rcm/io/image.h"
 #include "rcm/matching/matcher.h"
+#include "rcm/model/kernel_cache.h"
 #include "rcm/util/check.h"
 
 namespace py = pybind11;
@@ -161,7 +162,7 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
     o.Check();
     return 0;
   });
-  const bool learned = o.method == MatcherMethod::kRcm || o.method == MatcherMethod::kRcmLite;
+  const bool learned = IsRcm(o.method);
   if (weights && !learned) throw py::value_error("method " + method + " takes no weights");
   if (weights) {
     CheckFileExists(*weights, "weights file");
@@ -337,6 +338,19 @@ PYBIND11_MODULE(rcm, m) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
                (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";
       });
+
+  m.def(
+      "set_kernel_cache_capacity",
+      [](int capacity) {
+        if (capacity < 0) throw py::value_error("capacity must be >= 0");
+        return SetKernelCacheCapacity(capacity);
+      },
+      py::arg("capacity"),
+      "Bounds oneDNN's process-wide cache of compiled convolution kernels (default 1024, 0: off) "
+      "and returns the previous capacity. A long-running program that matches images of many "
+      "sizes calls it once (e.g. 64) to keep its resident memory flat; see docs/robustness.md.");
+  m.def("kernel_cache_capacity", &KernelCacheCapacity,
+        "The capacity of oneDNN's kernel cache (see set_kernel_cache_capacity).");
 
   m.def(
       "eval_homography",

@@ -106,6 +106,19 @@ def test_bad_arguments_raise_value_error():
         rcm.Matcher(method="sift", threads=0)
 
 
+def test_kernel_cache_capacity_is_set_and_restored():
+    before = rcm.kernel_cache_capacity()
+    try:
+        assert rcm.set_kernel_cache_capacity(64) == before
+        assert rcm.kernel_cache_capacity() == 64
+        with pytest.raises(ValueError, match="capacity must be >= 0"):
+            rcm.set_kernel_cache_capacity(-1)
+        assert rcm.kernel_cache_capacity() == 64
+    finally:
+        rcm.set_kernel_cache_capacity(before)
+    assert rcm.kernel_cache_capacity() == before
+
+
 def test_bad_arrays_raise_value_error():
     matcher = rcm.Matcher(method="sift")
     img = np.zeros((64, 64), np.uint8)

@@ -58,9 +58,7 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     row.options = o.matcher;
     row.options.method = ParseMatcherMethod(name);
     row.options.resize_long_side = 0;  // eval resizes (pose --resize) itself
-    const bool learned =
-        row.options.method == MatcherMethod::kRcm || row.options.method == MatcherMethod::kRcmLite;
-    if (learned) {
+    if (IsRcm(row.options.method)) {
       const auto it = method_weights.find(name);
       row.options.weights = it != method_weights.end() ? it->second : plain_weights;
     } else {
@@ -69,7 +67,7 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     row.options.Check();
     std::ostringstream s;
     s << "method=" << name;
-    if (learned) {
+    if (IsRcm(row.options.method)) {
       s << " weights=" << (row.options.weights.empty() ? DefaultWeightsPath(row.options.method)
                                                         : row.options.weights)
         << " max_keypoints=" << row.options.max_keypoints

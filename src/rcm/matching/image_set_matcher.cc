@@ -15,9 +15,7 @@ std::unique_ptr<ImageSetMatcher> CreateImageSetMatcher(const std::vector<std::st
                                                        const ImageSetMatcherOptions& options) {
   options.Check();
   ImageSetMatcherOptions o = options;
-  const bool learned =
-      o.matcher.method == MatcherMethod::kRcm || o.matcher.method == MatcherMethod::kRcmLite;
-  if (learned) {
+  if (IsRcm(o.matcher.method)) {
     if (o.matcher.weights.empty()) o.matcher.weights = DefaultWeightsPath(o.matcher.method);
     return CreateRcmImageSetMatcher(paths, o);
   }

@@ -17,10 +17,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-bool IsRcm(MatcherMethod method) {
-  return method == MatcherMethod::kRcm || method == MatcherMethod::kRcmLite;
-}
-
 bool IsDevice(const std::string& device) {
   if (device == "cpu" || device == "cuda") return true;
   if (device.rfind("cuda:", 0) != 0 || device.size() == 5) return false;
@@ -93,6 +89,10 @@ void MatcherOptions::Check() const {
   if (!(ratio > 0.f && ratio <= 1.f)) {
     RCM_THROW("MatcherOptions.ratio must be in (0, 1], got ", ratio);
   }
+}
+
+bool IsRcm(MatcherMethod method) {
+  return method == MatcherMethod::kRcm || method == MatcherMethod::kRcmLite;
 }
 
 std::string DefaultWeightsPath(MatcherMethod method) {

@@ -16,6 +16,8 @@ enum class MatcherMethod { kRcm, kRcmLite, kSift, kOrb, kAkaze };
 // "rcm", "rcm-lite", "sift", "orb", "akaze"; throws rcm::Error on anything else.
 MatcherMethod ParseMatcherMethod(const std::string& name);
 std::string MatcherMethodName(MatcherMethod method);
+// kRcm or kRcmLite: the learned methods, which take weights.
+bool IsRcm(MatcherMethod method);
 
 // The shipped weights of kRcm ("rcm.safetensors") or kRcmLite
 // ("rcm_lite.safetensors"): the first that exists in $RCM_MODELS_DIR (when

@@ -213,8 +213,7 @@ std::unique_ptr<ImageSetMatcher> CreateRcmImageSetMatcher(const std::vector<std:
 }
 
 std::unique_ptr<Matcher> CreateRcmMatcher(const MatcherOptions& options) {
-  RCM_CHECK(options.method == MatcherMethod::kRcm || options.method == MatcherMethod::kRcmLite,
-            "CreateRcmMatcher needs method rcm or rcm-lite, got ",
+  RCM_CHECK(IsRcm(options.method), "CreateRcmMatcher needs method rcm or rcm-lite, got ",
             MatcherMethodName(options.method));
   RCM_CHECK(!options.weights.empty(), "no weights file given for ",
             MatcherMethodName(options.method));

@@ -210,29 +210,30 @@ Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights) {
   return weights.count("extractor.conv5a.weight") ? Variant::kRcmLite : Variant::kRcm;
 }
 
-RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
-                       const std::string& source_name) {
-  RCM_CHECK(!weights.empty(), "no tensors in ", source_name);
+std::map<std::string, torch::Tensor> ModelTensors(std::map<std::string, torch::Tensor> weights) {
   auto starts = [](const std::string& key, const char* prefix) {
     return key.rfind(prefix, 0) == 0;
   };
-  // Our training checkpoints (rcm/train/checkpoint.h) hold the model under
-  // kCheckpointModelPrefix (no module of the model is called "model") beside
-  // the optimizer and trainer state; the authors' Lightning checkpoints
-  // prefix every key with "matcher.".
-  bool any_model = false, all_matcher = true;
+  // No module of the model is called "model", and every key of the authors'
+  // checkpoints starts with "matcher.".
+  bool any_model = false, all_matcher = !weights.empty();
   for (const auto& kv : weights) {
     any_model = any_model || starts(kv.first, kCheckpointModelPrefix);
     all_matcher = all_matcher && starts(kv.first, "matcher.");
   }
   const char* prefix = any_model ? kCheckpointModelPrefix : all_matcher ? "matcher." : "";
-  if (*prefix != 0) {
-    std::map<std::string, torch::Tensor> stripped;
-    for (auto& kv : weights) {
-      if (starts(kv.first, prefix)) stripped[kv.first.substr(std::strlen(prefix))] = kv.second;
-    }
-    weights = std::move(stripped);
+  if (*prefix == 0) return weights;
+  std::map<std::string, torch::Tensor> stripped;
+  for (auto& kv : weights) {
+    if (starts(kv.first, prefix)) stripped[kv.first.substr(std::strlen(prefix))] = kv.second;
   }
+  return stripped;
+}
+
+RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
+                       const std::string& source_name) {
+  RCM_CHECK(!weights.empty(), "no tensors in ", source_name);
+  weights = ModelTensors(std::move(weights));
   RcmModel model(ModelConfig(DetectVariant(weights)));
   LoadStateDict(*model, weights, source_name);
   model->extractor->UseChannelsLast();

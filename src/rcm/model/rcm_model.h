@@ -107,18 +107,22 @@ TORCH_MODULE(RcmModel);
 // 1/16 decoder level `extractor.conv5a`).
 Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights);
 
-// Builds the model the weights describe and loads them strictly (a missing,
-// unexpected or wrongly shaped tensor is an error naming it). Keys prefixed
-// `matcher.` (the authors' Lightning checkpoints) are accepted, and so are
-// our training checkpoints (rcm/train/checkpoint.h: the model under
-// `model/`, the optimizer under `optim/`, which is ignored). F16/BF16 are
-// upcast to float32. `source_name` names the weights in errors.
+// Prefix of the model's tensors in a training checkpoint
+// (rcm/train/checkpoint.h writes it, ModelTensors recognises it).
+inline constexpr char kCheckpointModelPrefix[] = "model/";
+
+// The model's tensors under the model's own names, from any of the files we
+// load: inference weights (as they are), our training checkpoints (the
+// tensors under kCheckpointModelPrefix, prefix removed; the optimizer and
+// trainer state beside them dropped), and the authors' Lightning checkpoints
+// (every key prefixed `matcher.`, prefix removed).
+std::map<std::string, torch::Tensor> ModelTensors(std::map<std::string, torch::Tensor> weights);
+
+// Builds the model the weights describe (after ModelTensors) and loads them
+// strictly (a missing, unexpected or wrongly shaped tensor is an error naming
+// it). F16/BF16 are upcast to float32. `source_name` names the weights in errors.
 RcmModel BuildRcmModel(std::map<std::string, torch::Tensor> weights,
                        const std::string& source_name);
-
-// Prefix of the model's tensors in a training checkpoint
-// (rcm/train/checkpoint.h writes it, BuildRcmModel recognises it).
-inline constexpr char kCheckpointModelPrefix[] = "model/";
 
 // Reads a safetensors file (inference weights or a training checkpoint) and
 // builds the model (see BuildRcmModel), in eval mode on `device`.

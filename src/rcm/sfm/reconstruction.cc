@@ -223,8 +223,7 @@ SfmResult RunSfm(const SfmOptions& options) {
   r.pairs = static_cast<int>(pairs.size());
   if (!IsColmapSift(o)) {
     o.matcher.method = ParseMatcherMethod(o.method);
-    if ((o.matcher.method == MatcherMethod::kRcm || o.matcher.method == MatcherMethod::kRcmLite) &&
-        o.matcher.weights.empty()) {
+    if (IsRcm(o.matcher.method) && o.matcher.weights.empty()) {
       o.matcher.weights = DefaultWeightsPath(o.matcher.method);
     }
   }
