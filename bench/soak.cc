@@ -3,7 +3,7 @@
 // reports resident memory over the first and last 100 pairs, that every bad
 // input surfaced as an rcm::Error (and no good one did), and throughput.
 //   rcm_soak --method rcm-lite --weights W [--pairs 1000] [--bad-every 10] [--keep-freed-memory]
-//            [--kernel-cache N]
+//            [--kernel-cache N] [--trim-every N]
 #include <CLI/CLI.hpp>
 #include <malloc.h>
 #include <opencv2/imgproc.hpp>
@@ -32,16 +32,23 @@ double RssMb() {
   return resident * 4096.0 / 1e6;
 }
 
-// Bytes the program holds from malloc right now, over all of glibc's arenas
-// (malloc_info's totals: the arenas' memory less their free chunks, plus
-// mmapped blocks). A leak grows this; memory kept for reuse, or code that
-// oneDNN compiles per convolution shape, grows only the RSS.
-double HeapInUseMb() {
+// malloc's figures over all of glibc's arenas, from malloc_info's totals.
+struct HeapStats {
+  // Bytes the program holds right now: the arenas' memory less their free
+  // chunks, plus mmapped blocks. A leak grows this.
+  double in_use_mb = 0;
+  // Bytes malloc has from the kernel: the arenas' memory, free chunks
+  // included, plus mmapped blocks. Free memory malloc keeps grows this and
+  // the RSS, not in_use_mb.
+  double reserved_mb = 0;
+};
+
+HeapStats MallocStats() {
 #if defined(__GLIBC__)
   char* buffer = nullptr;
   size_t length = 0;
   FILE* stream = open_memstream(&buffer, &length);
-  if (stream == nullptr) return 0.0;
+  if (stream == nullptr) return {};
   malloc_info(0, stream);
   std::fclose(stream);
   const std::string xml(buffer, length);
@@ -54,11 +61,11 @@ double HeapInUseMb() {
     const size_t size = xml.find("size=\"", at);
     return size == std::string::npos ? 0.0 : std::strtod(xml.c_str() + size + 6, nullptr);
   };
-  const double in_use = attribute("<system type=\"current\"") - attribute("<total type=\"fast\"") -
-                        attribute("<total type=\"rest\"") + attribute("<total type=\"mmap\"");
-  return in_use / 1e6;
+  const double reserved = attribute("<system type=\"current\"") + attribute("<total type=\"mmap\"");
+  const double free_chunks = attribute("<total type=\"fast\"") + attribute("<total type=\"rest\"");
+  return {(reserved - free_chunks) / 1e6, reserved / 1e6};
 #else
-  return 0.0;
+  return {};
 #endif
 }
 
@@ -92,9 +99,16 @@ int main(int argc, char** argv) {
   app.add_flag("--keep-freed-memory", keep_freed,
                "the allocator setting of the rcm tools (KeepFreedMemoryForReuse); by default glibc's, "
                "as a program linking the library has");
+  int trim_every = 0;
+  app.add_option("--trim-every", trim_every,
+                 "call malloc_trim(0) after every N-th pair (0: never): hands free memory malloc "
+                 "keeps back to the kernel, to tell it apart from memory in use")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   int kernel_cache = -1;
   app.add_option("--kernel-cache", kernel_cache,
                  "oneDNN kernel cache capacity (SetKernelCacheCapacity); -1 leaves oneDNN's (1024)")
+      ->check(CLI::Range(-1, 1 << 30))
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (keep_freed) rcm::KeepFreedMemoryForReuse();
@@ -111,7 +125,7 @@ int main(int argc, char** argv) {
     auto matcher = rcm::CreateMatcher(o);
     std::mt19937 rng(seed);
     std::uniform_int_distribution<int> side(min_side, max_side), pick(0, 3);
-    std::vector<double> rss, heap;
+    std::vector<double> rss, heap, reserved;
     int bad = 0, bad_caught = 0, good = 0, good_failed = 0;
     long long matches = 0;
     const auto t0 = std::chrono::steady_clock::now();
@@ -144,12 +158,17 @@ int main(int argc, char** argv) {
         }
       }
       bad += is_bad;
+#if defined(__GLIBC__)
+      if (trim_every > 0 && (i + 1) % trim_every == 0) malloc_trim(0);
+#endif
+      const HeapStats stats = MallocStats();
       rss.push_back(RssMb());
-      heap.push_back(HeapInUseMb());
+      heap.push_back(stats.in_use_mb);
+      reserved.push_back(stats.reserved_mb);
       if ((i + 1) % 100 == 0) {
         const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        std::fprintf(stderr, "%d/%d pairs, %.2f pairs/s, resident %.1f MB, heap in use %.1f MB\n", i + 1,
-                     pairs, (i + 1) / t, rss.back(), heap.back());
+        std::fprintf(stderr, "%d/%d pairs, %.2f pairs/s, resident %.1f MB, heap in use %.1f MB, malloc reserved %.1f MB\n",
+                     i + 1, pairs, (i + 1) / t, rss.back(), heap.back(), reserved.back());
       }
     }
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -170,6 +189,9 @@ int main(int argc, char** argv) {
     std::printf("heap in use after each pair: first %d pairs %.1f MB (max %.1f), last %d pairs %.1f MB (max %.1f)\n",
                 w, mean(heap, 0, w), *std::max_element(heap.begin(), heap.begin() + w), w,
                 mean(heap, n - w, n), *std::max_element(heap.end() - w, heap.end()));
+    std::printf("malloc reserved after each pair: first %d pairs %.1f MB, last %d pairs %.1f MB\n", w,
+                mean(reserved, 0, w), w, mean(reserved, n - w, n));
+    if (trim_every > 0) std::printf("malloc_trim(0) after every %d pairs\n", trim_every);
     std::printf("errors: %d of %d bad inputs raised rcm::Error; %d good pairs failed\n", bad_caught,
                 bad, good_failed);
     std::printf("throughput: %.2f pairs/s (%.1f s), %lld matches\n", pairs / s, s, matches);

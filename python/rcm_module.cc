@@ -348,7 +348,7 @@ PYBIND11_MODULE(rcm, m) {
       py::arg("capacity"),
       "Bounds oneDNN's process-wide cache of compiled convolution kernels (default 1024, 0: off) "
       "and returns the previous capacity. A long-running program that matches images of many "
-      "sizes calls it once (e.g. 64) to keep its resident memory flat; see docs/robustness.md.");
+      "sizes calls it once with 0 to keep its resident memory flat; see docs/robustness.md.");
   m.def("kernel_cache_capacity", &KernelCacheCapacity,
         "The capacity of oneDNN's kernel cache (see set_kernel_cache_capacity).");
 
