@@ -92,7 +92,8 @@ TEST(ImageSetMatcher, UnreadableImageIsAnError) {
   o.method = MatcherMethod::kOrb;
   ImageSetMatcherOptions so;
   so.matcher = o;
-  auto set = CreateImageSetMatcher({"/nonexistent/a.png", "/nonexistent/b.png"}, so);
+  const auto missing = testing::TempDir("image_set_missing");  // empty: the images do not exist
+  auto set = CreateImageSetMatcher({(missing / "a.png").string(), (missing / "b.png").string()}, so);
   testing::ExpectError([&] { set->Match(0, 1); }, "a.png does not exist");
   so.cache_images = 0;
   testing::ExpectError([&] { so.Check(); }, "cache_images must be >= 1");

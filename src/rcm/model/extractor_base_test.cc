@@ -238,7 +238,8 @@ TEST(ExtractorBase, BadFilesNameTheTensor) {
     ExpectError([&] { read(t); }, "tensor 'conv1b.weight' is missing");
   }
   ExpectError([&] { read({{"weight", torch::zeros({3})}}); }, "is not an extractor base");
-  ExpectError([] { ReadExtractorBase("/nonexistent/base.safetensors"); }, "does not exist");
+  const auto missing = testing::TempDir("extractor_base_missing") / "base.safetensors";
+  ExpectError([&] { ReadExtractorBase(missing.string()); }, "does not exist");
 }
 
 TEST(ExtractorBase, LoadRefusesAModelWithOtherShapesAndCopiesNothing) {
