@@ -64,13 +64,14 @@ std::optional<std::string> AsPath(const py::handle& h) {
   return std::nullopt;
 }
 
-// An image argument: a path (read as `rcm match` reads it) or a numpy array,
-// uint8 or float32 in [0, 1], H×W, H×W×1 or H×W×3 (BGR). Copied into a
-// cv::Mat that owns its pixels (so the GIL can be released afterwards).
-cv::Mat ToImage(const py::handle& h, const char* name) {
+// An image argument: a path (read as `rcm match` reads it for `method`: grey,
+// or colour for ALIKE) or a numpy array, uint8 or float32 in [0, 1], H×W,
+// H×W×1 or H×W×3 (BGR). Copied into a cv::Mat that owns its pixels (so the
+// GIL can be released afterwards).
+cv::Mat ToImage(const py::handle& h, const char* name, MatcherMethod method) {
   if (const auto path = AsPath(h)) {
     CheckFileExists(*path, "image");
-    return ReadGrayImage(*path);
+    return ReadImageForMethod(*path, method);
   }
   if (!py::isinstance<py::array>(h)) {
     throw py::value_error(std::string(name) + " must be a numpy array or a path, got " +
@@ -162,7 +163,7 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
     o.Check();
     return 0;
   });
-  const bool learned = IsRcm(o.method);
+  const bool learned = TakesWeights(o.method);
   if (weights && !learned) throw py::value_error("method " + method + " takes no weights");
   if (weights) {
     CheckFileExists(*weights, "weights file");
@@ -185,7 +186,8 @@ class PyMatcher {
       : options_(options), matcher_(CreateMatcher(options)) {}
 
   PyMatches Match(const py::handle& image0, const py::handle& image1) {
-    const cv::Mat a = ToImage(image0, "image0"), b = ToImage(image1, "image1");
+    const cv::Mat a = ToImage(image0, "image0", options_.method);
+    const cv::Mat b = ToImage(image1, "image1", options_.method);
     Matches m;
     {
       py::gil_scoped_release release;
@@ -313,8 +315,11 @@ PYBIND11_MODULE(rcm, m) {
       });
 
   py::class_<PyMatcher>(m, "Matcher",
-                        "A matcher: RCM / RCM-Lite (default: the shipped model) or OpenCV's "
-                        "SIFT / ORB / AKAZE with a ratio test, as `rcm match` builds them. One "
+                        "A matcher: RCM / RCM-Lite (default: the shipped model), OpenCV's "
+                        "SIFT / ORB / AKAZE with a ratio test, or ALIKE-N / ALIKE-L with mutual "
+                        "nearest neighbours (method=\"alike-l\"; weights default to "
+                        "$RCM_SHARED_DIR/pretrained/alike-l.safetensors), as `rcm match` builds "
+                        "them. One "
                         "matcher may be used from several threads; calls run one at a time.")
       .def(py::init([](std::optional<std::string> weights, int max_keypoints,
                        float match_threshold, std::optional<int> resize, const std::string& device,

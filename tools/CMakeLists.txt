@@ -8,6 +8,7 @@ if(RCM_WITH_OPENCV)
     eval_command.cc
     pack_command.cc
     train_command.cc
+    train_descriptors_command.cc
     import_base_command.cc
     export_command.cc
     ceiling_command.cc
@@ -16,7 +17,7 @@ if(RCM_WITH_OPENCV)
   target_link_libraries(rcm PRIVATE rcm_sfm CLI11::CLI11)
   target_compile_definitions(rcm PRIVATE RCM_WITH_OPENCV=1)
 else()
-  add_executable(rcm rcm.cc train_command.cc import_base_command.cc export_command.cc
+  add_executable(rcm rcm.cc train_command.cc train_descriptors_command.cc import_base_command.cc export_command.cc
                      ceiling_command.cc)
   target_link_libraries(rcm PRIVATE rcm_core CLI11::CLI11)
 endif()

@@ -26,6 +26,8 @@ void AddPackCommand(CLI::App& app);
 
 // `rcm train --photos PACK --output DIR ...` (tools/train_command.cc).
 void AddTrainCommand(CLI::App& app);
+// `rcm train-descriptors --photos PACK --output DIR ...` (tools/train_descriptors_command.cc).
+void AddTrainDescriptorsCommand(CLI::App& app);
 
 // `rcm sfm IMAGES --output DIR` and `rcm eval sfm DIR CAMERAS` (tools/sfm_command.cc).
 void AddSfmCommand(CLI::App& app);

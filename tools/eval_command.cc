@@ -83,17 +83,19 @@ void RunPoseCommand(const PoseCommandOptions& o) {
 void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* threshold_help) {
   EvaluationOptions& o = flags.options;
   cmd->add_option("--method", o.methods,
-                  "Matchers, comma-separated or repeated: rcm, rcm-lite, sift, orb, akaze "
-                  "(default: rcm)")
+                  "Matchers, comma-separated or repeated: rcm, rcm-lite, sift, orb, akaze, "
+                  "alike-n, alike-l (default: rcm)")
       ->delimiter(',')
       ->allow_extra_args(false)
       ->check(CLI::IsMember(EvaluationMethods()));
   cmd->add_option("--weights", o.weights,
-                  "RCM weights: PATH (for the rcm rows) or rcm=PATH / rcm-lite=PATH; default: "
-                  "the shipped models")
+                  "Weights: METHOD=PATH (rcm, rcm-lite, alike-n, alike-l) or PATH (for the rcm "
+                  "rows, or the alike rows when no rcm method is listed); default: the shipped "
+                  "models, $RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors")
       ->delimiter(',')
       ->allow_extra_args(false);
-  cmd->add_option("--device", o.matcher.device, "RCM: cpu, cuda or cuda:N")->capture_default_str();
+  cmd->add_option("--device", o.matcher.device, "RCM/ALIKE: cpu, cuda or cuda:N")
+      ->capture_default_str();
   cmd->add_option("--threads", o.matcher.threads, "CPU threads (0: library default)")
       ->capture_default_str();
   cmd->add_option("--max-keypoints", o.matcher.max_keypoints, "RCM: source keypoints kept")
@@ -101,7 +103,7 @@ void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* thresho
   cmd->add_option("--match-threshold", o.matcher.match_threshold,
                   "RCM: coarse match probability threshold")
       ->capture_default_str();
-  cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB: features per image")
+  cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
   cmd->add_option("--ratio", o.matcher.ratio, "SIFT/ORB/AKAZE: Lowe's ratio test threshold")
       ->capture_default_str();

@@ -65,8 +65,8 @@ void RunMatch(MatchCommandOptions o) {
   CheckOutput(o.viz, "--viz", o);
   if (o.matcher.threads > 0) cv::setNumThreads(o.matcher.threads);
 
-  const cv::Mat image0 = ReadGrayImage(o.image0);
-  const cv::Mat image1 = ReadGrayImage(o.image1);
+  const cv::Mat image0 = ReadImageForMethod(o.image0, o.matcher.method);
+  const cv::Mat image1 = ReadImageForMethod(o.image1, o.matcher.method);
   std::unique_ptr<Matcher> matcher = CreateMatcher(o.matcher);
 
   const auto start = std::chrono::steady_clock::now();
@@ -109,11 +109,11 @@ void AddMatchCommand(CLI::App& app) {
   cmd->add_option("image0", o->image0, "First image")->required();
   cmd->add_option("image1", o->image1, "Second image")->required();
   cmd->add_option("--method", o->method, "Matcher")
-      ->check(CLI::IsMember({"rcm", "rcm-lite", "sift", "orb", "akaze"}))
+      ->check(CLI::IsMember({"rcm", "rcm-lite", "sift", "orb", "akaze", "alike-n", "alike-l"}))
       ->capture_default_str();
   cmd->add_option("--weights", o->matcher.weights,
-                  "RCM weights (safetensors); default: models/rcm.safetensors or "
-                  "models/rcm_lite.safetensors");
+                  "RCM or ALIKE weights (safetensors); default: models/rcm.safetensors or "
+                  "models/rcm_lite.safetensors, $RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors");
   cmd->add_option("--max-keypoints", o->matcher.max_keypoints, "RCM: source keypoints kept")
       ->capture_default_str();
   cmd->add_option("--match-threshold", o->matcher.match_threshold,
@@ -125,8 +125,9 @@ void AddMatchCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--threads", o->matcher.threads, "CPU threads (0: library default)")
       ->capture_default_str();
-  cmd->add_option("--device", o->matcher.device, "RCM: cpu, cuda or cuda:N")->capture_default_str();
-  cmd->add_option("--max-features", o->matcher.max_features, "SIFT/ORB: features per image")
+  cmd->add_option("--device", o->matcher.device, "RCM/ALIKE: cpu, cuda or cuda:N")
+      ->capture_default_str();
+  cmd->add_option("--max-features", o->matcher.max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
   cmd->add_option("--ratio", o->matcher.ratio, "SIFT/ORB/AKAZE: Lowe's ratio test threshold")
       ->capture_default_str();

@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
   rcm::AddImportBaseCommand(app);
   rcm::AddExportCommand(app);
   rcm::AddTrainCommand(app);
+  rcm::AddTrainDescriptorsCommand(app);
   rcm::AddCeilingCommand(app);
 
   try {

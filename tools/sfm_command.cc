@@ -104,9 +104,12 @@ void AddSfmCommand(CLI::App& app) {
              "verification and mapper; the model in OUTPUT/sparse (text)");
   cmd->add_option("images", o.images, "Folder of photos (searched recursively)")->required();
   cmd->add_option("--output", o.output, "Output folder")->required();
-  cmd->add_option("--method", o.method, "rcm, rcm-lite, sift, orb, akaze, or colmap-sift")
+  cmd->add_option("--method", o.method,
+                  "rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l, or colmap-sift")
       ->capture_default_str();
-  cmd->add_option("--weights", o.matcher.weights, "RCM weights (default: the shipped model)");
+  cmd->add_option("--weights", o.matcher.weights,
+                  "RCM or ALIKE weights (default: the shipped model; ALIKE: "
+                  "$RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors)");
   cmd->add_option("--pairs", o.pairs, "exhaustive, sequential:K, or a pairs file (name0 name1)")
       ->capture_default_str();
   cmd->add_option("--tracks", c->tracks, "keypoint merging across pairs: none, quantize, snap")
@@ -122,7 +125,7 @@ void AddSfmCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--match-threshold", o.matcher.match_threshold, "RCM: coarse threshold")
       ->capture_default_str();
-  cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB: features per image")
+  cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
   cmd->add_option("--cache-images", o.cache_images, "images whose extractor results are kept")
       ->capture_default_str();

@@ -20,6 +20,7 @@
 #include "rcm/train/trainer.h"
 #include "rcm/util/check.h"
 #include "tools/commands.h"
+#include "tools/training_flags.h"
 
 namespace rcm {
 namespace {
@@ -28,10 +29,7 @@ struct TrainCommandOptions {
   std::string photos;
   std::string export_f16;
   std::string variant = "rcm";
-  std::string size = "320x240";
-  double max_scale = HomographyPairOptions().max_scale;
-  double max_rotation = HomographyPairOptions().max_rotation_deg;
-  double max_perspective = HomographyPairOptions().max_perspective;
+  PairFlags pairs;
   int threads = 2;
   std::string coarse_loss = "focal";
   // Real-data validation (OpenCV builds only).
@@ -111,27 +109,13 @@ ValidationExtension MakeValidation(const TrainCommandOptions& o) {
 void RunTrain(TrainCommandOptions o) {
   if (o.threads > 0) torch::set_num_threads(o.threads);
   TrainerOptions& t = o.trainer;
-  if (o.variant == "rcm") {
-    t.variant = Variant::kRcm;
-  } else if (o.variant == "rcm-lite") {
-    t.variant = Variant::kRcmLite;
-  } else {
-    RCM_THROW("--variant takes rcm or rcm-lite, got '", o.variant, "'");
-  }
-  HomographyPairOptions pairs;
-  if (std::sscanf(o.size.c_str(), "%dx%d", &pairs.width, &pairs.height) != 2 ||
-      pairs.width <= 0 || pairs.height <= 0) {
-    RCM_THROW("--size takes WxH, got '", o.size, "'");
-  }
+  t.variant = ParseVariantFlag(o.variant);
+  const HomographyPairOptions pairs = o.pairs.Parse();
   if (o.coarse_loss == "nll") {
     t.loss.coarse_type = CoarseLossType::kNll;
   } else if (o.coarse_loss != "focal") {
     RCM_THROW("--coarse-loss takes focal or nll, got '", o.coarse_loss, "'");
   }
-  pairs.max_scale = o.max_scale;
-  pairs.max_rotation_deg = o.max_rotation;
-  pairs.max_perspective = o.max_perspective;
-  pairs.Check();
   t.Check();
   if (!o.export_f16.empty()) {
     const auto dir = std::filesystem::path(o.export_f16).parent_path();
@@ -188,27 +172,7 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--output", t.output_dir, "run folder (checkpoints, log.csv, loss_curve.svg)")
       ->required();
   cmd->add_option("--variant", o->variant, "rcm or rcm-lite")->capture_default_str();
-  cmd->add_option("--init", t.init_weights, "initial weights (safetensors); default: random");
-  cmd->add_option("--steps", t.steps, "optimizer updates in all")->capture_default_str();
-  cmd->add_option("--batch", t.batch_size, "pairs per step")->capture_default_str();
-  cmd->add_option("--lr", t.lr, "peak learning rate")->capture_default_str();
-  cmd->add_option("--weight-decay", t.weight_decay, "AdamW weight decay")->capture_default_str();
-  cmd->add_option("--warmup", t.warmup_steps, "linear warm-up steps")->capture_default_str();
-  cmd->add_option("--final-lr-ratio", t.final_lr_ratio, "cosine floor as a share of --lr")
-      ->capture_default_str();
-  cmd->add_option("--clip", t.grad_clip_norm, "gradient norm clip (0: off)")
-      ->capture_default_str();
-  cmd->add_option("--seed", t.seed, "seed of the weights, data and sampling")
-      ->capture_default_str();
-  cmd->add_option("--max-keypoints", t.max_keypoints, "source keypoints per image")
-      ->capture_default_str();
-  cmd->add_option("--pad-keypoints", t.pad_keypoints_to,
-                  "top keypoints up to this many with random points (0: off)")
-      ->capture_default_str();
-  cmd->add_option("--init-extractor", t.init_extractor,
-                  "pretrained base (MagicPoint, SuperPoint or RCM extractor tensors, see rcm "
-                  "import-base): its encoder and detector (and descriptor head) are loaded and "
-                  "frozen");
+  AddScheduleFlags(cmd, t);
   cmd->add_flag("--freeze-extractor,!--no-freeze-extractor", t.freeze_extractor,
                 "freeze the base (encoder, detector, and the descriptor head unless the base "
                 "lacks one; the paper) or train everything")
@@ -225,29 +189,14 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--corner-threshold", t.detector_labels.relative_threshold,
                   "corner labels: response threshold relative to the image's strongest corner")
       ->capture_default_str();
-  cmd->add_option("--size", o->size, "training image size WxH")->capture_default_str();
-  cmd->add_option("--max-scale", o->max_scale, "largest scale change of the pairs")
-      ->capture_default_str();
-  cmd->add_option("--max-rotation", o->max_rotation, "in-plane rotation of each view, degrees")
-      ->capture_default_str();
-  cmd->add_option("--max-perspective", o->max_perspective,
-                  "perspective of each view (corner shift as a share of the half-size)")
-      ->capture_default_str();
+  AddPairFlags(cmd, o->pairs);
   cmd->add_flag("--resume", t.resume, "continue the run in --output from its latest checkpoint");
   cmd->add_flag("--force", t.force, "replace the run in --output (deletes its checkpoints)");
   cmd->add_option("--checkpoint-every", t.checkpoint_every, "checkpoint every N steps")
       ->capture_default_str();
   cmd->add_option("--keep", t.keep_checkpoints, "checkpoints kept")->capture_default_str();
-  cmd->add_option("--validate-every", t.validate_every, "validate every N steps")
-      ->capture_default_str();
-  cmd->add_option("--validation-pairs", t.validation_pairs, "validation pairs")
-      ->capture_default_str();
-  cmd->add_option("--max-seconds", t.max_seconds, "stop (with a checkpoint) after this long")
-      ->capture_default_str();
-  cmd->add_option("--workers", t.workers, "data-loading threads")->capture_default_str();
   cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: library default)")
       ->capture_default_str();
-  cmd->add_option("--device", t.device, "cpu, cuda, cuda:N")->capture_default_str();
   cmd->add_option("--export-f16", o->export_f16, "write the final weights here (F16 safetensors)");
   cmd->add_option("--real-homography", o->real_homography,
                   "validate on these HPatches-layout folders too (as rcm eval homography)")

@@ -79,6 +79,59 @@ def test_rcm_matches_equal_the_cli(tmp_path):
     assert m.keypoints.ndim == 2 and m.keypoints.shape[1] == 2
 
 
+def homography_1_to_3():
+    text = (SAMPLES / "H1to3p.xml").read_text()
+    data = text.split("<data>")[1].split("</data>")[0]
+    return np.array(data.split(), dtype=np.float64).reshape(3, 3)
+
+
+@needs_samples
+@needs_shared
+def test_alike_matches_equal_the_cli_and_follow_the_homography(tmp_path):
+    weights = str(pathlib.Path(SHARED) / "pretrained" / "alike-l.safetensors")
+    matcher = rcm.Matcher(method="alike-l", resize=480, threads=2)  # weights from RCM_SHARED_DIR
+    assert matcher.method == "alike-l" and matcher.weights == weights
+    m = matcher.match(GRAF1, GRAF3)
+    cli, header = cli_matches(tmp_path, GRAF1, GRAF3, "--method", "alike-l", "--weights", weights,
+                              "--resize", "480", "--threads", "2")
+    np.testing.assert_array_equal(m.points0, cli[:, 0:2])
+    np.testing.assert_array_equal(m.points1, cli[:, 2:4])
+    np.testing.assert_array_equal(m.confidence, cli[:, 4])
+    assert not m.switched and len(m.keypoints) >= len(m)
+    assert np.all((m.confidence >= 0) & (m.confidence <= 1))
+    # Most matches follow graf's known homography.
+    H = homography_1_to_3()
+    p = np.c_[m.points0, np.ones(len(m))] @ H.T
+    error = np.linalg.norm(p[:, :2] / p[:, 2:] - m.points1, axis=1)
+    assert len(m) > 100 and np.mean(error < 3) > 0.5
+    # An array in colour (BGR) gives what the path gives.
+    import cv2
+    by_array = matcher.match(cv2.imread(str(GRAF1)), cv2.imread(str(GRAF3)))
+    np.testing.assert_array_equal(by_array.points0, m.points0)
+
+
+@needs_shared
+def test_eval_gives_each_alike_row_its_weights():
+    graf = str(pathlib.Path(SHARED) / "data" / "homography" / "graf")
+    pretrained = pathlib.Path(SHARED) / "pretrained"
+    n, l = str(pretrained / "alike-n.safetensors"), str(pretrained / "alike-l.safetensors")
+    # No RCM row: a plain path is the ALIKE rows' weights (here the wrong variant).
+    with pytest.raises(RuntimeError, match="alike-l.safetensors.* are alike-l .*not alike-n"):
+        rcm.eval_homography([graf], methods=["alike-n"], weights=[l], max_pairs=1)
+    with pytest.raises(RuntimeError, match="sift takes no weights"):
+        rcm.eval_homography([graf], methods=["sift"], weights=[f"sift={n}"], max_pairs=1)
+    got = rcm.eval_homography([graf], methods=["alike-n", "sift"], weights=[f"alike-n={n}"],
+                              max_pairs=1, threads=2)
+    assert list(got) == ["alike-n", "sift"] and got["alike-n"]["pairs"] == 1
+    assert got["alike-n"]["matches"] > 100
+
+
+def test_alike_without_weights_says_where_they_are(monkeypatch):
+    monkeypatch.delenv("RCM_SHARED_DIR", raising=False)
+    with pytest.raises(FileNotFoundError, match="ALIKE weights not found; pass --weights"):
+        rcm.Matcher(method="alike-l")
+
+
 @needs_samples
 def test_arrays_and_paths_give_the_same_matches():
     import cv2

@@ -29,24 +29,30 @@ struct MethodRow {
   std::string settings;  // identifies the row's results in the log
 };
 
-// One row per distinct method, in the order given, with its weights.
+// One row per distinct method, in the order given, with its weights: a
+// METHOD=PATH entry for that method; a plain PATH for the RCM rows, or for the
+// ALIKE rows when no RCM method is listed; else the default
+// (DefaultWeightsPath).
 std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
   std::vector<std::string> names = o.methods.empty() ? std::vector<std::string>{"rcm"} : o.methods;
   std::vector<MethodRow> rows;
   std::set<std::string> seen;
   std::string plain_weights;
   std::map<std::string, std::string> method_weights;
+  bool any_rcm = false;
+  for (const std::string& name : names) any_rcm = any_rcm || IsRcm(ParseMatcherMethod(name));
   for (const std::string& w : o.weights) {
     const auto eq = w.find('=');
     const std::string prefix = eq == std::string::npos ? "" : w.substr(0, eq);
-    if (prefix == "rcm" || prefix == "rcm-lite") {
+    if (prefix == "rcm" || prefix == "rcm-lite" || prefix == "alike-n" || prefix == "alike-l") {
       method_weights[prefix] = w.substr(eq + 1);
     } else if (!prefix.empty() && std::find(EvaluationMethods().begin(), EvaluationMethods().end(), prefix) !=
                                       EvaluationMethods().end()) {
       RCM_THROW("--weights ", w, ": ", prefix, " takes no weights");
     } else {
       if (!plain_weights.empty()) {
-        RCM_THROW("--weights given twice without a method; write rcm=PATH and rcm-lite=PATH");
+        RCM_THROW("--weights given twice without a method; write METHOD=PATH (rcm, rcm-lite, "
+                  "alike-n, alike-l)");
       }
       plain_weights = w;
     }
@@ -58,21 +64,28 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     row.options = o.matcher;
     row.options.method = ParseMatcherMethod(name);
     row.options.resize_long_side = 0;  // eval resizes (pose --resize) itself
-    if (IsRcm(row.options.method)) {
+    if (TakesWeights(row.options.method)) {
       const auto it = method_weights.find(name);
-      row.options.weights = it != method_weights.end() ? it->second : plain_weights;
+      const bool plain = IsRcm(row.options.method) || !any_rcm;
+      row.options.weights = it != method_weights.end() ? it->second
+                            : plain                    ? plain_weights
+                                                       : "";
     } else {
       row.options.weights.clear();
     }
     row.options.Check();
     std::ostringstream s;
     s << "method=" << name;
-    if (IsRcm(row.options.method)) {
+    if (TakesWeights(row.options.method)) {
       s << " weights=" << (row.options.weights.empty() ? DefaultWeightsPath(row.options.method)
-                                                        : row.options.weights)
-        << " max_keypoints=" << row.options.max_keypoints
+                                                        : row.options.weights);
+    }
+    if (IsRcm(row.options.method)) {
+      s << " max_keypoints=" << row.options.max_keypoints
         << " match_threshold=" << row.options.match_threshold
         << " keypoint_threshold=" << row.options.keypoint_threshold;
+    } else if (IsAlike(row.options.method)) {
+      s << " max_features=" << row.options.max_features << " mutual_nn";
     } else {
       s << " max_features=" << row.options.max_features << " ratio=" << row.options.ratio;
     }
@@ -163,7 +176,8 @@ bool NoteFailures(const std::vector<Row>& rows, std::vector<std::string>& notes)
 }  // namespace
 
 const std::vector<std::string>& EvaluationMethods() {
-  static const std::vector<std::string> methods = {"rcm", "rcm-lite", "sift", "orb", "akaze"};
+  static const std::vector<std::string> methods = {"rcm",   "rcm-lite", "sift",   "orb",
+                                                   "akaze", "alike-n",  "alike-l"};
   return methods;
 }
 

@@ -10,10 +10,22 @@
 
 #include "rcm/io/draw_matches.h"
 #include "rcm/io/image.h"
+#include "rcm/matching/matcher.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
 namespace {
+
+// The images as `matcher` wants them: colour for ALIKE (a network on RGB),
+// grey for the others (ReadImageForMethod); matchers the tools do not
+// name (tests' stand-ins) get grey.
+cv::Mat ReadImageFor(const Matcher& matcher, const std::string& path) {
+  const std::string name = matcher.Name();
+  if (name == "alike-n" || name == "alike-l") {
+    return ReadImageForMethod(path, ParseMatcherMethod(name));
+  }
+  return ReadGrayImage(path);
+}
 
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
@@ -286,11 +298,11 @@ std::vector<HomographyPairResult> RunHomographyEval(Matcher& matcher,
     HomographyPairResult r;
     try {
       if (pair.image0 != cached_path) {
-        cached_image = ReadGrayImage(pair.image0.string());
+        cached_image = ReadImageFor(matcher, pair.image0.string());
         cached_path = pair.image0;
       }
       const cv::Mat image0 = cached_image;
-      const cv::Mat image1 = ReadGrayImage(pair.image1.string());
+      const cv::Mat image1 = ReadImageFor(matcher, pair.image1.string());
       const auto start = Clock::now();
       const Matches matches = matcher.Match(image0, image1);
       const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
@@ -345,9 +357,9 @@ std::vector<PosePairResult> RunPoseEval(Matcher& matcher, const std::vector<Pose
     }
     PosePairResult r;
     try {
-      const PoseView view0 = PreparePoseView(ReadGrayImage((image_root / pair.name0).string()),
+      const PoseView view0 = PreparePoseView(ReadImageFor(matcher, (image_root / pair.name0).string()),
                                              pair.K0, pair.rot0, resize_long_side);
-      const PoseView view1 = PreparePoseView(ReadGrayImage((image_root / pair.name1).string()),
+      const PoseView view1 = PreparePoseView(ReadImageFor(matcher, (image_root / pair.name1).string()),
                                              pair.K1, pair.rot1, resize_long_side);
       const cv::Matx44d T = RotateRelativePose(pair.T_0to1, pair.rot0, pair.rot1);
       const auto start = Clock::now();

@@ -16,3 +16,9 @@ endif()
 if(RCM_WITH_OPENCV)
   rcm_add_test(matching image_set_matcher SOURCES image_set_matcher_test.cc LIBS rcm_cv)
 endif()
+
+# ALIKE keypoints and descriptors (model/alike) + mutual nearest neighbours.
+if(RCM_WITH_OPENCV)
+  target_sources(rcm_cv PRIVATE alike_matcher.cc)
+  rcm_add_test(matching alike_matcher SOURCES alike_matcher_test.cc LIBS rcm_cv)
+endif()

@@ -180,20 +180,12 @@ class FeatureImageSetMatcher : public ImageSetMatcher {
     Features features;
     cv::Size size;
   };
-  const std::string& At(int i) const {
-    RCM_CHECK(i >= 0 && i < static_cast<int>(paths_.size()), "image index ", i, " out of range [0, ",
-              paths_.size(), ")");
-    return paths_[i];
-  }
+  const std::string& At(int i) const { return ImagePath(paths_, i); }
   const Entry& Get(int i) {
-    if (Entry* e = cache_.Find(i)) {
-      ++stats_.cache_hits;
-      return *e;
-    }
-    ++stats_.extractions;
-    const cv::Mat image = ReadGrayImage(At(i));
-    return cache_.Insert(i, Entry{Detect(image, At(i).c_str(), *detector_, options_.matcher),
-                                  image.size()});
+    return cache_.Get(i, stats_, [&] {
+      const cv::Mat image = ReadGrayImage(At(i));
+      return Entry{Detect(image, At(i).c_str(), *detector_, options_.matcher), image.size()};
+    });
   }
 
   std::vector<std::string> paths_;

@@ -1,5 +1,6 @@
 #include "rcm/matching/image_set_matcher.h"
 
+#include "rcm/matching/alike_matcher.h"
 #include "rcm/matching/feature_matcher.h"
 #include "rcm/matching/rcm_matcher.h"
 #include "rcm/util/check.h"
@@ -11,14 +12,21 @@ void ImageSetMatcherOptions::Check() const {
   RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
 }
 
+const std::string& ImagePath(const std::vector<std::string>& paths, int i) {
+  RCM_CHECK(i >= 0 && i < static_cast<int>(paths.size()), "image index ", i, " out of range [0, ",
+            paths.size(), ")");
+  return paths[i];
+}
+
 std::unique_ptr<ImageSetMatcher> CreateImageSetMatcher(const std::vector<std::string>& paths,
                                                        const ImageSetMatcherOptions& options) {
   options.Check();
   ImageSetMatcherOptions o = options;
-  if (IsRcm(o.matcher.method)) {
-    if (o.matcher.weights.empty()) o.matcher.weights = DefaultWeightsPath(o.matcher.method);
-    return CreateRcmImageSetMatcher(paths, o);
+  if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
+    o.matcher.weights = DefaultWeightsPath(o.matcher.method);
   }
+  if (IsRcm(o.matcher.method)) return CreateRcmImageSetMatcher(paths, o);
+  if (IsAlike(o.matcher.method)) return CreateAlikeImageSetMatcher(paths, o);
   return CreateFeatureImageSetMatcher(paths, o);
 }
 

@@ -1,9 +1,10 @@
 // Matching many pairs among one set of images (rcm sfm): the per-image work
 // (loading, resizing and, for RCM, the extractor: encoder, detector,
-// descriptor head, decoder; for SIFT/ORB/AKAZE, detection and description) is
-// done once per image and kept in an LRU cache, and only the per-pair part
-// (RCM: view switcher, attention, assignment, fine stage; classical: the
-// ratio-test matching) runs per pair. The matches equal those of the plain
+// descriptor head, decoder; for SIFT/ORB/AKAZE and ALIKE, detection and
+// description) is done once per image and kept in an LRU cache, and only the
+// per-pair part (RCM: view switcher, attention, assignment, fine stage;
+// classical: the ratio-test matching; ALIKE: mutual nearest neighbours) runs
+// per pair. The matches equal those of the plain
 // Matcher on the same two files (tested).
 #pragma once
 
@@ -46,7 +47,7 @@ class ImageSetMatcher {
   virtual Matches Match(int i, int j) = 0;
   // The image's own detected keypoints, in its pixels: for RCM the keypoints
   // it would take as the source of a pair (detector, NMS, top max_keypoints);
-  // for the classical methods its features' positions.
+  // for the classical methods and ALIKE its features' positions.
   virtual std::vector<Point2f> Keypoints(int i) = 0;
   // The size of image i as read.
   virtual cv::Size Size(int i) = 0;
@@ -60,11 +61,25 @@ class ImageSetMatcher {
 std::unique_ptr<ImageSetMatcher> CreateImageSetMatcher(const std::vector<std::string>& paths,
                                                        const ImageSetMatcherOptions& options);
 
+// For the implementations: paths[i], or rcm::Error naming the bad index.
+const std::string& ImagePath(const std::vector<std::string>& paths, int i);
+
 // A least-recently-used cache of per-image values, for the implementations.
 template <typename Value>
 class ImageLru {
  public:
   explicit ImageLru(int capacity) : capacity_(capacity) {}
+  // The cached value of image i (a cache hit in `stats`), or else the one
+  // compute() returns, cached (an extraction in `stats`).
+  template <typename Compute>
+  Value& Get(int i, ImageSetMatcherStats& stats, Compute compute) {
+    if (Value* v = Find(i)) {
+      ++stats.cache_hits;
+      return *v;
+    }
+    ++stats.extractions;
+    return Insert(i, compute());
+  }
   // The cached value of image i, or null (and then marks it most recent).
   Value* Find(int i) {
     for (auto it = order_.begin(); it != order_.end(); ++it) {

@@ -4,6 +4,8 @@
 #include <filesystem>
 #include <vector>
 
+#include "rcm/io/image.h"
+#include "rcm/matching/alike_matcher.h"
 #include "rcm/matching/feature_matcher.h"
 #include "rcm/matching/rcm_matcher.h"
 #include "rcm/util/check.h"
@@ -47,7 +49,10 @@ MatcherMethod ParseMatcherMethod(const std::string& name) {
   if (name == "sift") return MatcherMethod::kSift;
   if (name == "orb") return MatcherMethod::kOrb;
   if (name == "akaze") return MatcherMethod::kAkaze;
-  RCM_THROW("unknown matcher method '", name, "' (expected rcm, rcm-lite, sift, orb or akaze)");
+  if (name == "alike-n") return MatcherMethod::kAlikeN;
+  if (name == "alike-l") return MatcherMethod::kAlikeL;
+  RCM_THROW("unknown matcher method '", name,
+            "' (expected rcm, rcm-lite, sift, orb, akaze, alike-n or alike-l)");
 }
 
 std::string MatcherMethodName(MatcherMethod method) {
@@ -62,6 +67,10 @@ std::string MatcherMethodName(MatcherMethod method) {
       return "orb";
     case MatcherMethod::kAkaze:
       return "akaze";
+    case MatcherMethod::kAlikeN:
+      return "alike-n";
+    case MatcherMethod::kAlikeL:
+      return "alike-l";
   }
   RCM_THROW("invalid MatcherMethod value ", static_cast<int>(method));
 }
@@ -95,7 +104,25 @@ bool IsRcm(MatcherMethod method) {
   return method == MatcherMethod::kRcm || method == MatcherMethod::kRcmLite;
 }
 
+bool IsAlike(MatcherMethod method) {
+  return method == MatcherMethod::kAlikeN || method == MatcherMethod::kAlikeL;
+}
+
+bool TakesWeights(MatcherMethod method) { return IsRcm(method) || IsAlike(method); }
+
 std::string DefaultWeightsPath(MatcherMethod method) {
+  if (IsAlike(method)) {
+    const std::string file = MatcherMethodName(method) + ".safetensors";
+    if (const char* shared = std::getenv("RCM_SHARED_DIR"); shared != nullptr && *shared != '\0') {
+      const fs::path path = fs::path(shared) / "pretrained" / file;
+      std::error_code ec;
+      if (fs::is_regular_file(path, ec)) return path.string();
+      RCM_THROW("ALIKE weights not found; pass --weights ../shared/pretrained/", file, " (no ",
+                path.string(), ")");
+    }
+    RCM_THROW("ALIKE weights not found; pass --weights ../shared/pretrained/", file,
+              " (or set RCM_SHARED_DIR to the folder holding pretrained/", file, ")");
+  }
   if (!IsRcm(method)) return "";
   const char* file = method == MatcherMethod::kRcm ? "rcm.safetensors" : "rcm_lite.safetensors";
   std::string searched;
@@ -109,14 +136,17 @@ std::string DefaultWeightsPath(MatcherMethod method) {
             ")");
 }
 
+cv::Mat ReadImageForMethod(const std::string& path, MatcherMethod method) {
+  return IsAlike(method) ? ReadColorImage(path) : ReadGrayImage(path);
+}
+
 std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   options.Check();
-  if (IsRcm(options.method)) {
-    MatcherOptions rcm_options = options;
-    if (rcm_options.weights.empty()) rcm_options.weights = DefaultWeightsPath(options.method);
-    return CreateRcmMatcher(rcm_options);
-  }
-  return CreateFeatureMatcher(options);
+  MatcherOptions o = options;
+  if (TakesWeights(o.method) && o.weights.empty()) o.weights = DefaultWeightsPath(o.method);
+  if (IsRcm(o.method)) return CreateRcmMatcher(o);
+  if (IsAlike(o.method)) return CreateAlikeMatcher(o);
+  return CreateFeatureMatcher(o);
 }
 
 }  // namespace rcm

@@ -1,5 +1,5 @@
 // One interface for every matcher the tools offer (RCM, RCM-Lite, SIFT, ORB,
-// AKAZE), and one factory that builds them from options.
+// AKAZE, ALIKE-N, ALIKE-L), and one factory that builds them from options.
 #pragma once
 
 #include <memory>
@@ -11,27 +11,42 @@
 
 namespace rcm {
 
-enum class MatcherMethod { kRcm, kRcmLite, kSift, kOrb, kAkaze };
+enum class MatcherMethod { kRcm, kRcmLite, kSift, kOrb, kAkaze, kAlikeN, kAlikeL };
 
-// "rcm", "rcm-lite", "sift", "orb", "akaze"; throws rcm::Error on anything else.
+// "rcm", "rcm-lite", "sift", "orb", "akaze", "alike-n", "alike-l"; throws
+// rcm::Error on anything else.
 MatcherMethod ParseMatcherMethod(const std::string& name);
 std::string MatcherMethodName(MatcherMethod method);
-// kRcm or kRcmLite: the learned methods, which take weights.
+// kRcm or kRcmLite: RCM's own networks.
 bool IsRcm(MatcherMethod method);
+// kAlikeN or kAlikeL: ALIKE keypoints and descriptors with mutual nearest
+// neighbours (rcm/matching/alike_matcher.h).
+bool IsAlike(MatcherMethod method);
+// The learned methods, which take weights (MatcherOptions.weights): RCM and ALIKE.
+bool TakesWeights(MatcherMethod method);
 
 // The shipped weights of kRcm ("rcm.safetensors") or kRcmLite
 // ("rcm_lite.safetensors"): the first that exists in $RCM_MODELS_DIR (when
 // set), the source tree's models/ folder, and <executable dir>/../models.
 // Throws rcm::Error ("no trained weights shipped yet; pass --weights FILE",
-// listing the folders searched) when none does. "" for the other methods.
+// listing the folders searched) when none does.
+// kAlikeN / kAlikeL: the authors' weights are not shipped in the repository;
+// they are read from $RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors, and
+// without that file the error is "ALIKE weights not found; pass --weights
+// ../shared/pretrained/alike-l.safetensors". "" for the other methods.
 std::string DefaultWeightsPath(MatcherMethod method);
+
+// Reads an image file as `method` wants it: 8-bit BGR for ALIKE (a colour
+// network; grey files are replicated), 8-bit grey for the others (what
+// ReadGrayImage gives). Throws rcm::Error naming the path, as those do.
+cv::Mat ReadImageForMethod(const std::string& path, MatcherMethod method);
 
 struct MatcherOptions {
   // Which matcher to build.
   MatcherMethod method = MatcherMethod::kRcm;
 
-  // --- RCM / RCM-Lite ---
-  // Weights file (safetensors). Empty: the shipped default model for the method.
+  // --- RCM / RCM-Lite (and ALIKE: weights, device, threads) ---
+  // Weights file (safetensors). Empty: DefaultWeightsPath(method).
   std::string weights;
   // "cpu" or "cuda" / "cuda:N".
   std::string device = "cpu";
@@ -43,12 +58,13 @@ struct MatcherOptions {
   float match_threshold = 0.2f;
   // Detector score threshold (SuperPoint: 0.005).
   float keypoint_threshold = 0.005f;
-  // Resize so that the long side is this many pixels (aspect kept, rounded to
-  // the coarse stride); 0 keeps the given size (padded to the stride).
+  // Resize so that the long side is this many pixels (aspect kept; RCM:
+  // rounded to the coarse stride); 0 keeps the given size (padded to the stride).
+  // Every method.
   int resize_long_side = 0;
 
-  // --- SIFT / ORB / AKAZE (OpenCV) ---
-  // Most features per image (SIFT, ORB; AKAZE keeps what it finds).
+  // --- SIFT / ORB / AKAZE (OpenCV), ALIKE ---
+  // Most features per image (SIFT, ORB, ALIKE; AKAZE keeps what it finds).
   int max_features = 4096;
   // Lowe's ratio test threshold on the two nearest neighbours.
   float ratio = 0.8f;
@@ -63,13 +79,15 @@ class Matcher {
   // Matches two 8-bit images (grayscale or BGR; converted internally).
   // Throws rcm::Error on an empty image or one smaller than the method needs.
   // Safe to call from several threads on one matcher: RCM serialises the
-  // calls (its network reuses workspaces), SIFT/ORB/AKAZE keep no state.
+  // calls (its network reuses workspaces), SIFT/ORB/AKAZE and ALIKE keep no
+  // state.
   virtual Matches Match(const cv::Mat& image0, const cv::Mat& image1) = 0;
   virtual std::string Name() const = 0;
 };
 
-// Builds the matcher `options.method` names. Loads weights for RCM methods
-// (throws rcm::Error on a missing or mismatched file).
+// Builds the matcher `options.method` names. Loads weights for RCM and ALIKE
+// (options.weights, or DefaultWeightsPath; throws rcm::Error on a missing or
+// mismatched file).
 std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options);
 
 }  // namespace rcm

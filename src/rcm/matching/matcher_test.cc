@@ -34,11 +34,16 @@ class ScopedEnv {
 };
 
 TEST(MatcherTest, MethodNamesRoundTrip) {
-  for (MatcherMethod m : {MatcherMethod::kRcm, MatcherMethod::kRcmLite, MatcherMethod::kSift,
-                          MatcherMethod::kOrb, MatcherMethod::kAkaze}) {
+  for (MatcherMethod m :
+       {MatcherMethod::kRcm, MatcherMethod::kRcmLite, MatcherMethod::kSift, MatcherMethod::kOrb,
+        MatcherMethod::kAkaze, MatcherMethod::kAlikeN, MatcherMethod::kAlikeL}) {
     EXPECT_EQ(ParseMatcherMethod(MatcherMethodName(m)), m);
   }
   EXPECT_EQ(MatcherMethodName(MatcherMethod::kRcmLite), "rcm-lite");
+  EXPECT_EQ(MatcherMethodName(MatcherMethod::kAlikeN), "alike-n");
+  EXPECT_EQ(ParseMatcherMethod("alike-l"), MatcherMethod::kAlikeL);
+  EXPECT_NE(ErrorOf([] { ParseMatcherMethod("alike"); }).find("alike-n or alike-l"),
+            std::string::npos);
   EXPECT_NE(ErrorOf([] { ParseMatcherMethod("surf"); }).find("unknown matcher method 'surf'"),
             std::string::npos);
   EXPECT_FALSE(ErrorOf([] { MatcherMethodName(static_cast<MatcherMethod>(99)); }).empty());
@@ -82,6 +87,37 @@ TEST(MatcherTest, DefaultWeightsFromModelsDir) {
   std::ofstream(dir / "rcm_lite.safetensors") << "x";
   ScopedEnv env("RCM_MODELS_DIR", dir.string());
   EXPECT_EQ(DefaultWeightsPath(MatcherMethod::kRcmLite), (dir / "rcm_lite.safetensors").string());
+  fs::remove_all(dir);
+}
+
+TEST(MatcherTest, MethodKinds) {
+  for (MatcherMethod m : {MatcherMethod::kRcm, MatcherMethod::kRcmLite}) {
+    EXPECT_TRUE(IsRcm(m) && !IsAlike(m) && TakesWeights(m));
+  }
+  for (MatcherMethod m : {MatcherMethod::kAlikeN, MatcherMethod::kAlikeL}) {
+    EXPECT_TRUE(!IsRcm(m) && IsAlike(m) && TakesWeights(m));
+  }
+  for (MatcherMethod m : {MatcherMethod::kSift, MatcherMethod::kOrb, MatcherMethod::kAkaze}) {
+    EXPECT_TRUE(!IsRcm(m) && !IsAlike(m) && !TakesWeights(m));
+  }
+}
+
+TEST(MatcherTest, AlikeWeightsComeFromTheSharedFolder) {
+  const fs::path dir = testing::TempDir("alike_shared");
+  fs::create_directories(dir / "pretrained");
+  std::ofstream(dir / "pretrained" / "alike-l.safetensors") << "x";
+  ScopedEnv env("RCM_SHARED_DIR", dir.string());
+  EXPECT_EQ(DefaultWeightsPath(MatcherMethod::kAlikeL),
+            (dir / "pretrained" / "alike-l.safetensors").string());
+  const std::string message = ErrorOf([] { DefaultWeightsPath(MatcherMethod::kAlikeN); });
+  EXPECT_NE(message.find("ALIKE weights not found; pass --weights "
+                         "../shared/pretrained/alike-n.safetensors"),
+            std::string::npos)
+      << message;
+  MatcherOptions options;
+  options.method = MatcherMethod::kAlikeL;  // the file found is no safetensors file
+  EXPECT_NE(ErrorOf([&] { CreateMatcher(options); }).find("alike-l.safetensors"),
+            std::string::npos);
   fs::remove_all(dir);
 }
 

@@ -49,8 +49,6 @@ NetworkImage PrepareImage(const cv::Mat& image, int stride, int resize_long_side
   return out;
 }
 
-namespace {
-
 torch::Device ParseDevice(const std::string& name) {
   try {
     torch::Device device(name);
@@ -64,7 +62,7 @@ torch::Device ParseDevice(const std::string& name) {
   }
 }
 
-std::vector<Point2f> ToPoints(const torch::Tensor& xy, const NetworkImage& image) {
+std::vector<Point2f> ToCallerPoints(const torch::Tensor& xy, const NetworkImage& image) {
   const auto cpu = xy.to(torch::kCPU, torch::kFloat32).contiguous();
   const float* p = cpu.data_ptr<float>();
   std::vector<Point2f> points(cpu.size(0));
@@ -76,16 +74,18 @@ std::vector<Point2f> ToPoints(const torch::Tensor& xy, const NetworkImage& image
   return points;
 }
 
+namespace {
+
 // The network's output for a pair as Matches in the callers' pixels.
 Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkImage& b) {
   Matches m;
   m.switched = out.switched;
   m.switch_probability = out.switch_probs[0].item<float>();
-  m.points0 = ToPoints(out.mkpts0_f, a);
-  m.points1 = ToPoints(out.mkpts1_f, b);
+  m.points0 = ToCallerPoints(out.mkpts0_f, a);
+  m.points1 = ToCallerPoints(out.mkpts1_f, b);
   const auto conf = out.mconf.to(torch::kCPU).contiguous();
   m.confidence.assign(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel());
-  m.source_keypoints = ToPoints(out.keypoints0, out.switched ? b : a);
+  m.source_keypoints = ToCallerPoints(out.keypoints0, out.switched ? b : a);
   return m;
 }
 
@@ -164,7 +164,7 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     const Entry& e = Get(i);
     const rcm::Keypoints k = SelectKeypoints(e.features.scores[0], e.image.valid_height,
                                         e.image.valid_width, matcher_.inference());
-    return ToPoints(k.xy, e.image);
+    return ToCallerPoints(k.xy, e.image);
   }
   cv::Size Size(int i) override { return Get(i).size; }
   std::string Name() const override { return matcher_.Name(); }
@@ -175,26 +175,19 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     ImageFeatures features;
     cv::Size size;
   };
-  const std::string& At(int i) const {
-    RCM_CHECK(i >= 0 && i < static_cast<int>(paths_.size()), "image index ", i,
-              " out of range [0, ", paths_.size(), ")");
-    return paths_[i];
-  }
+  const std::string& At(int i) const { return ImagePath(paths_, i); }
   const Entry& Get(int i) {
-    if (Entry* e = cache_.Find(i)) {
-      ++stats_.cache_hits;
-      return *e;
-    }
-    ++stats_.extractions;
-    torch::InferenceMode guard;
-    const cv::Mat gray = ReadGrayImage(At(i));
-    Entry e;
-    e.size = gray.size();
-    e.image = PrepareImage(gray, matcher_.model()->config.size_multiple(),
-                           options_.matcher.resize_long_side, matcher_.device());
-    e.features = matcher_.model()->Extract(e.image.tensor, matcher_.inference());
-    e.image.tensor = torch::Tensor();
-    return cache_.Insert(i, std::move(e));
+    return cache_.Get(i, stats_, [&] {
+      torch::InferenceMode guard;
+      const cv::Mat gray = ReadGrayImage(At(i));
+      Entry e;
+      e.size = gray.size();
+      e.image = PrepareImage(gray, matcher_.model()->config.size_multiple(),
+                             options_.matcher.resize_long_side, matcher_.device());
+      e.features = matcher_.model()->Extract(e.image.tensor, matcher_.inference());
+      e.image.tensor = torch::Tensor();
+      return e;
+    });
   }
 
   std::vector<std::string> paths_;

@@ -36,6 +36,14 @@ struct NetworkImage {
 NetworkImage PrepareImage(const cv::Mat& image, int stride, int resize_long_side,
                           const torch::Device& device);
 
+// Network pixels xy [N, 2] (any device, float) to the caller's pixels of
+// `image`, by its scale factors.
+std::vector<Point2f> ToCallerPoints(const torch::Tensor& xy, const NetworkImage& image);
+
+// "cpu", "cuda" or "cuda:N" as a device; throws rcm::Error on another name, or
+// on CUDA when this LibTorch has no CUDA device.
+torch::Device ParseDevice(const std::string& name);
+
 // options.method must be kRcm or kRcmLite; options.weights a safetensors file
 // (the variant is taken from its keys). Throws rcm::Error when the weights are
 // missing, corrupt or mismatched, or the device is unavailable.

@@ -14,9 +14,9 @@ std::vector<ImageFeatures> ImageFeatures::Split() const {
     return t.defined() ? t.split(1, 0) : std::vector<torch::Tensor>(n);
   };
   const auto s = split(scores), a = split(d1), b = split(d2), c = split(cDa), d = split(d4),
-             e = split(feat_f), l = split(logits);
+             e = split(feat_f), l = split(logits), x = split(x3);
   std::vector<ImageFeatures> out;
-  for (int64_t i = 0; i < n; ++i) out.push_back({s[i], a[i], b[i], c[i], d[i], e[i], l[i]});
+  for (int64_t i = 0; i < n; ++i) out.push_back({s[i], a[i], b[i], c[i], d[i], e[i], l[i], x[i]});
   return out;
 }
 
@@ -168,8 +168,9 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, l
           .reshape({b, h * 8, w * 8});
   f.scores = SimpleNms(s, nms_radius);
   f.logits = logits;
+  f.x3 = x3;
 
-  f.cDa = convDb(relu(convDa(x3)));
+  f.cDa = DescriptorHead(x3);
   // Decoder, one step per statement (see `block`); concatenation is always
   // [encoder skip, upsampled].
   auto up_block = [&block](nn::Conv2d& a, nn::Conv2d& b, const torch::Tensor& skip, UpConv& up,
@@ -179,7 +180,7 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, l
   };
   torch::Tensor d2;
   if (config.lite()) {
-    f.d4 = block(conv5a, conv5b, pool(f.cDa));
+    f.d4 = LiteCoarseLevel(f.cDa);
     const auto d3 = up_block(conv6a, conv6b, x3, up1, f.d4);
     d2 = up_block(conv7a, conv7b, x2, up2, d3);
   } else {
@@ -197,6 +198,15 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, l
   f.feat_f = cpe_f(f.d1);
   f.feat_f.add_(f.d1);
   return f;
+}
+
+torch::Tensor ExtractorImpl::DescriptorHead(const torch::Tensor& x3) {
+  return convDb(torch::relu(convDa(x3)));
+}
+
+torch::Tensor ExtractorImpl::LiteCoarseLevel(const torch::Tensor& cDa) {
+  RCM_CHECK(config.lite(), "the 1/16 level d4 is RCM-Lite's only");
+  return ConvBlock(conv5a, conv5b, Pool2(cDa));
 }
 
 torch::Tensor ExtractorImpl::EstimateScale(const torch::Tensor& cDa_a, const torch::Tensor& cDa_b) {

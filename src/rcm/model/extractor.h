@@ -19,6 +19,7 @@ struct ImageFeatures {
   torch::Tensor d4;      // [B, 256, H/16, W/16] RCM-Lite only
   torch::Tensor feat_f;  // [B, 64, H/2, W/2]   fine features d1 + cpe_f(d1)
   torch::Tensor logits;  // [B, 65, H/8, W/8]   detector logits (before the softmax; training)
+  torch::Tensor x3;      // [B, 128, H/8, W/8]  encoder output (the heads' input; training)
 
   // Every map split into its batch rows [b, b+1) (views). Under autograd the
   // backward of a split is one concatenation, where a narrow per row would
@@ -43,6 +44,12 @@ struct ExtractorImpl : torch::nn::Module {
   // Stores the 4-D weights channels-last, the layout the convolutions are
   // fastest in on CPU (values unchanged; saved files stay in standard layout).
   void UseChannelsLast();
+
+  // The descriptor head, cDa = convDb(relu(convDa(x3))) (§1), and RCM-Lite's
+  // 1/16 level d4 = conv5b(relu(conv5a(maxpool2(cDa)))) (§2), as Forward
+  // computes them; for training them on their own (rcm/train/descriptor_trainer.h).
+  torch::Tensor DescriptorHead(const torch::Tensor& x3);
+  torch::Tensor LiteCoarseLevel(const torch::Tensor& cDa);
 
   // §3: probabilities [B, 2] that image B (p[:, 0]) is the larger-scale image,
   // from the descriptor maps of image A [B,256,hA,wA] and image B.

@@ -178,10 +178,10 @@ int KeepLargestModel(const ColmapRunner& colmap, const fs::path& mapper, const f
 void SfmOptions::Check() const {
   RCM_CHECK(!images.empty(), "no image folder given");
   RCM_CHECK(!output.empty(), "no output folder given");
-  static const std::vector<std::string> methods = {"rcm", "rcm-lite", "sift", "orb", "akaze",
-                                                   "colmap-sift"};
-  RCM_CHECK(std::find(methods.begin(), methods.end(), method) != methods.end(),
-            "unknown method '", method, "' (rcm, rcm-lite, sift, orb, akaze or colmap-sift)");
+  static const std::vector<std::string> methods = {"rcm",   "rcm-lite", "sift",    "orb",
+                                                   "akaze", "alike-n",  "alike-l", "colmap-sift"};
+  RCM_CHECK(std::find(methods.begin(), methods.end(), method) != methods.end(), "unknown method '",
+            method, "' (rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l or colmap-sift)");
   RCM_CHECK(!(resume && overwrite), "--resume and --overwrite exclude each other");
   RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
   RCM_CHECK(threads >= 0, "threads must be >= 0, got ", threads);
@@ -223,7 +223,7 @@ SfmResult RunSfm(const SfmOptions& options) {
   r.pairs = static_cast<int>(pairs.size());
   if (!IsColmapSift(o)) {
     o.matcher.method = ParseMatcherMethod(o.method);
-    if (IsRcm(o.matcher.method) && o.matcher.weights.empty()) {
+    if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
       o.matcher.weights = DefaultWeightsPath(o.matcher.method);
     }
   }

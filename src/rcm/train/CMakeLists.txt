@@ -25,3 +25,12 @@ rcm_add_test(train training_log SOURCES training_log_test.cc LIBS rcm_core)
 target_sources(rcm_core PRIVATE ceiling.cc)
 rcm_add_test(train ceiling SOURCES ceiling_test.cc LIBS rcm_core)
 # --- end ceiling ---
+
+# --- Descriptors first (issue 18): the descriptor stage's losses and trainer,
+# the ALIKE teacher, and the matcher's start from the trained descriptors. ---
+target_sources(rcm_core PRIVATE descriptor_losses.cc descriptor_trainer.cc alike_teacher.cc
+                                matcher_init.cc)
+rcm_add_test(train descriptor_losses SOURCES descriptor_losses_test.cc LIBS rcm_core)
+rcm_add_test(train matcher_init SOURCES matcher_init_test.cc LIBS rcm_core)
+rcm_add_test(train descriptor_trainer SOURCES descriptor_trainer_test.cc LIBS rcm_core)
+# --- end descriptors first ---

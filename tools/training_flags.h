@@ -1,0 +1,92 @@
+// Flags that `rcm train` and `rcm train-descriptors` share: the schedule
+// (TrainerOptions) and the synthetic pairs (HomographyPairOptions), declared
+// once so that both commands spell and check them the same way.
+#pragma once
+
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "rcm/train/homography_pairs.h"
+#include "rcm/train/trainer.h"
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+// The pair flags as given (--size WxH and the view ranges).
+struct PairFlags {
+  std::string size = "320x240";
+  double max_scale = HomographyPairOptions().max_scale;
+  double max_rotation = HomographyPairOptions().max_rotation_deg;
+  double max_perspective = HomographyPairOptions().max_perspective;
+
+  // The options they give; throws rcm::Error naming the bad flag.
+  HomographyPairOptions Parse() const {
+    HomographyPairOptions pairs;
+    if (std::sscanf(size.c_str(), "%dx%d", &pairs.width, &pairs.height) != 2 ||
+        pairs.width <= 0 || pairs.height <= 0) {
+      RCM_THROW("--size takes WxH, got '", size, "'");
+    }
+    pairs.max_scale = max_scale;
+    pairs.max_rotation_deg = max_rotation;
+    pairs.max_perspective = max_perspective;
+    pairs.Check();
+    return pairs;
+  }
+};
+
+inline Variant ParseVariantFlag(const std::string& name) {
+  if (name == "rcm") return Variant::kRcm;
+  if (name == "rcm-lite") return Variant::kRcmLite;
+  RCM_THROW("--variant takes rcm or rcm-lite, got '", name, "'");
+}
+
+inline void AddPairFlags(CLI::App* cmd, PairFlags& p) {
+  cmd->add_option("--size", p.size, "training image size WxH")->capture_default_str();
+  cmd->add_option("--max-scale", p.max_scale, "largest scale change of the pairs")
+      ->capture_default_str();
+  cmd->add_option("--max-rotation", p.max_rotation, "in-plane rotation of each view, degrees")
+      ->capture_default_str();
+  cmd->add_option("--max-perspective", p.max_perspective,
+                  "perspective of each view (corner shift as a share of the half-size)")
+      ->capture_default_str();
+}
+
+// --init, --steps, --batch, --lr, --weight-decay, --warmup, --final-lr-ratio,
+// --clip, --seed, --max-keypoints, --pad-keypoints, --init-extractor,
+// --validate-every, --validation-pairs, --max-seconds, --workers, --device.
+inline void AddScheduleFlags(CLI::App* cmd, TrainerOptions& t) {
+  cmd->add_option("--init", t.init_weights, "initial weights (safetensors); default: random");
+  cmd->add_option("--steps", t.steps, "optimizer updates in all")->capture_default_str();
+  cmd->add_option("--batch", t.batch_size, "pairs per step")->capture_default_str();
+  cmd->add_option("--lr", t.lr, "peak learning rate")->capture_default_str();
+  cmd->add_option("--weight-decay", t.weight_decay, "AdamW weight decay")->capture_default_str();
+  cmd->add_option("--warmup", t.warmup_steps, "linear warm-up steps")->capture_default_str();
+  cmd->add_option("--final-lr-ratio", t.final_lr_ratio, "cosine floor as a share of --lr")
+      ->capture_default_str();
+  cmd->add_option("--clip", t.grad_clip_norm, "gradient norm clip (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--seed", t.seed, "seed of the weights, data and sampling")
+      ->capture_default_str();
+  cmd->add_option("--max-keypoints", t.max_keypoints, "source keypoints per image")
+      ->capture_default_str();
+  cmd->add_option("--pad-keypoints", t.pad_keypoints_to,
+                  "top keypoints up to this many with random points (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--init-extractor", t.init_extractor,
+                  "pretrained base (MagicPoint, SuperPoint or RCM extractor tensors, see rcm "
+                  "import-base): its encoder and detector (and descriptor head) are loaded and "
+                  "frozen");
+  cmd->add_option("--validate-every", t.validate_every, "validate every N steps")
+      ->capture_default_str();
+  cmd->add_option("--validation-pairs", t.validation_pairs, "validation pairs")
+      ->capture_default_str();
+  cmd->add_option("--max-seconds", t.max_seconds, "stop (with a checkpoint) after this long")
+      ->capture_default_str();
+  cmd->add_option("--workers", t.workers, "data-loading threads")->capture_default_str();
+  cmd->add_option("--device", t.device, "cpu, cuda, cuda:N")->capture_default_str();
+}
+
+}  // namespace rcm
