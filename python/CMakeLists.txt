@@ -20,7 +20,7 @@ if(RCM_BUILD_TESTS)
                      ${CMAKE_CURRENT_SOURCE_DIR}/tests)
     set_tests_properties(python/pytest PROPERTIES
       ENVIRONMENT "PYTHONPATH=$<TARGET_FILE_DIR:rcm_python>;RCM_CLI=$<TARGET_FILE:rcm>;${RCM_TEST_MALLOC}"
-      TIMEOUT 900)
+      TIMEOUT 1800)  # 155 s on a quiet machine; 900+ s beside a training run
   else()
     message(STATUS "python: pytest or numpy missing for ${Python_EXECUTABLE}; python/pytest not registered")
   endif()

@@ -41,7 +41,7 @@ data="$shared/data"
   --variant rcm --init-extractor "$base" \
   --batch 1 --lr 2e-4 --warmup 50 --final-lr-ratio 0.1 --steps "${RCM_STAGE2_STEPS:-3000}" \
   --max-keypoints 512 --pad-keypoints 512 --max-scale "${RCM_MAX_SCALE:-4}" --seed 3 \
-  --checkpoint-every 250 --keep 3 --validate-every 250 --validation-pairs 16 \
+  --coarse-log-unclamped --checkpoint-every 250 --keep 3 --validate-every 250 --validation-pairs 16 \
   --real-homography "$data/homography/graf" \
   --real-pose-pairs "$data/pose/strecha_entry_p10/pairs_with_gt.txt" \
   --real-pose-images "$data/pose/strecha_entry_p10/images" --real-every 500 \

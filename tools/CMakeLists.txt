@@ -67,6 +67,13 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
     rcm_cli_test(viz_folder_missing 1 "folder .*no_such_folder does not exist"
                  COMMAND match --method sift ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
                          --viz ${out}/no_such_folder/x.png)
+    if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
+      # The README's first command: no flags, the shipped model.
+      rcm_cli_test(match_default_model 0 "rcm: [1-9][0-9]* matches"
+                   FILES ${out}/graf_rcm.txt ${out}/graf_rcm.png
+                   COMMAND match ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
+                           --output ${out}/graf_rcm.txt --viz ${out}/graf_rcm.png)
+    endif()
   endif()
   include(eval_cli_tests.cmake)  # rcm eval
   include(pack_cli_tests.cmake)  # rcm pack

@@ -182,6 +182,9 @@ void AddTrainCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--coarse-loss", o->coarse_loss, "focal (the paper) or nll")
       ->capture_default_str();
+  cmd->add_flag("--coarse-log-unclamped", t.loss.coarse_log_unclamped,
+                "take the coarse loss's log at p, not at p clamped to 1e-6, so rows below the "
+                "clamp keep their gradient (a sharp start: see docs/training.md)");
   cmd->add_option("--detector-weight", t.loss.detector_weight,
                   "weight of the detector loss against corner labels (needs "
                   "--no-freeze-extractor; 0: the detector does not learn)")

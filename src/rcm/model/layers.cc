@@ -104,8 +104,11 @@ torch::Tensor AttentionWorkspace::Buffer(int thread, int64_t rows, int64_t cols,
                                          const torch::TensorOptions& options) {
   torch::Tensor& t = scores.at(thread);
   const int64_t n = rows * cols;
+  // A buffer made under InferenceMode cannot be written outside it (a model
+  // validated with InferenceMode and then trained on, or run under NoGrad).
   if (!t.defined() || t.numel() < n || t.dtype() != options.dtype() ||
-      t.device() != options.device()) {
+      t.device() != options.device() ||
+      (t.is_inference() && !c10::InferenceMode::is_enabled())) {
     t = torch::empty({n}, options);
   }
   return t.narrow(0, 0, n).view({rows, cols});

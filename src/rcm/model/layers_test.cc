@@ -45,6 +45,29 @@ TEST(BlockedAttentionTest, ThreadedBlocksEqualThePlainExpression) {
   torch::set_num_threads(saved);
 }
 
+// A workspace filled under InferenceMode (validation inside a training run)
+// is then used under NoGrad and with autograd: its buffers are replaced, not
+// written in place (which LibTorch refuses for inference tensors).
+TEST(BlockedAttentionTest, WorkspaceFromInferenceModeServesTrainingAgain) {
+  torch::manual_seed(1);
+  const auto q = torch::randn({1, 4, 300, 64}), k = torch::randn({1, 4, 200, 64}),
+             v = torch::randn({1, 4, 200, 64});
+  AttentionWorkspace ws;
+  torch::Tensor first;
+  {
+    torch::InferenceMode guard;
+    first = BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws).clone();
+  }
+  {
+    torch::NoGradGuard no_grad;
+    EXPECT_LT(MaxAbsDiff(BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws), first), 1e-6);
+  }
+  const auto qg = q.clone().requires_grad_(true);
+  const auto out = BlockedAttention(qg, k, v, 1.0 / 8, 16L << 20, &ws);
+  out.sum().backward();
+  EXPECT_TRUE(qg.grad().defined());
+}
+
 // With autograd: the blocked backward (recomputed probabilities, heads over
 // threads) gives the gradients of the plain expression in double precision,
 // for query counts that are not multiples of the block, a batch of two, and

@@ -13,6 +13,7 @@
 #include "rcm/io/safetensors.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/train/forward.h"
+#include "rcm/train/losses.h"
 #include "rcm/util/testing.h"
 
 namespace rcm {
@@ -228,6 +229,31 @@ TEST_F(LossBackpropTest, LossesBackpropagate) {
       EXPECT_GT(p->grad().abs().max().item<double>(), 0) << key;
     }
   }
+}
+
+// Below the clamp the reference's coarse loss has no gradient; with
+// coarse_log_unclamped a dustbin row at p = 1e-9 gets d loss / d score =
+// −α(1 − p), and rows above the clamp are unchanged.
+TEST(CoarseLossTest, UnclampedLogKeepsGradientBelowEpsilon) {
+  auto scores = torch::tensor({{30.f, 0.f, 0.f, 9.3f}, {0.f, 2.f, 0.f, 1.f}}).requires_grad_(true);
+  const auto labels = torch::tensor({int64_t{-1}, int64_t{1}});  // dustbin; cell 1
+  LossOptions reference;
+  LossOptions unclamped = reference;
+  unclamped.coarse_log_unclamped = true;
+  auto run = [&](const LossOptions& o) {
+    if (scores.grad().defined()) scores.grad().zero_();
+    const auto loss = ComputeCoarseLoss({{torch::softmax(scores, -1)}}, {labels}, o);
+    loss.loss.backward();
+    return std::make_pair(loss, scores.grad().clone());
+  };
+  const auto [ref, ref_grad] = run(reference);
+  const auto [unc, unc_grad] = run(unclamped);
+  EXPECT_EQ(ref_grad[0][3].item<float>(), 0.f);  // p_dustbin ≈ 1e-9 < 1e-6: clamped
+  EXPECT_NEAR(unc_grad[0][3].item<float>(), -0.25, 1e-3);
+  EXPECT_NEAR(unc.neg.item<double>(), 0.25 * 20.7, 0.1);  // −α log(e^-20.7)
+  EXPECT_NEAR(ref.neg.item<double>(), 0.25 * -std::log(1e-6), 1e-3);
+  EXPECT_NEAR(unc.pos.item<double>(), ref.pos.item<double>(), 1e-6);
+  EXPECT_TRUE(torch::allclose(unc_grad[1], ref_grad[1]));
 }
 
 INSTANTIATE_TEST_SUITE_P(Fixtures, LossParityTest, ::testing::ValuesIn(kLossCases),

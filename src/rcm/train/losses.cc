@@ -6,10 +6,12 @@ namespace rcm {
 
 namespace {
 
-// −α (1 − p)^γ log p with p clamped to [eps, 1 − eps].
-torch::Tensor Focal(const torch::Tensor& p, double alpha, double gamma, double eps) {
+// −α (1 − p)^γ log p with p clamped to [eps, 1 − eps]; with log_unclamped
+// the log (and its gradient) is taken at p, floored only where 1/p overflows.
+torch::Tensor Focal(const torch::Tensor& p, double alpha, double gamma, double eps,
+                    bool log_unclamped = false) {
   const auto q = p.clamp(eps, 1 - eps);
-  auto loss = -torch::log(q);
+  auto loss = log_unclamped ? -torch::log(p.clamp(1e-37, 1 - eps)) : -torch::log(q);
   if (gamma != 0) loss = loss * torch::pow(1 - q, gamma);
   return alpha == 1 ? loss : loss * alpha;
 }
@@ -67,7 +69,8 @@ CoarseLoss ComputeCoarseLoss(const std::vector<std::vector<torch::Tensor>>& assi
                 " has shape ", P.sizes(), ", layer 0 ", assignments[0][b].sizes());
       target_p.push_back(P.gather(1, columns[b]).squeeze(1));  // [N_b]
     }
-    const auto f = Focal(torch::cat(target_p), alpha, gamma, options.probability_epsilon);
+    const auto f = Focal(torch::cat(target_p), alpha, gamma, options.probability_epsilon,
+                         options.coarse_log_unclamped);
     pos_terms.push_back((f * pos_mask).sum() / num_pos);
     neg_terms.push_back((f * neg_mask).sum() / num_neg);
   }

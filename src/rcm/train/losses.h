@@ -24,6 +24,13 @@ struct LossOptions {
   double focal_gamma = 2.0;
   // Probabilities are clamped to [eps, 1 − eps] before the log (the reference's 1e-6).
   double probability_epsilon = 1e-6;
+  // The clamp zeroes the gradient of every coarse row whose target
+  // probability is below eps: at a sharp start (rcm/train/matcher_init.h)
+  // that is every dustbin row and every wrongly matched one, which then never
+  // learn. true takes the coarse loss's log at p itself (floored at 1e-37
+  // only against overflow), so such rows keep the gradient α(1 − p); the
+  // focal factor still uses the clamped p. false: the reference.
+  bool coarse_log_unclamped = false;
   // Weights of the GT-match (pos) and dustbin (neg) means in the coarse loss.
   double coarse_pos_weight = 1.0;
   double coarse_neg_weight = 1.0;

@@ -131,6 +131,7 @@ void ForEachJsonField(Options& o, Visit&& field) {
   field("loss", "focal_alpha", o.loss.focal_alpha);
   field("loss", "focal_gamma", o.loss.focal_gamma);
   field("loss", "probability_epsilon", o.loss.probability_epsilon);
+  field("loss", "coarse_log_unclamped", o.loss.coarse_log_unclamped);
   field("loss", "coarse_pos_weight", o.loss.coarse_pos_weight);
   field("loss", "coarse_neg_weight", o.loss.coarse_neg_weight);
   field("loss", "switch_gamma", o.loss.switch_gamma);
