@@ -124,12 +124,15 @@ TEST(MatcherTest, AlikeWeightsComeFromTheSharedFolder) {
 TEST(MatcherTest, MissingDefaultWeightsSayWhatToDo) {
   const fs::path dir = testing::TempDir("no_models");
   ScopedEnv env("RCM_MODELS_DIR", dir.string());
-  const std::string message = ErrorOf([] { DefaultWeightsPath(MatcherMethod::kRcm); });
+  // RCM's weights are shipped (models/); RCM-Lite's are not.
+  const std::string message = ErrorOf([] { DefaultWeightsPath(MatcherMethod::kRcmLite); });
   if (message.empty())
-    GTEST_SKIP() << "trained weights are present: " << DefaultWeightsPath(MatcherMethod::kRcm);
+    GTEST_SKIP() << "RCM-Lite weights are present: " << DefaultWeightsPath(MatcherMethod::kRcmLite);
   EXPECT_NE(message.find("no trained weights shipped yet; pass --weights FILE"), std::string::npos);
+  EXPECT_NE(message.find("rcm_lite.safetensors"), std::string::npos) << message;
   EXPECT_NE(message.find(dir.string()), std::string::npos) << message;
-  MatcherOptions options;  // kRcm, no weights: the factory asks for them first
+  MatcherOptions options;  // no weights: the factory asks for them first
+  options.method = MatcherMethod::kRcmLite;
   EXPECT_NE(ErrorOf([&] { CreateMatcher(options); }).find("--weights FILE"), std::string::npos);
   fs::remove_all(dir);
 }
