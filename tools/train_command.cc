@@ -16,7 +16,6 @@
 #include "rcm/geometry/homography.h"
 #endif
 #include "rcm/train/homography_pairs.h"
-#include "rcm/train/photo_pack.h"
 #include "rcm/train/trainer.h"
 #include "rcm/util/check.h"
 #include "tools/commands.h"
@@ -125,25 +124,15 @@ void RunTrain(TrainCommandOptions o) {
               "cannot write --export-f16 ",
               o.export_f16, ": folder ", dir.string(), " does not exist");
   }
-  RCM_CHECK(std::filesystem::exists(o.photos), "photo pack ", o.photos, " does not exist");
-  RCM_CHECK(t.init_extractor.empty() || std::filesystem::exists(t.init_extractor),
-            "--init-extractor ", t.init_extractor, " does not exist");
-  const PhotoPack pack = ReadPhotoPack(o.photos);
-  auto train_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kTrain));
-  auto val_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kVal));
-  RCM_CHECK(train_photos->size() > 0, "photo pack ", o.photos, " has no training photos");
-  auto train = std::make_shared<HomographyPairSource>(train_photos, pairs);
-  std::shared_ptr<HomographyPairSource> val;
-  if (val_photos->size() > 0) {
-    val = std::make_shared<HomographyPairSource>(val_photos, pairs);
-  } else {
+  const PackPairs data = ReadPackPairs(o.photos, t.init_extractor, pairs);
+  if (data.val == nullptr) {
     std::cerr << "rcm train: the pack has no val photos; no validation" << std::endl;
   }
-  std::cerr << "rcm train: " << VariantName(t.variant) << ", " << train->Describe() << ", "
-            << train_photos->size() << " train / " << val_photos->size() << " val photos, "
+  std::cerr << "rcm train: " << VariantName(t.variant) << ", " << data.train->Describe() << ", "
+            << data.train_photos << " train / " << data.val_photos << " val photos, "
             << (t.freeze_extractor ? "base frozen" : "all parameters trained")
             << (t.init_extractor.empty() ? "" : ", base " + t.init_extractor) << std::endl;
-  Trainer trainer(t, train, val, MakeValidation(o));
+  Trainer trainer(t, data.train, data.val, MakeValidation(o));
   std::cerr << "rcm train: base parts:";
   for (const auto& m : trainer.base_modules()) std::cerr << " " << m;
   std::cerr << (t.freeze_extractor ? " (frozen)" : "") << "; " << trainer.trained_parameters().size()

@@ -3,7 +3,6 @@
 // whole RCM model whose matcher starts from the trained descriptors
 // (DIR/model.safetensors), for `rcm match --weights` or `rcm train --init`.
 #include <CLI/CLI.hpp>
-#include <filesystem>
 #include <iostream>
 #include <memory>
 #include <string>
@@ -13,7 +12,6 @@
 #include "rcm/train/alike_teacher.h"
 #include "rcm/train/descriptor_trainer.h"
 #include "rcm/train/homography_pairs.h"
-#include "rcm/train/photo_pack.h"
 #include "rcm/util/check.h"
 #include "tools/commands.h"
 #include "tools/training_flags.h"
@@ -45,22 +43,13 @@ void RunTrainDescriptors(TrainDescriptorsCommandOptions o) {
   RCM_CHECK(s.distill_weight == 0 || !o.teacher.empty(),
             "--distill-weight > 0 needs --teacher (e.g. ../shared/pretrained/alike-l.safetensors)");
   s.Check();
-  RCM_CHECK(std::filesystem::exists(o.photos), "photo pack ", o.photos, " does not exist");
-  RCM_CHECK(t.init_extractor.empty() || std::filesystem::exists(t.init_extractor),
-            "--init-extractor ", t.init_extractor, " does not exist");
+  const PackPairs data = ReadPackPairs(o.photos, t.init_extractor, pairs);
   DescriptorTeacher teacher;
   if (!o.teacher.empty()) teacher = AlikeTeacher(o.teacher, torch::Device(t.device));
-  const PhotoPack pack = ReadPhotoPack(o.photos);
-  auto train_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kTrain));
-  auto val_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kVal));
-  RCM_CHECK(train_photos->size() > 0, "photo pack ", o.photos, " has no training photos");
-  auto train = std::make_shared<HomographyPairSource>(train_photos, pairs);
-  std::shared_ptr<HomographyPairSource> val;
-  if (val_photos->size() > 0) val = std::make_shared<HomographyPairSource>(val_photos, pairs);
-  std::cerr << "rcm train-descriptors: " << VariantName(t.variant) << ", " << train->Describe()
+  std::cerr << "rcm train-descriptors: " << VariantName(t.variant) << ", " << data.train->Describe()
             << ", GT weight " << s.gt_weight << ", distillation weight " << s.distill_weight
             << (o.teacher.empty() ? "" : " (teacher " + o.teacher + ")") << std::endl;
-  DescriptorTrainer trainer(s, train, val, teacher);
+  DescriptorTrainer trainer(s, data.train, data.val, teacher);
   const DescriptorStageResult r = trainer.Run();
   std::cerr << "rcm train-descriptors: " << r.steps << " steps in " << FormatDuration(r.seconds)
             << "; matcher initialised at temperature " << r.chosen_temperature

@@ -4,12 +4,14 @@
 #pragma once
 
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <string>
 
 #include <CLI/CLI.hpp>
 
 #include "rcm/train/homography_pairs.h"
+#include "rcm/train/photo_pack.h"
 #include "rcm/train/trainer.h"
 #include "rcm/util/check.h"
 
@@ -36,6 +38,31 @@ struct PairFlags {
     return pairs;
   }
 };
+
+// The homography pairs of a photo pack's train and val splits (val null when
+// the pack has no val photos), for --photos and --init-extractor as given:
+// both must exist and the pack must hold training photos.
+struct PackPairs {
+  std::shared_ptr<HomographyPairSource> train, val;
+  int64_t train_photos = 0, val_photos = 0;
+};
+
+inline PackPairs ReadPackPairs(const std::string& photos, const std::string& init_extractor,
+                               const HomographyPairOptions& pairs) {
+  RCM_CHECK(std::filesystem::exists(photos), "photo pack ", photos, " does not exist");
+  RCM_CHECK(init_extractor.empty() || std::filesystem::exists(init_extractor),
+            "--init-extractor ", init_extractor, " does not exist");
+  const PhotoPack pack = ReadPhotoPack(photos);
+  auto train_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kTrain));
+  auto val_photos = std::make_shared<const PhotoPack>(pack.Split(PhotoSplit::kVal));
+  RCM_CHECK(train_photos->size() > 0, "photo pack ", photos, " has no training photos");
+  PackPairs out;
+  out.train_photos = static_cast<int64_t>(train_photos->size());
+  out.val_photos = static_cast<int64_t>(val_photos->size());
+  out.train = std::make_shared<HomographyPairSource>(train_photos, pairs);
+  if (out.val_photos > 0) out.val = std::make_shared<HomographyPairSource>(val_photos, pairs);
+  return out;
+}
 
 inline Variant ParseVariantFlag(const std::string& name) {
   if (name == "rcm") return Variant::kRcm;
