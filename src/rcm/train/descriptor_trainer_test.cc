@@ -51,15 +51,12 @@ torch::Tensor FakeTeacher(const torch::Tensor& images) {
                       F::NormalizeFuncOptions().dim(1));
 }
 
-class DescriptorTrainerTest : public ::testing::Test {
+class DescriptorTrainerTest : public testing::TempDirTest {
  protected:
   void SetUp() override {
     torch::set_num_threads(1);
-    dir_ = testing::TempDir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    TempDirTest::SetUp();
   }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string Dir(const std::string& sub) const { return (dir_ / sub).string(); }
-  fs::path dir_;
 };
 
 Batch TinyBatch(const PairSource& source) {

@@ -46,15 +46,12 @@ TrainerOptions TinyOptions(const std::string& dir) {
   return o;
 }
 
-class TrainerTest : public ::testing::Test {
+class TrainerTest : public testing::TempDirTest {
  protected:
   void SetUp() override {
     torch::set_num_threads(1);
-    dir_ = testing::TempDir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+    TempDirTest::SetUp();
   }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string Dir(const std::string& sub) const { return (dir_ / sub).string(); }
-  fs::path dir_;
 };
 
 TEST(TrainerOptionsTest, ScheduleWarmsUpThenDecaysToTheFloor) {

@@ -29,6 +29,18 @@ inline std::filesystem::path TempDir(const std::string& name) {
   return dir;
 }
 
+// A fixture with a fresh temporary folder per test (named after the test),
+// removed afterwards; Dir("x") is a path inside it.
+class TempDirTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = TempDir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::string Dir(const std::string& sub) const { return (dir_ / sub).string(); }
+  std::filesystem::path dir_;
+};
+
 // The message of the rcm::Error `fn` throws, or "" when it throws none.
 template <typename Fn>
 std::string ErrorOf(Fn fn) {
