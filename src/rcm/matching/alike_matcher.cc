@@ -116,44 +116,23 @@ class AlikeMatcher : public Matcher {
 };
 
 // Features once per image (LRU), mutual nearest neighbours per pair.
-class AlikeImageSetMatcher : public ImageSetMatcher {
+class AlikeImageSetMatcher : public FeatureSetMatcher<AlikeFeatures> {
  public:
   AlikeImageSetMatcher(std::vector<std::string> paths, const ImageSetMatcherOptions& options)
-      : paths_(std::move(paths)),
-        options_(options),
-        extractor_(options.matcher),
-        cache_(options.cache_images) {}
-
-  Matches Match(int i, int j) override {
-    ++stats_.pairs;
-    if (!options_.reuse) {
-      return MatchAlikeFeatures(extractor_.Extract(ReadColorImage(At(i)), At(i).c_str()),
-                                extractor_.Extract(ReadColorImage(At(j)), At(j).c_str()));
-    }
-    const AlikeFeatures a = Get(i).features;  // a copy: Get(j) may drop image i
-    return MatchAlikeFeatures(a, Get(j).features);
-  }
-  std::vector<Point2f> Keypoints(int i) override { return Get(i).features.keypoints; }
-  cv::Size Size(int i) override { return Get(i).size; }
+      : FeatureSetMatcher(std::move(paths), options), extractor_(options.matcher) {}
   std::string Name() const override { return extractor_.Name(); }
 
  private:
-  struct Entry {
-    AlikeFeatures features;
-    cv::Size size;
-  };
-  const std::string& At(int i) const { return ImagePath(paths_, i); }
-  const Entry& Get(int i) {
-    return cache_.Get(i, stats_, [&] {
-      const cv::Mat image = ReadColorImage(At(i));
-      return Entry{extractor_.Extract(image, At(i).c_str()), image.size()};
-    });
+  Described Describe(const std::string& path) override {
+    const cv::Mat image = ReadColorImage(path);
+    return {extractor_.Extract(image, path.c_str()), image.size()};
   }
+  Matches MatchDescribed(const AlikeFeatures& a, const AlikeFeatures& b) override {
+    return MatchAlikeFeatures(a, b);
+  }
+  std::vector<Point2f> Positions(const AlikeFeatures& f) override { return f.keypoints; }
 
-  std::vector<std::string> paths_;
-  ImageSetMatcherOptions options_;
   AlikeExtractor extractor_;
-  ImageLru<Entry> cache_;
 };
 
 }  // namespace

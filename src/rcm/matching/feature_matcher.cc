@@ -150,48 +150,27 @@ Matches MatchDetected(const Features& f0, const Features& f1, const MatcherOptio
 }
 
 // Features once per image, the ratio test per pair.
-class FeatureImageSetMatcher : public ImageSetMatcher {
+class FeatureImageSetMatcher : public FeatureSetMatcher<Features> {
  public:
   FeatureImageSetMatcher(std::vector<std::string> paths, const ImageSetMatcherOptions& options)
-      : paths_(std::move(paths)),
-        options_(options),
-        detector_(CreateDetector(options.matcher)),
-        cache_(options.cache_images) {}
-
-  Matches Match(int i, int j) override {
-    ++stats_.pairs;
-    if (!options_.reuse) {
-      return MatchFeatures(ReadGrayImage(At(i)), ReadGrayImage(At(j)), options_.matcher);
-    }
-    const Entry& a = Get(i);
-    const Features fa = a.features;  // a copy: Get(j) may drop image i from a cache of 1
-    return MatchDetected(fa, Get(j).features, options_.matcher);
-  }
-  std::vector<Point2f> Keypoints(int i) override {
-    std::vector<Point2f> out;
-    for (const cv::KeyPoint& k : Get(i).features.keypoints) out.push_back({k.pt.x, k.pt.y});
-    return out;
-  }
-  cv::Size Size(int i) override { return Get(i).size; }
-  std::string Name() const override { return MatcherMethodName(options_.matcher.method); }
+      : FeatureSetMatcher(std::move(paths), options), detector_(CreateDetector(options.matcher)) {}
+  std::string Name() const override { return MatcherMethodName(options().matcher.method); }
 
  private:
-  struct Entry {
-    Features features;
-    cv::Size size;
-  };
-  const std::string& At(int i) const { return ImagePath(paths_, i); }
-  const Entry& Get(int i) {
-    return cache_.Get(i, stats_, [&] {
-      const cv::Mat image = ReadGrayImage(At(i));
-      return Entry{Detect(image, At(i).c_str(), *detector_, options_.matcher), image.size()};
-    });
+  Described Describe(const std::string& path) override {
+    const cv::Mat image = ReadGrayImage(path);
+    return {Detect(image, path.c_str(), *detector_, options().matcher), image.size()};
+  }
+  Matches MatchDescribed(const Features& a, const Features& b) override {
+    return MatchDetected(a, b, options().matcher);
+  }
+  std::vector<Point2f> Positions(const Features& f) override {
+    std::vector<Point2f> out;
+    for (const cv::KeyPoint& k : f.keypoints) out.push_back({k.pt.x, k.pt.y});
+    return out;
   }
 
-  std::vector<std::string> paths_;
-  ImageSetMatcherOptions options_;
   cv::Ptr<cv::Feature2D> detector_;
-  ImageLru<Entry> cache_;
 };
 
 }  // namespace

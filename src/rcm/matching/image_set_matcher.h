@@ -102,4 +102,47 @@ class ImageLru {
   std::list<std::pair<int, Value>> order_;
 };
 
+// The skeleton of a set matcher whose per-image result is a set of features
+// (SIFT/ORB/AKAZE, ALIKE): the cache of (features, size), the statistics and
+// the reuse switch. An implementation says how one image file is read and
+// described, where its features are, and how two feature sets are matched.
+template <typename Features>
+class FeatureSetMatcher : public ImageSetMatcher {
+ public:
+  FeatureSetMatcher(std::vector<std::string> paths, const ImageSetMatcherOptions& options)
+      : paths_(std::move(paths)), options_(options), cache_(options.cache_images) {}
+
+  Matches Match(int i, int j) override {
+    ++stats_.pairs;
+    if (!options_.reuse) {  // every pair from scratch: the baseline
+      return MatchDescribed(Describe(At(i)).features, Describe(At(j)).features);
+    }
+    const Features a = Get(i).features;  // a copy: Get(j) may drop image i from a cache of 1
+    return MatchDescribed(a, Get(j).features);
+  }
+  std::vector<Point2f> Keypoints(int i) override { return Positions(Get(i).features); }
+  cv::Size Size(int i) override { return Get(i).size; }
+
+ protected:
+  struct Described {
+    Features features;
+    cv::Size size;  // the image's, as read
+  };
+  // Reads the image at `path` and describes it; throws rcm::Error naming it.
+  virtual Described Describe(const std::string& path) = 0;
+  virtual Matches MatchDescribed(const Features& a, const Features& b) = 0;
+  virtual std::vector<Point2f> Positions(const Features& f) = 0;
+  const ImageSetMatcherOptions& options() const { return options_; }
+
+ private:
+  const std::string& At(int i) const { return ImagePath(paths_, i); }
+  const Described& Get(int i) {
+    return cache_.Get(i, stats_, [&] { return Describe(At(i)); });
+  }
+
+  std::vector<std::string> paths_;
+  ImageSetMatcherOptions options_;
+  ImageLru<Described> cache_;
+};
+
 }  // namespace rcm
