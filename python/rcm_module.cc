@@ -144,8 +144,9 @@ PyMatches ToPython(const Matches& m) {
 
 // Matcher options from the Python arguments (ValueError on bad ones).
 MatcherOptions MakeOptions(const std::string& method, std::optional<std::string> weights,
-                           int max_keypoints, float match_threshold, std::optional<int> resize,
-                           const std::string& device, std::optional<int> threads) {
+                           int max_keypoints, std::optional<float> match_threshold,
+                           std::optional<int> resize, const std::string& device,
+                           std::optional<int> threads) {
   MatcherOptions o;
   o.method = AsValueError([&] { return ParseMatcherMethod(method); });
   o.max_keypoints = max_keypoints;
@@ -213,8 +214,8 @@ py::object JsonToPython(const nlohmann::ordered_json& j) {
 // The shared keyword arguments of eval_homography and eval_pose.
 EvaluationOptions MakeEvaluation(const std::vector<std::string>& methods,
                                  const std::vector<std::string>& weights, int max_keypoints,
-                                 float match_threshold, int max_features, float ratio,
-                                 const std::string& device, std::optional<int> threads,
+                                 std::optional<float> match_threshold, int max_features,
+                                 float ratio, const std::string& device, std::optional<int> threads,
                                  const std::string& ransac, std::optional<double> ransac_threshold,
                                  int seed, int max_pairs, std::optional<std::string> json,
                                  std::optional<std::string> report,
@@ -322,22 +323,21 @@ PYBIND11_MODULE(rcm, m) {
                         "them. One "
                         "matcher may be used from several threads; calls run one at a time.")
       .def(py::init([](std::optional<std::string> weights, int max_keypoints,
-                       float match_threshold, std::optional<int> resize, const std::string& device,
-                       std::optional<int> threads, const std::string& method) {
+                       std::optional<float> match_threshold, std::optional<int> resize,
+                       const std::string& device, std::optional<int> threads,
+                       const std::string& method) {
              return std::make_unique<PyMatcher>(MakeOptions(method, weights, max_keypoints,
                                                             match_threshold, resize, device,
                                                             threads));
            }),
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
-           py::arg("match_threshold") = 0.2f, py::arg("resize") = py::none(),
-           py::arg("device") = "cpu", py::arg("threads") = py::none(),
-           py::arg("method") = "rcm")
+           py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
+           py::arg("device") = "cpu", py::arg("threads") = py::none(), py::arg("method") = "rcm")
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
-      .def_property_readonly("method", [](const PyMatcher& p) {
-        return MatcherMethodName(p.options().method);
-      })
+      .def_property_readonly(
+          "method", [](const PyMatcher& p) { return MatcherMethodName(p.options().method); })
       .def_property_readonly("weights", [](const PyMatcher& p) { return p.options().weights; })
       .def("__repr__", [](const PyMatcher& p) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
@@ -361,8 +361,8 @@ PYBIND11_MODULE(rcm, m) {
       "eval_homography",
       [](const std::vector<std::string>& dirs, const std::vector<std::string>& methods,
          const std::vector<std::string>& weights, std::optional<int> resize, int max_keypoints,
-         float match_threshold, int max_features, float ratio, const std::string& device,
-         std::optional<int> threads, const std::string& ransac,
+         std::optional<float> match_threshold, int max_features, float ratio,
+         const std::string& device, std::optional<int> threads, const std::string& ransac,
          std::optional<double> ransac_threshold, int seed, int max_pairs,
          std::optional<std::string> json, std::optional<std::string> report,
          std::optional<std::string> results, bool resume, bool progress) {
@@ -378,12 +378,12 @@ PYBIND11_MODULE(rcm, m) {
       },
       py::arg("dirs"), py::kw_only(), py::arg("methods") = std::vector<std::string>{"rcm"},
       py::arg("weights") = std::vector<std::string>{}, py::arg("resize") = py::none(),
-      py::arg("max_keypoints") = 2048, py::arg("match_threshold") = 0.2f,
+      py::arg("max_keypoints") = 2048, py::arg("match_threshold") = py::none(),
       py::arg("max_features") = 4096, py::arg("ratio") = 0.8f, py::arg("device") = "cpu",
       py::arg("threads") = py::none(), py::arg("ransac") = "ransac",
       py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("max_pairs") = 0,
-      py::arg("json") = py::none(), py::arg("report") = py::none(),
-      py::arg("results") = py::none(), py::arg("resume") = false, py::arg("progress") = false,
+      py::arg("json") = py::none(), py::arg("report") = py::none(), py::arg("results") = py::none(),
+      py::arg("resume") = false, py::arg("progress") = false,
       "`rcm eval homography`: returns the dict its --json writes ({method: summary}).");
 
   m.def(
@@ -474,7 +474,7 @@ PYBIND11_MODULE(rcm, m) {
       [](const std::string& pairs, const std::string& image_root,
          const std::vector<std::string>& methods, const std::vector<std::string>& weights,
          std::optional<int> resize, std::optional<double> epi_threshold, bool scannet,
-         int max_keypoints, float match_threshold, int max_features, float ratio,
+         int max_keypoints, std::optional<float> match_threshold, int max_features, float ratio,
          const std::string& device, std::optional<int> threads, const std::string& ransac,
          std::optional<double> ransac_threshold, int seed, int max_pairs,
          std::optional<std::string> json, std::optional<std::string> report,
@@ -500,11 +500,11 @@ PYBIND11_MODULE(rcm, m) {
       py::arg("methods") = std::vector<std::string>{"rcm"},
       py::arg("weights") = std::vector<std::string>{}, py::arg("resize") = py::none(),
       py::arg("epi_threshold") = py::none(), py::arg("scannet") = false,
-      py::arg("max_keypoints") = 2048, py::arg("match_threshold") = 0.2f,
+      py::arg("max_keypoints") = 2048, py::arg("match_threshold") = py::none(),
       py::arg("max_features") = 4096, py::arg("ratio") = 0.8f, py::arg("device") = "cpu",
       py::arg("threads") = py::none(), py::arg("ransac") = "ransac",
       py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("max_pairs") = 0,
-      py::arg("json") = py::none(), py::arg("report") = py::none(),
-      py::arg("results") = py::none(), py::arg("resume") = false, py::arg("progress") = false,
+      py::arg("json") = py::none(), py::arg("report") = py::none(), py::arg("results") = py::none(),
+      py::arg("resume") = false, py::arg("progress") = false,
       "`rcm eval pose`: returns the dict its --json writes ({method: summary}).");
 }

@@ -6,9 +6,12 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <optional>
+#include <sstream>
 #include <string>
 
 #include "rcm/io/safetensors.h"
+#include "rcm/model/model_metadata.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/train/checkpoint.h"
 #include "rcm/util/check.h"
@@ -21,6 +24,10 @@ namespace fs = std::filesystem;
 
 struct ExportOptions {
   std::string weights, output;
+  // Stored as the metadata's match_threshold (kMatchThresholdKey): the
+  // threshold `rcm match` uses with these weights unless told otherwise.
+  // Unset: an inference file's own entry is kept; a checkpoint gets none.
+  std::optional<float> match_threshold;
   bool force = false;
 };
 
@@ -49,8 +56,16 @@ void RunExport(const ExportOptions& o) {
   metadata["variant"] = VariantName(model->config.variant);
   metadata["step"] = step;
   metadata["exported_from"] = fs::path(o.weights).filename().string();
+  if (o.match_threshold) {
+    std::ostringstream value;
+    value << *o.match_threshold;  // shortest form that reads back: "0.1"
+    metadata[kMatchThresholdKey] = value.str();
+  }
   ExportWeights(o.output, *model, metadata);
   std::cout << "rcm export: " << VariantName(model->config.variant) << " weights (step " << step
+            << (metadata.count(kMatchThresholdKey)
+                    ? ", match threshold " + metadata[kMatchThresholdKey]
+                    : std::string())
             << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
             << " MB)" << std::endl;
 }
@@ -63,6 +78,11 @@ void AddExportCommand(CLI::App& app) {
       "export", "Write a training checkpoint's model as F16 inference weights (for models/)");
   cmd->add_option("--weights", o->weights, "checkpoint or weights (safetensors)")->required();
   cmd->add_option("--output", o->output, "F16 weights file to write")->required();
+  cmd->add_option_function<float>(
+         "--match-threshold", [o](float p) { o->match_threshold = p; },
+         "the coarse match threshold these weights are calibrated for, stored in their "
+         "metadata: rcm match, eval and sfm use it unless given --match-threshold")
+      ->check(CLI::Range(0.0f, 0.999f));
   cmd->add_flag("--force", o->force, "replace an existing --output");
   cmd->callback([o] { RunExport(*o); });
 }

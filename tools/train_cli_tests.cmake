@@ -41,3 +41,13 @@ rcm_cli_test(export_existing_output 1 "rcm: error: .*existing\\.safetensors exis
              COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/existing.safetensors)
 rcm_cli_test(export_corrupt 1 "rcm: error: .*corrupt_base\\.safetensors"
              COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m2.safetensors)
+rcm_cli_test(export_bad_threshold nonzero "--match-threshold"
+             COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m3.safetensors
+                     --match-threshold 1.5)
+if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
+  # The calibrated threshold travels in the metadata (read back in rcm_matcher_test).
+  rcm_cli_test(export_threshold 0 "rcm export: rcm weights \\(step [0-9?]+, match threshold 0\\.1\\)"
+               FILES ${base_out}/calibrated.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/calibrated.safetensors --match-threshold 0.1 --force)
+endif()

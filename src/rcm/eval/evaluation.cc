@@ -81,9 +81,14 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
                                                         : row.options.weights);
     }
     if (IsRcm(row.options.method)) {
-      s << " max_keypoints=" << row.options.max_keypoints
-        << " match_threshold=" << row.options.match_threshold
-        << " keypoint_threshold=" << row.options.keypoint_threshold;
+      s << " max_keypoints=" << row.options.max_keypoints << " match_threshold=";
+      // Unset: the weights' calibrated value (or the paper's), named as such.
+      if (row.options.match_threshold) {
+        s << *row.options.match_threshold;
+      } else {
+        s << "weights";
+      }
+      s << " keypoint_threshold=" << row.options.keypoint_threshold;
     } else if (IsAlike(row.options.method)) {
       s << " max_features=" << row.options.max_features << " mutual_nn";
     } else {

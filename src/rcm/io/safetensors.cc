@@ -1,4 +1,5 @@
 #include "rcm/io/safetensors.h"
+#include "rcm/io/safetensors_metadata.h"
 
 #include <algorithm>
 #include <cstdint>
@@ -153,6 +154,41 @@ std::string SafetensorsDtypeName(torch::Dtype dtype) {
 
 SafetensorsFile ReadSafetensors(const std::string& path) {
   return ParseSafetensors(ReadWholeFile(path), path);
+}
+
+std::map<std::string, std::string> ReadSafetensorsMetadata(const std::string& path) {
+  const std::string file = "safetensors file '" + path + "'";
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) RCM_THROW(file, " does not exist");
+  std::ifstream in(path, std::ios::binary);
+  char length[8];
+  if (!in.read(length, 8)) RCM_THROW(file, " is truncated: shorter than the 8-byte header length");
+  const std::uint64_t header_len = ReadU64LittleEndian(length);
+  const std::uint64_t size = std::filesystem::file_size(path, ec);
+  if (ec || header_len > kMaxHeaderBytes || header_len > size - 8) {
+    RCM_THROW(file, " has a bad header length ", header_len, " for its ", size,
+              " bytes; not a safetensors file?");
+  }
+  std::string header(static_cast<std::size_t>(header_len), '\0');
+  if (!in.read(header.data(), static_cast<std::streamsize>(header_len))) {
+    RCM_THROW(file, ": cannot read its ", header_len, "-byte header");
+  }
+  json parsed;
+  try {
+    parsed = json::parse(header);
+  } catch (const json::exception& e) {
+    RCM_THROW(file, ": header is not valid JSON: ", e.what());
+  }
+  std::map<std::string, std::string> metadata;
+  if (!parsed.is_object()) RCM_THROW(file, ": header is not a JSON object");
+  const auto it = parsed.find(kMetadataKey);
+  if (it == parsed.end()) return metadata;
+  if (!it->is_object()) RCM_THROW(file, ": __metadata__ is not an object");
+  for (const auto& [key, value] : it->items()) {
+    if (!value.is_string()) RCM_THROW(file, ": __metadata__ entry '", key, "' is not a string");
+    metadata[key] = value.get<std::string>();
+  }
+  return metadata;
 }
 
 SafetensorsFile ParseSafetensors(const std::string& bytes, const std::string& path) {

@@ -1,4 +1,5 @@
 #include "rcm/io/safetensors.h"
+#include "rcm/io/safetensors_metadata.h"
 
 #include <gtest/gtest.h>
 
@@ -241,6 +242,31 @@ TEST_F(SafetensorsTest, BadJson) {
   const std::string entry = R"({"dtype": "U8", "shape": [1], "data_offsets": [0, 1]})";
   ExpectReadError(RawFile("{\"a\": " + entry + ", \"a\": " + entry + "}", "x"),
                   {"'a'", "appears twice"});
+}
+
+// The metadata alone, from the header: what a full read gives, and the
+// header's own errors named with the file.
+TEST_F(SafetensorsTest, MetadataFromTheHeaderAlone) {
+  const fs::path path = dir_ / "meta.safetensors";
+  WriteSafetensors(path.string(), {{"a", torch::randn({16})}},
+                   {{"match_threshold", "0.1"}, {"step", "1400"}});
+  const auto metadata = ReadSafetensorsMetadata(path.string());
+  EXPECT_EQ(metadata, ReadSafetensors(path.string()).metadata);
+  EXPECT_EQ(metadata.at("match_threshold"), "0.1");
+  WriteSafetensors(path.string(), {{"a", torch::randn({16})}});
+  EXPECT_TRUE(ReadSafetensorsMetadata(path.string()).empty());
+  const auto bad = [&](const std::string& bytes, const std::string& part) {
+    const fs::path p = dir_ / ("badmeta" + std::to_string(counter_++) + ".safetensors");
+    WriteBytes(p, bytes);
+    ExpectError([&] { ReadSafetensorsMetadata(p.string()); }, {p.string(), part});
+  };
+  bad("abc", "truncated");
+  bad(U64(1000) + "{}", "bad header length 1000");
+  bad(RawFile("{\"__metadata__\": ", ""), "not valid JSON");
+  bad(RawFile("{\"__metadata__\": [1]}", ""), "__metadata__ is not an object");
+  bad(RawFile("{\"__metadata__\": {\"x\": 1}}", ""), "'x' is not a string");
+  const std::string missing = (dir_ / "none.safetensors").string();
+  ExpectError([&] { ReadSafetensorsMetadata(missing); }, {missing, "does not exist"});
 }
 
 TEST_F(SafetensorsTest, BadEntries) {

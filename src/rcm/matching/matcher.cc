@@ -84,8 +84,8 @@ void MatcherOptions::Check() const {
   if (max_keypoints <= 0) {
     RCM_THROW("MatcherOptions.max_keypoints must be > 0, got ", max_keypoints);
   }
-  if (!(match_threshold >= 0.f && match_threshold <= 1.f)) {
-    RCM_THROW("MatcherOptions.match_threshold must be in [0, 1], got ", match_threshold);
+  if (match_threshold && !(*match_threshold >= 0.f && *match_threshold <= 1.f)) {
+    RCM_THROW("MatcherOptions.match_threshold must be in [0, 1], got ", *match_threshold);
   }
   if (!(keypoint_threshold >= 0.f)) {
     RCM_THROW("MatcherOptions.keypoint_threshold must be >= 0, got ", keypoint_threshold);

@@ -3,9 +3,9 @@
 #pragma once
 
 #include <memory>
-#include <string>
-
 #include <opencv2/core.hpp>
+#include <optional>
+#include <string>
 
 #include "rcm/matching/matches.h"
 
@@ -41,6 +41,9 @@ std::string DefaultWeightsPath(MatcherMethod method);
 // ReadGrayImage gives). Throws rcm::Error naming the path, as those do.
 cv::Mat ReadImageForMethod(const std::string& path, MatcherMethod method);
 
+// The authors' coarse match threshold (their test setting).
+inline constexpr float kPaperMatchThreshold = 0.2f;
+
 struct MatcherOptions {
   // Which matcher to build.
   MatcherMethod method = MatcherMethod::kRcm;
@@ -54,8 +57,10 @@ struct MatcherOptions {
   int threads = 0;
   // Source keypoints kept (the authors' test setting).
   int max_keypoints = 2048;
-  // Coarse match probability threshold (paper: 0.2).
-  float match_threshold = 0.2f;
+  // Coarse match probability threshold. Unset: the weights' own calibrated
+  // value (their metadata, rcm/model/model_metadata.h), else
+  // kPaperMatchThreshold.
+  std::optional<float> match_threshold;
   // Detector score threshold (SuperPoint: 0.005).
   float keypoint_threshold = 0.005f;
   // Resize so that the long side is this many pixels (aspect kept; RCM:

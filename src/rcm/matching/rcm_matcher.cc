@@ -8,6 +8,7 @@
 
 #include "rcm/io/image.h"
 #include "rcm/matching/image_set_matcher.h"
+#include "rcm/model/model_metadata.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/util/check.h"
 
@@ -98,15 +99,20 @@ class RcmMatcher : public Matcher {
   RcmMatcher(const MatcherOptions& options, RcmModel model)
       : options_(options), device_(torch::kCPU) {
     if (options.threads > 0) torch::set_num_threads(options.threads);
+    // The threshold: the options', else the weights' calibrated one (a model
+    // in memory has none), else the paper's.
+    std::optional<float> calibrated;
     if (model) {
       model_ = std::move(model);
       device_ = model_->parameters().front().device();
     } else {
       device_ = ParseDevice(options.device);
       model_ = LoadRcmModel(options.weights, device_);
+      calibrated = ReadCalibratedMatchThreshold(options.weights);
     }
     inference_.max_keypoints = options.max_keypoints;
-    inference_.match_threshold = options.match_threshold;
+    inference_.match_threshold =
+        options.match_threshold.value_or(calibrated.value_or(kPaperMatchThreshold));
     inference_.keypoint_threshold = options.keypoint_threshold;
     inference_.Check();
   }

@@ -2,15 +2,16 @@
 
 #include <gtest/gtest.h>
 
-#include <thread>
-
 #include <cmath>
 #include <fstream>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
+#include <thread>
 
 #include "rcm/io/safetensors.h"
+#include "rcm/matching/test_util.h"
+#include "rcm/model/model_metadata.h"
 #include "rcm/util/check.h"
 #include "rcm/util/testing.h"
 
@@ -166,6 +167,44 @@ TEST_F(RcmMatcherTest, DifferentSizesAndPaddingGiveMatchesInsideImages) {
     EXPECT_GE(m.points0[i].x, -8.f);
     EXPECT_LT(m.points0[i].x, 333 + 8.f);
     EXPECT_LT(m.points1[i].y, 301 + 8.f);
+  }
+}
+
+// Weights that carry a calibrated threshold in their metadata (rcm export
+// --match-threshold) set the matcher's threshold when the options leave it
+// unset; an explicit threshold wins, and weights without one get the paper's.
+TEST_F(RcmMatcherTest, ThresholdComesFromTheWeightsUnlessGiven) {
+  const auto fx = ReadSafetensors(ParityPath("rcm_indoor_320x240")).tensors;
+  const cv::Mat a = ToMat(fx.at("in.image0")), b = ToMat(fx.at("in.image1"));
+  const auto path = (testing::TempDir("calibrated") / "w.safetensors").string();
+  WriteSafetensors(path, ReadSafetensors(ParityPath("rcm_random_weights")).tensors,
+                   {{kMatchThresholdKey, "0"}});
+  auto run = [&](const std::string& weights, std::optional<float> threshold) {
+    MatcherOptions o;
+    o.weights = weights;
+    o.match_threshold = threshold;
+    return CreateRcmMatcher(o)->Match(a, b);
+  };
+  const Matches paper = run(ParityPath("rcm_random_weights"), std::nullopt);
+  EXPECT_TRUE(testing::SameMatches(paper, run(ParityPath("rcm_random_weights"), 0.2f)));
+  const Matches calibrated = run(path, std::nullopt);
+  EXPECT_TRUE(testing::SameMatches(calibrated, run(ParityPath("rcm_random_weights"), 0.f)));
+  EXPECT_GT(calibrated.size(), paper.size());  // threshold 0 keeps every keypoint's best cell
+  EXPECT_TRUE(testing::SameMatches(paper, run(path, 0.2f)));
+}
+
+TEST_F(RcmMatcherTest, BadCalibratedThresholdIsNamed) {
+  const auto w = ReadSafetensors(ParityPath("rcm_random_weights")).tensors;
+  const auto dir = testing::TempDir("bad_calibrated");
+  for (const std::string value : {"abc", "1.5", "-0.1", "0.1x", ""}) {
+    const auto path = (dir / "w.safetensors").string();
+    WriteSafetensors(path, w, {{kMatchThresholdKey, value}});
+    MatcherOptions o;
+    o.weights = path;
+    const std::string error = ErrorOf([&] { CreateRcmMatcher(o); });
+    EXPECT_NE(error.find(path), std::string::npos) << value;
+    EXPECT_NE(error.find("match_threshold"), std::string::npos) << value;
+    EXPECT_NE(error.find("\"" + value + "\""), std::string::npos) << error;
   }
 }
 

@@ -1,6 +1,7 @@
 # model/: the RCM network, one file per part of the spec.
 target_sources(rcm_core PRIVATE config.cc layers.cc extractor.cc attention.cc assignment.cc fine.cc
-                                rcm_model.cc extractor_base.cc kernel_cache.cc alike.cc)
+                                rcm_model.cc model_metadata.cc extractor_base.cc kernel_cache.cc
+                                alike.cc)
 target_link_libraries(rcm_core PRIVATE ${CMAKE_DL_LIBS})  # kernel_cache.cc: dlsym
 rcm_add_test(model parity SOURCES parity_test.cc LIBS rcm_core)
 rcm_add_test(model extractor_base SOURCES extractor_base_test.cc LIBS rcm_core)
@@ -8,6 +9,7 @@ rcm_add_test(model layers SOURCES layers_test.cc LIBS rcm_core)
 rcm_add_test(model kernel_cache SOURCES kernel_cache_test.cc LIBS rcm_core)
 rcm_add_test(model rcm_model SOURCES rcm_model_test.cc LIBS rcm_core)
 rcm_add_test(model alike SOURCES alike_test.cc LIBS rcm_core)
+rcm_add_test(model model_metadata SOURCES model_metadata_test.cc LIBS rcm_core)
 # layers.cc spreads attention blocks over LibTorch's threads with at::parallel_for,
 # which is only parallel in a translation unit compiled with OpenMP.
 if(OpenMP_CXX_FOUND)
