@@ -67,6 +67,17 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
     rcm_cli_test(viz_folder_missing 1 "folder .*no_such_folder does not exist"
                  COMMAND match --method sift ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
                          --viz ${out}/no_such_folder/x.png)
+    # A list of pairs: the good pair is matched, the bad one named, exit 1.
+    file(WRITE ${out}/pairs.txt "graf1.png graf3.png\ngraf1.png no_such.png\n")
+    rcm_cli_test(match_pairs 1
+                 "2 pairs: 1 matched.*1 failed.*line 2: graf1\\.png no_such\\.png.*failed\\.txt"
+                 FILES ${out}/pairs_out/graf1.png__graf3.png.txt ${out}/pairs_out/failed.txt
+                 COMMAND match --method orb --threads 1 --pairs ${out}/pairs.txt
+                         --images ${RCM_SAMPLES} --output-dir ${out}/pairs_out --overwrite)
+    rcm_cli_test(match_pairs_and_images 1 "give either two images or --pairs"
+                 COMMAND match --method orb ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
+                         --pairs ${out}/pairs.txt --images ${RCM_SAMPLES} --output-dir ${out}/x)
+    rcm_cli_test(match_no_images 1 "give two images .* or a pairs list" COMMAND match --method orb)
     if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
       # The README's first command: no flags, the shipped model.
       rcm_cli_test(match_default_model 0 "rcm: [1-9][0-9]* matches"

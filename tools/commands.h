@@ -2,6 +2,7 @@
 // the app with its options and callback; tools/rcm.cc calls them in turn.
 #pragma once
 
+#include <optional>
 #include <string>
 
 namespace CLI {
@@ -14,6 +15,12 @@ namespace rcm {
 // pixels (the long side); throws rcm::Error naming the flag otherwise.
 // Shared by `rcm match` and `rcm eval` (defined in tools/match_command.cc).
 int ParseResize(const std::string& value);
+
+// Adds `--match-threshold P` to `cmd`, writing *threshold (which must outlive
+// the parse); left out, *threshold stays unset and RCM uses the weights' own
+// calibrated threshold. Shared by `rcm match`, `rcm eval` and `rcm sfm`
+// (defined in tools/match_command.cc).
+void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 
 // `rcm match IMG0 IMG1 ...` (tools/match_command.cc).
 void AddMatchCommand(CLI::App& app);

@@ -14,10 +14,19 @@
 #include "rcm/io/image.h"
 #include "rcm/io/match_io.h"
 #include "rcm/matching/matcher.h"
+#include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
 #include "tools/commands.h"
 
 namespace rcm {
+
+void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold) {
+  cmd->add_option_function<float>(
+         "--match-threshold", [threshold](float p) { *threshold = p; },
+         "RCM: coarse match probability threshold (default: the weights' calibrated value, "
+         "else the paper's 0.2)")
+      ->check(CLI::Range(0.0f, 1.0f));
+}
 
 int ParseResize(const std::string& value) {
   if (value == "none") return 0;
@@ -39,6 +48,14 @@ namespace {
 struct MatchCommandOptions {
   std::string image0;
   std::string image1;
+  // --pairs: a list of pairs instead of image0 image1.
+  std::string pairs;
+  std::string images;
+  std::string output_dir;
+  std::string format = "txt";
+  bool resume = false;
+  bool overwrite = false;
+  int cache_images = 16;
   std::string method = "rcm";
   std::string resize = "none";
   std::string output;
@@ -57,10 +74,44 @@ void CheckOutput(const std::string& path, const char* flag, const MatchCommandOp
   }
 }
 
+// `rcm match --pairs PAIRS --images DIR --output-dir D`: every pair of the
+// list through one matcher (rcm/sfm/pair_matching.h).
+void RunMatchPairs(const MatchCommandOptions& o) {
+  RCM_CHECK(o.image0.empty() && o.image1.empty(), "give either two images or --pairs, not both");
+  RCM_CHECK(!o.images.empty() && !o.output_dir.empty(),
+            "--pairs needs --images DIR (the names' folder) and --output-dir DIR");
+  RCM_CHECK(o.output.empty() && o.viz.empty(),
+            "--output and --viz are for one pair; with --pairs the files go to --output-dir");
+  PairMatchingOptions p;
+  p.matcher.matcher = o.matcher;
+  p.matcher.cache_images = o.cache_images;
+  p.images = o.images;
+  p.output_dir = o.output_dir;
+  p.extension = "." + o.format;
+  p.resume = o.resume;
+  p.overwrite = o.overwrite;
+  p.progress = &std::cerr;
+  const PairMatchingResult r = MatchPairsFile(o.pairs, p);
+  char summary[256];
+  std::snprintf(summary, sizeof(summary),
+                "%d pairs: %d matched (%.2f s/pair), %d kept from the earlier run, %d failed",
+                r.pairs, r.matched, r.matched > 0 ? r.seconds / r.matched : 0.0, r.resumed,
+                r.failed);
+  std::cout << summary << "; match files in " << o.output_dir << std::endl;
+  RCM_CHECK(r.failed == 0, r.failed, " line(s) of ", o.pairs, " failed, listed in ",
+            (std::filesystem::path(o.output_dir) / "failed.txt").string(),
+            "; the other pairs were matched");
+}
+
 void RunMatch(MatchCommandOptions o) {
   o.matcher.method = ParseMatcherMethod(o.method);
   o.matcher.resize_long_side = ParseResize(o.resize);
   o.matcher.Check();
+  if (!o.pairs.empty()) return RunMatchPairs(o);
+  RCM_CHECK(!o.image0.empty() && !o.image1.empty(),
+            "give two images (rcm match IMAGE0 IMAGE1) or a pairs list (--pairs FILE)");
+  RCM_CHECK(o.images.empty() && o.output_dir.empty() && !o.resume && !o.overwrite,
+            "--images, --output-dir, --resume and --overwrite go with --pairs");
   CheckOutput(o.output, "--output", o);
   CheckOutput(o.viz, "--viz", o);
   if (o.matcher.threads > 0) cv::setNumThreads(o.matcher.threads);
@@ -105,9 +156,12 @@ void RunMatch(MatchCommandOptions o) {
 
 void AddMatchCommand(CLI::App& app) {
   auto o = std::make_shared<MatchCommandOptions>();
-  CLI::App* cmd = app.add_subcommand("match", "Match two images and print a summary");
-  cmd->add_option("image0", o->image0, "First image")->required();
-  cmd->add_option("image1", o->image1, "Second image")->required();
+  CLI::App* cmd = app.add_subcommand(
+      "match",
+      "Match two images and print a summary, or a list of pairs (--pairs) into one "
+      "match file per pair");
+  cmd->add_option("image0", o->image0, "First image");
+  cmd->add_option("image1", o->image1, "Second image");
   cmd->add_option("--method", o->method, "Matcher")
       ->check(CLI::IsMember({"rcm", "rcm-lite", "sift", "orb", "akaze", "alike-n", "alike-l"}))
       ->capture_default_str();
@@ -116,9 +170,7 @@ void AddMatchCommand(CLI::App& app) {
                   "models/rcm_lite.safetensors, $RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors");
   cmd->add_option("--max-keypoints", o->matcher.max_keypoints, "RCM: source keypoints kept")
       ->capture_default_str();
-  cmd->add_option("--match-threshold", o->matcher.match_threshold,
-                  "RCM: coarse match probability threshold")
-      ->capture_default_str();
+  AddMatchThresholdOption(cmd, &o->matcher.match_threshold);
   cmd->add_option("--resize", o->resize,
                   "Resize so the long side has this many pixels, or 'none' (matches are "
                   "reported in the given images' pixels)")
@@ -134,6 +186,24 @@ void AddMatchCommand(CLI::App& app) {
   cmd->add_option("--output", o->output,
                   "Write the matches: FILE.json, or text (x0 y0 x1 y1 confidence per line)");
   cmd->add_option("--viz", o->viz, "Write a picture of the matches (FILE.png)");
+  cmd->add_option("--pairs", o->pairs,
+                  "Match the pairs listed in this file instead (hloc's format: 'name0 name1' "
+                  "per line, names relative to --images), one match file per pair in "
+                  "--output-dir; a bad line or image fails only its pair (listed in "
+                  "failed.txt)");
+  cmd->add_option("--images", o->images, "--pairs: the folder of the images");
+  cmd->add_option("--output-dir", o->output_dir,
+                  "--pairs: the folder of the match files (NAME0__NAME1.txt), created");
+  cmd->add_option("--format", o->format, "--pairs: match file format")
+      ->check(CLI::IsMember({"txt", "json"}))
+      ->capture_default_str();
+  cmd->add_flag("--resume", o->resume,
+                "--pairs: continue the run in --output-dir, keeping its finished files");
+  cmd->add_flag("--overwrite", o->overwrite,
+                "--pairs: replace the match files of the run in --output-dir");
+  cmd->add_option("--cache-images", o->cache_images,
+                  "--pairs: images whose per-image results are kept in memory")
+      ->capture_default_str();
   cmd->callback([o] { RunMatch(*o); });
 }
 

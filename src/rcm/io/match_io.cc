@@ -311,10 +311,19 @@ MatchFile ReadJson(const std::string& path) {
 void WriteMatches(const std::string& path, const Matches& matches, const MatchFileInfo& info) {
   RCM_CHECK(!path.empty(), "no path given for the match file");
   CheckMatches(matches, path);
+  // Written beside and renamed over `path`: a run cut short never leaves half
+  // a file there (rcm sfm --resume and rcm match --pairs --resume keep files).
+  const std::string tmp = path + ".tmp";
   if (IsJson(path)) {
-    WriteJson(path, matches, info);
+    WriteJson(tmp, matches, info);
   } else {
-    WriteText(path, matches, info);
+    WriteText(tmp, matches, info);
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    RCM_THROW("cannot write ", path, ": renaming the finished file failed");
   }
 }
 

@@ -45,8 +45,9 @@ struct MatchFile {
 };
 
 // Writes (overwriting) `path`: JSON when the name ends in .json, text
-// otherwise. Throws rcm::Error naming the path when its folder does not exist,
-// the matches' arrays have different lengths, or writing fails.
+// otherwise. The file is written as `path`.tmp and renamed, so `path` is
+// either the whole new file or untouched. Throws rcm::Error naming the path when its folder does
+// not exist, the matches' arrays have different lengths, or writing fails.
 void WriteMatches(const std::string& path, const Matches& matches, const MatchFileInfo& info);
 
 // Reads a file written by WriteMatches (JSON when the name ends in .json).

@@ -10,6 +10,32 @@
 
 namespace rcm {
 
+PairsFile ReadPairsFile(const std::string& path) {
+  std::error_code ec;
+  RCM_CHECK(std::filesystem::is_regular_file(path, ec), "pairs file ", path, " does not exist");
+  std::ifstream in(path);
+  RCM_CHECK(in.good(), "cannot read pairs file ", path);
+  PairsFile file;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    const auto hash = line.find('#');
+    if (hash != std::string::npos) line = line.substr(0, hash);
+    std::istringstream fields(line);
+    std::string a, b, extra;
+    if (!(fields >> a)) continue;  // blank
+    const std::string where = "pairs file " + path + " line " + std::to_string(number) + ": ";
+    if (!(fields >> b) || fields >> extra) {
+      file.errors.push_back(where + "expected two image names");
+    } else if (a == b) {
+      file.errors.push_back(where + "pairs image '" + a + "' with itself");
+    } else {
+      file.pairs.push_back({a, b, number});
+    }
+  }
+  RCM_CHECK(!in.bad(), "cannot read pairs file ", path);
+  return file;
+}
+
 std::vector<ImagePair> SelectImagePairs(const std::vector<std::string>& names,
                                         const std::string& spec) {
   const int n = static_cast<int>(names.size());
@@ -34,28 +60,19 @@ std::vector<ImagePair> SelectImagePairs(const std::vector<std::string>& names,
   std::error_code ec;
   RCM_CHECK(std::filesystem::is_regular_file(spec, ec), "--pairs ", spec,
             " is neither exhaustive, sequential:K nor an existing pairs file");
-  std::ifstream file(spec);
-  RCM_CHECK(file.good(), "cannot read pairs file ", spec);
+  const PairsFile file = ReadPairsFile(spec);
+  if (!file.errors.empty()) RCM_THROW(file.errors.front());
   std::map<std::string, int> index;
   for (int i = 0; i < n; ++i) index[names[i]] = i;
   std::set<ImagePair> seen;
-  std::string line;
-  for (int number = 1; std::getline(file, line); ++number) {
-    const auto hash = line.find('#');
-    if (hash != std::string::npos) line = line.substr(0, hash);
-    std::istringstream fields(line);
-    std::string a, b, extra;
-    if (!(fields >> a)) continue;  // blank
-    RCM_CHECK(fields >> b && !(fields >> extra), "pairs file ", spec, " line ", number,
-              ": expected two image names");
-    for (const std::string* name : {&a, &b}) {
-      RCM_CHECK(index.count(*name), "pairs file ", spec, " line ", number, ": image '", *name,
+  for (const PairLine& p : file.pairs) {
+    for (const std::string* name : {&p.name0, &p.name1}) {
+      RCM_CHECK(index.count(*name), "pairs file ", spec, " line ", p.line, ": image '", *name,
                 "' is not among the images (", n, " readable in the folder)");
     }
-    RCM_CHECK(a != b, "pairs file ", spec, " line ", number, ": pairs image '", a,
-              "' with itself");
-    ImagePair p(std::min(index[a], index[b]), std::max(index[a], index[b]));
-    if (seen.insert(p).second) pairs.push_back(p);
+    const int a = index[p.name0], b = index[p.name1];
+    const ImagePair pair(std::min(a, b), std::max(a, b));
+    if (seen.insert(pair).second) pairs.push_back(pair);
   }
   RCM_CHECK(!pairs.empty(), "pairs file ", spec, " names no pairs");
   return pairs;

@@ -12,6 +12,26 @@ namespace rcm {
 // A pair of indices into the image list, first < second.
 using ImagePair = std::pair<int, int>;
 
+// One pair line of a pairs file: the two names as written, and its line number
+// (from 1).
+struct PairLine {
+  std::string name0, name1;
+  int line = 0;
+};
+
+// A pairs file read line by line: its pair lines in order, and one message
+// per malformed line ("pairs file F line N: ..."): not two names, or an image
+// paired with itself. Blank lines and '#' comments are skipped.
+struct PairsFile {
+  std::vector<PairLine> pairs;
+  std::vector<std::string> errors;
+};
+
+// Reads hloc's pairs format (one "name0 name1" per line). A malformed line
+// is reported in `errors` and the other lines are still read; only a missing
+// or unreadable file throws rcm::Error (naming it).
+PairsFile ReadPairsFile(const std::string& path);
+
 // `spec` is "exhaustive", "sequential:K" (K >= 1) or the path of a pairs file
 // naming images of `names` (file names relative to the image folder). Pairs
 // are unique, first < second, in the order found. Throws rcm::Error on a bad

@@ -38,5 +38,29 @@ TEST(ImagePairs, PairsFile) {
   testing::ExpectError([&] { SelectImagePairs(kNames, path); }, "names no pairs");
 }
 
+// A malformed line is reported with its line number and the other lines are
+// still read, in order, as written (no reordering, duplicates kept).
+TEST(ImagePairs, ReadPairsFileKeepsGoodLinesAndNamesBadOnes) {
+  const auto dir = testing::TempDir("read_pairs");
+  const auto path = (dir / "pairs.txt").string();
+  std::ofstream(path)
+      << "# header\nb.png a.png\nonly.png\nc.png c.png\n\na b c\nx/y.jpg z.jpg # c\n"
+      << "b.png a.png\n";
+  const PairsFile f = ReadPairsFile(path);
+  ASSERT_EQ(f.pairs.size(), 3u);
+  EXPECT_EQ(f.pairs[0].name0, "b.png");
+  EXPECT_EQ(f.pairs[0].name1, "a.png");
+  EXPECT_EQ(f.pairs[0].line, 2);
+  EXPECT_EQ(f.pairs[1].name0, "x/y.jpg");
+  EXPECT_EQ(f.pairs[1].line, 7);
+  EXPECT_EQ(f.pairs[2].line, 8);
+  ASSERT_EQ(f.errors.size(), 3u);
+  EXPECT_NE(f.errors[0].find("line 3: expected two image names"), std::string::npos);
+  EXPECT_NE(f.errors[1].find("line 4: pairs image 'c.png' with itself"), std::string::npos);
+  EXPECT_NE(f.errors[2].find("line 6: expected two image names"), std::string::npos);
+  EXPECT_NE(f.errors[0].find(path), std::string::npos);
+  testing::ExpectError([&] { ReadPairsFile((dir / "missing.txt").string()); }, "missing.txt");
+}
+
 }  // namespace
 }  // namespace rcm

@@ -5,9 +5,8 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
-#include <sstream>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "rcm/eval/runner.h"
 #include "rcm/io/image.h"
@@ -18,6 +17,7 @@
 #include "rcm/sfm/colmap_runner.h"
 #include "rcm/sfm/exif.h"
 #include "rcm/sfm/image_pairs.h"
+#include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -41,14 +41,7 @@ void Say(const SfmOptions& o, const std::string& line) {
 Json Settings(const SfmOptions& o, const std::vector<std::string>& images) {
   Json j;
   j["method"] = o.method;
-  if (!IsColmapSift(o)) {
-    j["weights"] = o.matcher.weights;
-    j["max_keypoints"] = o.matcher.max_keypoints;
-    j["match_threshold"] = o.matcher.match_threshold;
-    j["resize_long_side"] = o.matcher.resize_long_side;
-    j["max_features"] = o.matcher.max_features;
-    j["ratio"] = o.matcher.ratio;
-  }
+  if (!IsColmapSift(o)) j.update(MatcherSettingsJson(o.matcher));
   j["images"] = images;
   return j;
 }
@@ -123,10 +116,6 @@ ColmapCamera MakeCamera(const SfmOptions& o, const cv::Size& size,
     c.prior_focal_length = false;
   }
   return c;
-}
-
-std::string PairFileName(const std::string& a, const std::string& b) {
-  return SafeFileName(a) + "__" + SafeFileName(b) + ".txt";
 }
 
 void WriteLines(const fs::path& path, const std::vector<std::string>& lines) {
@@ -289,15 +278,14 @@ SfmResult RunSfm(const SfmOptions& options) {
     Progress progress("sfm " + o.method, static_cast<int>(pairs.size()), o.progress);
     const auto start = std::chrono::steady_clock::now();
     for (const auto& pair : pairs) {
-      const fs::path file = out / "matches" / PairFileName(r.images[pair.first], r.images[pair.second]);
+      const fs::path file =
+          out / "matches" / PairMatchFileName(r.images[pair.first], r.images[pair.second]);
       PairMatches pm{pair, {}};
       bool loaded = false;
-      if (o.resume && fs::exists(file, ec)) {
-        try {
-          pm.matches = ReadMatches(file.string()).matches;
+      if (o.resume) {
+        if (auto kept = ReadCompleteMatchFile(file.string())) {
+          pm.matches = std::move(kept->matches);
           loaded = true;
-        } catch (const Error&) {
-          // cut short by the interruption: matched again below
         }
       }
       if (!loaded) {
@@ -308,9 +296,7 @@ SfmResult RunSfm(const SfmOptions& options) {
         info.image1 = r.images[pair.second];
         info.size0 = {sizes[pair.first].width, sizes[pair.first].height};
         info.size1 = {sizes[pair.second].width, sizes[pair.second].height};
-        const std::string tmp = file.string() + ".tmp";
-        WriteMatches(tmp, pm.matches, info);
-        fs::rename(tmp, file);
+        WriteMatches(file.string(), pm.matches, info);  // whole or not at all
         ++r.pairs_matched;
       } else {
         ++r.pairs_resumed;
