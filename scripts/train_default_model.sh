@@ -29,7 +29,12 @@ base="$shared/pretrained/magicpoint_coco_s2.safetensors"
 test -f "$pack" || "$rcm" pack "$shared/data/train_photos" --output "$pack" --max-side 1024
 
 start=models/rcm.safetensors
+# Fine-tuning the shipped model wants a gentler start than training from the
+# descriptor stage: at 2e-4 with 20 warm-up steps its precision fell from 0.41
+# to 0.10 in 400 steps; at 1e-4 with 100 it rose (models/MODEL_CARD.md, pairs4).
+lr=1e-4 warmup=100
 if [ ! -f "$start" ]; then
+  lr=2e-4 warmup=50
   start="$run/descriptors/model.safetensors"
   test -f "$start" || "$rcm" train-descriptors --photos "$pack" --output "$run/descriptors" \
     --variant rcm --init-extractor "$base" --steps "${RCM_STAGE1_STEPS:-1500}" --batch 4 \
@@ -39,7 +44,7 @@ fi
 data="$shared/data"
 "$rcm" train --photos "$pack" --output "$run/pairs" --resume --init "$start" \
   --variant rcm --init-extractor "$base" \
-  --batch 1 --lr 2e-4 --warmup 50 --final-lr-ratio 0.1 --steps "${RCM_STAGE2_STEPS:-3000}" \
+  --batch 1 --lr "$lr" --warmup "$warmup" --final-lr-ratio 0.1 --steps "${RCM_STAGE2_STEPS:-3000}" \
   --max-keypoints 512 --pad-keypoints 512 --max-scale "${RCM_MAX_SCALE:-4}" --seed 3 \
   --coarse-log-unclamped --checkpoint-every 250 --keep 3 --validate-every 250 --validation-pairs 16 \
   --real-homography "$data/homography/graf" \
@@ -47,5 +52,5 @@ data="$shared/data"
   --real-pose-images "$data/pose/strecha_entry_p10/images" --real-every 500 \
   --threads "$threads" --workers 1 --max-seconds "${RCM_TRAIN_SECONDS:-3600}" "$@"
 "$rcm" export --weights "$run/pairs/checkpoints/$(cat "$run/pairs/checkpoints/latest")" \
-  --output "$run/rcm.safetensors" --force
+  --output "$run/rcm.safetensors" --match-threshold "${RCM_MATCH_THRESHOLD:-0.2}" --force
 echo "train_default_model: exported $run/rcm.safetensors"
