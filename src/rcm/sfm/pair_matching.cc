@@ -38,22 +38,21 @@ Json Settings(const PairMatchingOptions& o) {
   return j;
 }
 
-// Makes output_dir ready: new, resumed (same settings) or overwritten.
-void PrepareOutput(const PairMatchingOptions& o, const Json& settings) {
-  const fs::path out(o.output_dir);
+}  // namespace
+
+void PrepareRunFolder(const std::string& dir, const Json& settings, const RunFolderOptions& options,
+                      const std::function<void(const fs::path&)>& clear) {
+  const fs::path out(dir);
   std::error_code ec;
-  RCM_CHECK(!fs::exists(out, ec) || fs::is_directory(out, ec), "output folder ", o.output_dir,
+  RCM_CHECK(!fs::exists(out, ec) || fs::is_directory(out, ec), "output folder ", dir,
             " exists and is not a folder");
   const bool in_use = fs::exists(out, ec) && !fs::is_empty(out, ec);
-  if (in_use && o.overwrite) {
-    for (const auto& e : fs::directory_iterator(out)) {
-      if (e.is_regular_file() && IsMatchFile(e.path())) fs::remove(e.path(), ec);
-    }
-    fs::remove(out / kFailedFile, ec);
-  } else if (in_use && o.resume) {
+  if (in_use && options.overwrite) {
+    clear(out);
+  } else if (in_use && options.resume) {
     const fs::path run = out / kSettingsFile;
-    RCM_CHECK(fs::exists(run, ec), "output folder ", o.output_dir,
-              " holds no rcm match --pairs run (no run.json); refusing to resume into it");
+    RCM_CHECK(fs::exists(run, ec), "output folder ", dir, " holds no ", options.tool,
+              " run (no run.json); refusing to resume into it");
     Json before;
     try {
       std::ifstream in(run);
@@ -61,21 +60,17 @@ void PrepareOutput(const PairMatchingOptions& o, const Json& settings) {
     } catch (const std::exception& e) {
       RCM_THROW("cannot read ", run.string(), ": ", e.what());
     }
-    RCM_CHECK(before == settings, "cannot resume the run in ", o.output_dir,
-              ": its settings (run.json) differ from these (method, weights, matcher options, "
-              "image folder or format); use --overwrite to start over");
+    RCM_CHECK(before == settings, "cannot resume the run in ", dir,
+              ": its settings (run.json) differ from these (", options.settings_named,
+              "); use --overwrite to start over");
   } else if (in_use) {
-    RCM_THROW("output folder ", o.output_dir,
-              " exists and is not empty; pass --resume to continue its run, or --overwrite to "
-              "replace its match files");
+    RCM_THROW("output folder ", dir, " exists and is not empty; ", options.in_use_advice);
   }
   fs::create_directories(out, ec);
-  RCM_CHECK(fs::is_directory(out, ec), "cannot create the output folder ", o.output_dir);
+  RCM_CHECK(fs::is_directory(out, ec), "cannot create the output folder ", dir);
   std::ofstream(out / kSettingsFile) << settings.dump(2) << "\n";
   RCM_CHECK(fs::exists(out / kSettingsFile, ec), "cannot write ", (out / kSettingsFile).string());
 }
-
-}  // namespace
 
 std::string PairMatchFileName(const std::string& name0, const std::string& name1,
                               const std::string& extension) {
@@ -168,7 +163,20 @@ PairMatchingResult MatchPairsFile(const std::string& pairs_file,
   r.pairs = static_cast<int>(jobs.size());
   RCM_CHECK(r.pairs > 0 || !r.errors.empty(), "pairs file ", pairs_file, " names no pairs");
 
-  PrepareOutput(o, Settings(o));
+  RunFolderOptions folder;
+  folder.tool = "rcm match --pairs";
+  folder.resume = o.resume;
+  folder.overwrite = o.overwrite;
+  folder.settings_named = "method, weights, matcher options, image folder or format";
+  folder.in_use_advice =
+      "pass --resume to continue its run, or --overwrite to replace its match files";
+  PrepareRunFolder(o.output_dir, Settings(o), folder, [](const fs::path& out) {
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(out)) {
+      if (e.is_regular_file() && IsMatchFile(e.path())) fs::remove(e.path(), ec);
+    }
+    fs::remove(out / kFailedFile, ec);
+  });
   Progress progress("match " + MatcherMethodName(o.matcher.matcher.method),
                     static_cast<int>(jobs.size()), o.progress);
   for (const std::string& e : r.errors) progress.Warn(e);

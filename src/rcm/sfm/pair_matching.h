@@ -5,6 +5,8 @@
 // that fails its own pairs only.
 #pragma once
 
+#include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <ostream>
@@ -29,6 +31,31 @@ std::optional<MatchFile> ReadCompleteMatchFile(const std::string& path);
 // threshold when set, resize, features, ratio): what a resumed run must share
 // with the files already on disk.
 nlohmann::ordered_json MatcherSettingsJson(const MatcherOptions& matcher);
+
+// How a folder that holds one run of a tool (its settings in run.json beside
+// what the run wrote) is taken over; shared by `rcm match --pairs` and
+// `rcm sfm`.
+struct RunFolderOptions {
+  // The tool, named in the errors ("rcm sfm").
+  std::string tool;
+  // Continue the run in the folder: its run.json must equal the settings.
+  bool resume = false;
+  // Clear what the run wrote (the `clear` callback) and start over.
+  bool overwrite = false;
+  // The settings listed when a resumed run's differ ("method, weights, ...").
+  std::string settings_named;
+  // The advice of the error on a folder in use ("pass --resume to ...").
+  std::string in_use_advice;
+};
+
+// Makes `dir` ready for a run with `settings`: a new or empty folder, one
+// whose run has the same settings (resume) or one cleared by `clear`
+// (overwrite); then writes `settings` to dir/run.json. Throws rcm::Error
+// naming the folder when it is a file, holds something else, holds a run
+// with other settings or an unreadable run.json, or cannot be written.
+void PrepareRunFolder(const std::string& dir, const nlohmann::ordered_json& settings,
+                      const RunFolderOptions& options,
+                      const std::function<void(const std::filesystem::path&)>& clear);
 
 struct PairMatchingOptions {
   // The matcher (method, weights, ...) and its per-image cache.

@@ -47,36 +47,22 @@ Json Settings(const SfmOptions& o, const std::vector<std::string>& images) {
 }
 
 void PrepareOutput(const SfmOptions& o, const Json& settings) {
+  RunFolderOptions folder;
+  folder.tool = "rcm sfm";
+  folder.resume = o.resume;
+  folder.overwrite = o.overwrite;
+  folder.settings_named = "method, weights, matcher options or images";
+  folder.in_use_advice =
+      "pass --overwrite to replace what rcm sfm wrote there, or --resume to continue its run";
+  PrepareRunFolder(o.output, settings, folder, [](const fs::path& out) {
+    std::error_code ec;
+    for (const char* name : kOutputs) fs::remove_all(out / name, ec);
+  });
   const fs::path out(o.output);
   std::error_code ec;
-  RCM_CHECK(!fs::exists(out, ec) || fs::is_directory(out, ec), "output ", o.output,
-            " exists and is not a folder");
-  const bool in_use = fs::exists(out, ec) && !fs::is_empty(out, ec);
-  if (in_use && o.overwrite) {
-    for (const char* name : kOutputs) fs::remove_all(out / name, ec);
-  } else if (in_use && o.resume) {
-    const fs::path run = out / "run.json";
-    RCM_CHECK(fs::exists(run, ec), "output folder ", o.output,
-              " holds no rcm sfm run (no run.json); refusing to resume into it");
-    std::ifstream in(run);
-    Json before;
-    try {
-      before = Json::parse(in);
-    } catch (const std::exception& e) {
-      RCM_THROW("cannot read ", run.string(), ": ", e.what());
-    }
-    RCM_CHECK(before == settings, "cannot resume the run in ", o.output,
-              ": its settings (run.json) differ from these (method, weights, matcher options "
-              "or images); use --overwrite to start over");
-  } else if (in_use) {
-    RCM_THROW("output folder ", o.output,
-              " exists and is not empty; pass --overwrite to replace what rcm sfm wrote there, "
-              "or --resume to continue its run");
-  }
   fs::create_directories(out / "matches");
   fs::create_directories(out / "logs");
   for (const char* stale : {"database.db", "mapper", "sparse"}) fs::remove_all(out / stale, ec);
-  std::ofstream(out / "run.json") << settings.dump(2) << "\n";
 }
 
 std::vector<double> ParseNumbers(const std::string& s) {
