@@ -84,6 +84,47 @@ std::string KeyList(const std::vector<std::string>& keys, std::size_t max_listed
   return s;
 }
 
+// The JSON header [begin, end) of `file` as an object, rejecting duplicate
+// top-level keys (nlohmann would keep only one).
+json ParseHeader(const char* begin, const char* end, const std::string& file) {
+  std::set<std::string> seen_keys;
+  std::string duplicate_key;
+  const json::parser_callback_t on_event = [&](int depth, json::parse_event_t event, json& parsed) {
+    if (event == json::parse_event_t::key && depth == 1 && parsed.is_string()) {
+      const auto& key = parsed.get_ref<const std::string&>();
+      if (!seen_keys.insert(key).second && duplicate_key.empty()) duplicate_key = key;
+    }
+    return true;
+  };
+  json header;
+  try {
+    header = json::parse(begin, end, on_event);
+  } catch (const json::exception& e) {
+    RCM_THROW(file, " has a header that is not valid JSON: ", e.what());
+  }
+  if (!header.is_object()) {
+    RCM_THROW(file, " has a JSON header that is not an object (it is ", header.type_name(), ")");
+  }
+  if (!duplicate_key.empty()) RCM_THROW(file, ": key '", duplicate_key, "' appears twice");
+  return header;
+}
+
+// The header's "__metadata__" value as string entries.
+std::map<std::string, std::string> ParseMetadata(const json& value, const std::string& file) {
+  if (!value.is_object()) {
+    RCM_THROW(file, ": __metadata__ is not an object (it is ", value.type_name(), ")");
+  }
+  std::map<std::string, std::string> metadata;
+  for (const auto& [key, entry] : value.items()) {
+    if (!entry.is_string()) {
+      RCM_THROW(file, ": __metadata__ entry '", key, "' is not a string (it is ", entry.type_name(),
+                ")");
+    }
+    metadata[key] = entry.get<std::string>();
+  }
+  return metadata;
+}
+
 // Reads a whole file; throws naming `path`.
 std::string ReadWholeFile(const std::string& path) {
   std::error_code ec;
@@ -173,22 +214,10 @@ std::map<std::string, std::string> ReadSafetensorsMetadata(const std::string& pa
   if (!in.read(header.data(), static_cast<std::streamsize>(header_len))) {
     RCM_THROW(file, ": cannot read its ", header_len, "-byte header");
   }
-  json parsed;
-  try {
-    parsed = json::parse(header);
-  } catch (const json::exception& e) {
-    RCM_THROW(file, ": header is not valid JSON: ", e.what());
-  }
-  std::map<std::string, std::string> metadata;
-  if (!parsed.is_object()) RCM_THROW(file, ": header is not a JSON object");
+  const json parsed = ParseHeader(header.data(), header.data() + header.size(), file);
   const auto it = parsed.find(kMetadataKey);
-  if (it == parsed.end()) return metadata;
-  if (!it->is_object()) RCM_THROW(file, ": __metadata__ is not an object");
-  for (const auto& [key, value] : it->items()) {
-    if (!value.is_string()) RCM_THROW(file, ": __metadata__ entry '", key, "' is not a string");
-    metadata[key] = value.get<std::string>();
-  }
-  return metadata;
+  if (it == parsed.end()) return {};
+  return ParseMetadata(*it, file);
 }
 
 SafetensorsFile ParseSafetensors(const std::string& bytes, const std::string& path) {
@@ -212,42 +241,14 @@ SafetensorsFile ParseSafetensors(const std::string& bytes, const std::string& pa
   const char* data = header_end;
   const std::uint64_t data_size = bytes.size() - 8 - header_len;
 
-  // Parse, detecting duplicate top-level keys (nlohmann would keep only one).
-  std::set<std::string> seen_keys;
-  std::string duplicate_key;
-  const json::parser_callback_t on_event = [&](int depth, json::parse_event_t event, json& parsed) {
-    if (event == json::parse_event_t::key && depth == 1 && parsed.is_string()) {
-      const auto& key = parsed.get_ref<const std::string&>();
-      if (!seen_keys.insert(key).second && duplicate_key.empty()) duplicate_key = key;
-    }
-    return true;
-  };
-  json header;
-  try {
-    header = json::parse(header_begin, header_end, on_event);
-  } catch (const json::exception& e) {
-    RCM_THROW(file, " has a header that is not valid JSON: ", e.what());
-  }
-  if (!header.is_object()) {
-    RCM_THROW(file, " has a JSON header that is not an object (it is ", header.type_name(), ")");
-  }
-  if (!duplicate_key.empty()) RCM_THROW(file, ": key '", duplicate_key, "' appears twice");
+  const json header = ParseHeader(header_begin, header_end, file);
 
   SafetensorsFile result;
   std::vector<Entry> entries;
   entries.reserve(header.size());
   for (const auto& [key, value] : header.items()) {
     if (key == kMetadataKey) {
-      if (!value.is_object()) {
-        RCM_THROW(file, ": __metadata__ is not an object (it is ", value.type_name(), ")");
-      }
-      for (const auto& [mkey, mvalue] : value.items()) {
-        if (!mvalue.is_string()) {
-          RCM_THROW(file, ": __metadata__ entry '", mkey, "' is not a string (it is ",
-                    mvalue.type_name(), ")");
-        }
-        result.metadata[mkey] = mvalue.get<std::string>();
-      }
+      result.metadata = ParseMetadata(value, file);
       continue;
     }
     const std::string where = file + ": tensor '" + key + "'";
