@@ -116,7 +116,9 @@ void PrintModel(const ModelCeiling& m, const std::string& what) {
   std::cout << "\n#matches: per-pair mean; precision: share within 3 px of the GT warp. The "
                "switcher switched "
             << m.switched << " of " << m.pairs << " pairs and chose the larger-scale image as "
-            << "source in " << m.switch_right << " of " << m.switch_known << ".\n";
+            << "source in " << m.switch_right << " of " << m.switch_known << " ("
+            << m.switch_right_2to6 << " of " << m.switch_known_2to6
+            << " pairs at 2-6x scale change).\n";
 }
 
 // (Not rcm/eval/report.h's WriteJsonFile: that header's eval HomographyPair
@@ -261,6 +263,8 @@ void RunCeiling(CeilingCommandOptions o) {
     mj["switched"] = m.switched;
     mj["switch_right"] = m.switch_right;
     mj["switch_known"] = m.switch_known;
+    mj["switch_right_2to6"] = m.switch_right_2to6;
+    mj["switch_known_2to6"] = m.switch_known_2to6;
     for (int s = 0; s < 3; ++s) {
       const auto mode = static_cast<CeilingSwitch>(s);
       for (int r = 0; r < 2; ++r) {

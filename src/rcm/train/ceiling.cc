@@ -1,5 +1,6 @@
 #include "rcm/train/ceiling.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -378,6 +379,11 @@ ModelCeiling EvaluateModelCeiling(RcmModelImpl& model, const PairSource& source,
     if (truth) {
       ++out.switch_known;
       out.switch_right += (*truth == decision) ? 1 : 0;
+      const double zoom = d.scale ? std::max(*d.scale, 1.0 / *d.scale) : 0.0;
+      if (zoom >= 2.0 && zoom <= 6.0) {
+        ++out.switch_known_2to6;
+        out.switch_right_2to6 += (*truth == decision) ? 1 : 0;
+      }
     }
   }
   return out;

@@ -191,6 +191,10 @@ struct ModelCeiling {
   int64_t switched = 0;           // pairs the model switched
   int64_t switch_right = 0;       // its decision agrees with the larger scale (drawn or label)
   int64_t switch_known = 0;       // pairs where the larger scale is known
+  // The same over the pairs whose drawn scale change is 2–6× either way (the
+  // switcher's target range, issue 18: at least 85 % right).
+  int64_t switch_right_2to6 = 0;
+  int64_t switch_known_2to6 = 0;
 
   double Mean(CeilingSwitch s, CeilingRule r) const {
     return pairs > 0 ? static_cast<double>(stats[s][r].matches) / pairs : 0;

@@ -223,6 +223,8 @@ TEST_F(CeilingTest, ModelSettingsAreConsistent) {
   const ModelCeiling m = EvaluateModelCeiling(*model, *source, o);
   EXPECT_EQ(m.pairs, 2);
   EXPECT_EQ(m.switch_known, 2);
+  EXPECT_LE(m.switch_known_2to6, m.switch_known);
+  EXPECT_LE(m.switch_right_2to6, m.switch_known_2to6);
   for (int s = 0; s < 3; ++s) {
     const auto& many = m.stats[s][kManyToOne];
     const auto& one = m.stats[s][kOneToOne];
