@@ -1,15 +1,24 @@
 # python/: `import rcm` (issue 11), a pybind11 module over the OpenCV layer
 # (rcm_cv) and rcm_sfm: the matchers, the benchmarks of `rcm eval`, rcm sfm. Sits above src/ as
 # tools/ does. Built when pybind11 and Python's headers are found.
+# The package rcm/ (build/python/rcm): the extension rcm._rcm and the Python
+# files beside it (the Dask driver rcm.distributed, `python3 -m rcm`).
 pybind11_add_module(rcm_python MODULE rcm_module.cc)
-set_target_properties(rcm_python PROPERTIES OUTPUT_NAME rcm)
+set_target_properties(rcm_python PROPERTIES OUTPUT_NAME _rcm
+                      LIBRARY_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/rcm")
 target_link_libraries(rcm_python PRIVATE rcm_sfm)
 target_compile_definitions(rcm_python PRIVATE RCM_VERSION="${PROJECT_VERSION}")
 target_compile_options(rcm_python PRIVATE ${RCM_WARNINGS})
+set(RCM_PYTHON_FILES __init__.py __main__.py distributed.py)
+foreach(f IN LISTS RCM_PYTHON_FILES)
+  configure_file(rcm/${f} "${CMAKE_CURRENT_BINARY_DIR}/rcm/${f}" COPYONLY)
+endforeach()
 
-# `cmake --install build` puts the module where this Python finds it.
-set(RCM_PYTHON_INSTALL_DIR "${Python_SITEARCH}" CACHE PATH "Where the rcm Python module is installed")
-install(TARGETS rcm_python LIBRARY DESTINATION "${RCM_PYTHON_INSTALL_DIR}")
+# `cmake --install build` puts the package where this Python finds it.
+set(RCM_PYTHON_INSTALL_DIR "${Python_SITEARCH}" CACHE PATH "Where the rcm Python package is installed")
+install(TARGETS rcm_python LIBRARY DESTINATION "${RCM_PYTHON_INSTALL_DIR}/rcm")
+list(TRANSFORM RCM_PYTHON_FILES PREPEND rcm/)
+install(FILES ${RCM_PYTHON_FILES} DESTINATION "${RCM_PYTHON_INSTALL_DIR}/rcm")
 
 if(RCM_BUILD_TESTS)
   execute_process(COMMAND "${Python_EXECUTABLE}" -c "import pytest, numpy"
@@ -17,10 +26,19 @@ if(RCM_BUILD_TESTS)
   if(have_pytest EQUAL 0)
     add_test(NAME python/pytest
              COMMAND "${Python_EXECUTABLE}" -m pytest -q -p no:cacheprovider
+                     --ignore=${CMAKE_CURRENT_SOURCE_DIR}/tests/test_distributed.py
                      ${CMAKE_CURRENT_SOURCE_DIR}/tests)
     set_tests_properties(python/pytest PROPERTIES
-      ENVIRONMENT "PYTHONPATH=$<TARGET_FILE_DIR:rcm_python>;RCM_CLI=$<TARGET_FILE:rcm>;${RCM_TEST_MALLOC}"
+      ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};RCM_CLI=$<TARGET_FILE:rcm>;${RCM_TEST_MALLOC}"
       TIMEOUT 1800)  # 155 s on a quiet machine; 900+ s beside a training run
+    # rcm sfm on a Dask cluster of this machine (issue 19): its own scheduler
+    # and worker processes; skips without python3-distributed.
+    add_test(NAME python/distributed
+             COMMAND "${Python_EXECUTABLE}" -m pytest -q -p no:cacheprovider -rs
+                     ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_distributed.py)
+    set_tests_properties(python/distributed PROPERTIES
+      ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};RCM_CLI=$<TARGET_FILE:rcm>"
+      TIMEOUT 1800)
   else()
     message(STATUS "python: pytest or numpy missing for ${Python_EXECUTABLE}; python/pytest not registered")
   endif()

@@ -15,6 +15,7 @@ PACKAGES=(
   pybind11-dev python3-dev python3-pytest python3-opencv   # `import rcm` (python/), its tests and example
   opencv-doc              # real sample pairs (graf, box) for the README's first command
   colmap libsqlite3-dev   # rcm sfm: COLMAP 3.8's verification and mapper, its database
+  python3-distributed     # rcm sfm on a Dask cluster (python/rcm/distributed.py) and its tests
   clang libclang-rt-14-dev   # fuzzing and sanitizer builds (scripts/fuzz.sh, build-asan)
 )
 missing=()

@@ -47,6 +47,10 @@ void RunSfmCommand(SfmCommandOptions c) {
               << r.pairs_matched / std::max(r.matching_seconds, 1e-9) << " pairs/s";
   }
   std::cout << ")\n";
+  if (r.pairs_matched > 0) {
+    std::cout << "per-image work: " << r.extractions << " extractions for " << r.images.size()
+              << " images\n";
+  }
   if (!r.track_reports.empty()) {
     std::cout << "tracks (before verification):\n  merging    matches   kept    tracks  mean length\n";
     for (const auto& t : r.track_reports) {

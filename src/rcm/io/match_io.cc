@@ -49,29 +49,13 @@ void CheckMatches(const Matches& m, const std::string& path) {
   }
 }
 
-std::ofstream OpenForWriting(const std::string& path) {
-  const fs::path dir = fs::path(path).parent_path();
-  std::error_code ec;
-  if (!dir.empty() && !fs::is_directory(dir, ec)) {
-    RCM_THROW("cannot write ", path, ": folder ", dir.string(), " does not exist");
-  }
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  if (!out) RCM_THROW("cannot open ", path, " for writing");
-  return out;
-}
-
-void Finish(std::ofstream& out, const std::string& path) {
-  out.close();
-  if (!out) RCM_THROW("writing ", path, " failed (disk full?)");
-}
-
-void WriteText(const std::string& path, const Matches& m, const MatchFileInfo& info) {
+void WriteText(std::ostream& out, const std::string& path, const Matches& m,
+               const MatchFileInfo& info) {
   for (const std::string* s : {&info.method, &info.image0, &info.image1}) {
     if (s->find_first_of("\r\n") != std::string::npos) {
       RCM_THROW("cannot write ", path, ": a header field contains a line break (use .json)");
     }
   }
-  std::ofstream out = OpenForWriting(path);
   out << "# rcm matches\n"
       << "# method: " << info.method << "\n"
       << "# image0: " << info.image0 << "\n"
@@ -87,17 +71,15 @@ void WriteText(const std::string& path, const Matches& m, const MatchFileInfo& i
         << FormatFloat(m.points1[i].x) << ' ' << FormatFloat(m.points1[i].y) << ' '
         << FormatFloat(m.confidence[i]) << '\n';
   }
-  Finish(out, path);
 }
 
 // One match or keypoint per line, fields in the documented order; strings and
 // numbers formatted by nlohmann (invalid UTF-8 in a path is replaced).
-void WriteJson(const std::string& path, const Matches& m, const MatchFileInfo& info) {
+void WriteJson(std::ostream& out, const Matches& m, const MatchFileInfo& info) {
   const auto str = [](const std::string& v) {
     return json(v).dump(-1, ' ', false, json::error_handler_t::replace);
   };
   const auto num = [](float v) { return json(JsonFloat(v)).dump(); };
-  std::ofstream out = OpenForWriting(path);
   out << "{\n"
       << " \"method\": " << str(info.method) << ",\n"
       << " \"image0\": " << str(info.image0) << ",\n"
@@ -121,15 +103,14 @@ void WriteJson(const std::string& path, const Matches& m, const MatchFileInfo& i
     out << (i == 0 ? "\n  [" : ",\n  [") << num(p.x) << ", " << num(p.y) << "]";
   }
   out << (m.source_keypoints.empty() ? "]\n" : "\n ]\n") << "}\n";
-  Finish(out, path);
 }
 
-std::ifstream OpenForReading(const std::string& path) {
+std::ifstream OpenForReading(const std::string& path, const char* what = "match file") {
   std::error_code ec;
-  if (!fs::exists(path, ec)) RCM_THROW("match file ", path, " does not exist");
-  if (!fs::is_regular_file(path, ec)) RCM_THROW("match file ", path, " is not a regular file");
+  if (!fs::exists(path, ec)) RCM_THROW(what, " ", path, " does not exist");
+  if (!fs::is_regular_file(path, ec)) RCM_THROW(what, " ", path, " is not a regular file");
   std::ifstream in(path, std::ios::binary);
-  if (!in) RCM_THROW("cannot open match file ", path);
+  if (!in) RCM_THROW("cannot open ", what, " ", path);
   return in;
 }
 
@@ -308,23 +289,91 @@ MatchFile ReadJson(const std::string& path) {
 
 }  // namespace
 
-void WriteMatches(const std::string& path, const Matches& matches, const MatchFileInfo& info) {
+std::string FormatMatches(const std::string& path, const Matches& matches,
+                          const MatchFileInfo& info) {
   RCM_CHECK(!path.empty(), "no path given for the match file");
   CheckMatches(matches, path);
+  std::ostringstream out;
+  if (IsJson(path)) {
+    WriteJson(out, matches, info);
+  } else {
+    WriteText(out, path, matches, info);
+  }
+  return out.str();
+}
+
+void WriteMatches(const std::string& path, const Matches& matches, const MatchFileInfo& info) {
+  WriteFileWhole(path, FormatMatches(path, matches, info));
+}
+
+void WriteFileWhole(const std::string& path, const std::string& bytes) {
+  RCM_CHECK(!path.empty(), "no path given for the file to write");
+  const fs::path dir = fs::path(path).parent_path();
+  std::error_code ec;
+  if (!dir.empty() && !fs::is_directory(dir, ec)) {
+    RCM_THROW("cannot write ", path, ": folder ", dir.string(), " does not exist");
+  }
   // Written beside and renamed over `path`: a run cut short never leaves half
   // a file there (rcm sfm --resume and rcm match --pairs --resume keep files).
   const std::string tmp = path + ".tmp";
-  if (IsJson(path)) {
-    WriteJson(tmp, matches, info);
-  } else {
-    WriteText(tmp, matches, info);
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) RCM_THROW("cannot open ", tmp, " for writing");
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out.close();
+    if (!out) {
+      fs::remove(tmp, ec);
+      RCM_THROW("writing ", path, " failed (disk full?)");
+    }
   }
-  std::error_code ec;
   fs::rename(tmp, path, ec);
   if (ec) {
     fs::remove(tmp, ec);
     RCM_THROW("cannot write ", path, ": renaming the finished file failed");
   }
+}
+
+std::string FormatKeypoints(const std::vector<Point2f>& keypoints, const std::string& image) {
+  RCM_CHECK(image.find_first_of("\r\n") == std::string::npos,
+            "cannot write the keypoints of an image whose name contains a line break");
+  std::ostringstream out;
+  out << "# rcm keypoints\n# image: " << image << "\n# num_keypoints: " << keypoints.size()
+      << "\n# columns: x y\n";
+  for (std::size_t i = 0; i < keypoints.size(); ++i) {
+    const Point2f& p = keypoints[i];
+    RCM_CHECK(std::isfinite(p.x) && std::isfinite(p.y), "cannot write the keypoints of ", image,
+              ": keypoint ", i, " has a non-finite value");
+    out << FormatFloat(p.x) << ' ' << FormatFloat(p.y) << '\n';
+  }
+  return out.str();
+}
+
+std::vector<Point2f> ReadKeypoints(const std::string& path) {
+  std::ifstream in = OpenForReading(path, "keypoint file");
+  std::vector<Point2f> keypoints;
+  long long declared = -1;
+  std::vector<float> values;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.rfind("# num_keypoints: ", 0) == 0) {
+      char* end = nullptr;
+      declared = std::strtoll(line.c_str() + 17, &end, 10);
+      RCM_CHECK(*end == '\0' && declared >= 0, "keypoint file ", path, " line ", number,
+                ": expected a keypoint count: '", line, "'");
+      continue;
+    }
+    if (line.empty() || line[0] == '#') continue;
+    RCM_CHECK(ParseFloats(line, &values) && values.size() == 2, "keypoint file ", path, " line ",
+              number, ": expected 2 numbers x y: '", line, "'");
+    keypoints.push_back({values[0], values[1]});
+  }
+  RCM_CHECK(!in.bad(), "reading keypoint file ", path, " failed");
+  RCM_CHECK(declared >= 0, "keypoint file ", path, " has no '# num_keypoints:' line");
+  RCM_CHECK(static_cast<std::size_t>(declared) == keypoints.size(), "keypoint file ", path,
+            " declares num_keypoints: ", declared, " but has ", keypoints.size(),
+            " rows (truncated?)");
+  return keypoints;
 }
 
 MatchFile ReadMatches(const std::string& path) {

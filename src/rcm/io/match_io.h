@@ -50,6 +50,27 @@ struct MatchFile {
 // not exist, the matches' arrays have different lengths, or writing fails.
 void WriteMatches(const std::string& path, const Matches& matches, const MatchFileInfo& info);
 
+// The bytes WriteMatches(path, ...) writes (JSON when path ends in .json),
+// for a caller that stores them elsewhere (rcm sfm's shards, issue 19).
+// Throws as WriteMatches does on bad matches.
+std::string FormatMatches(const std::string& path, const Matches& matches,
+                          const MatchFileInfo& info);
+
+// Writes `bytes` to `path` whole or not at all: as `path`.tmp, then renamed
+// over `path`. Throws rcm::Error naming the path when its folder does not
+// exist or writing fails.
+void WriteFileWhole(const std::string& path, const std::string& bytes);
+
+// Keypoint files (rcm sfm's per-image keypoints, OUTPUT/keypoints/): a header
+// ("# rcm keypoints", "# image: NAME", "# num_keypoints: N", "# columns: x y")
+// and one "x y" row per keypoint in the shortest form that reads back to the
+// same float. FormatKeypoints gives the bytes; throws rcm::Error on a
+// non-finite keypoint or a name with a line break.
+std::string FormatKeypoints(const std::vector<Point2f>& keypoints, const std::string& image);
+// Reads one back; throws rcm::Error naming the path and line on a missing,
+// malformed or truncated file.
+std::vector<Point2f> ReadKeypoints(const std::string& path);
+
 // Reads a file written by WriteMatches (JSON when the name ends in .json).
 // Text files may also be bare "x0 y0 x1 y1 c" rows without a header. Throws
 // rcm::Error naming the path and line (text) or key (JSON) on a missing or

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -105,6 +106,54 @@ TEST_F(MatchIoTest, JsonRoundTripIsExact) {
     EXPECT_EQ(read.matches.source_keypoints[i].x, m.source_keypoints[i].x);
     EXPECT_EQ(read.matches.source_keypoints[i].y, m.source_keypoints[i].y);
   }
+}
+
+TEST_F(MatchIoTest, FormatMatchesGivesTheBytesWriteMatchesWrites) {
+  const Matches m = RandomMatches(50, &rng_);
+  for (const char* name : {"f.txt", "f.json"}) {
+    const std::string path = (dir_ / name).string();
+    WriteMatches(path, m, Info());
+    std::ifstream in(path, std::ios::binary);
+    const std::string written((std::istreambuf_iterator<char>(in)), {});
+    EXPECT_EQ(FormatMatches(path, m, Info()), written) << name;
+    EXPECT_FALSE(fs::exists(path + ".tmp")) << name;
+  }
+}
+
+TEST_F(MatchIoTest, WriteFileWholeReplacesOrLeavesAlone) {
+  const std::string path = (dir_ / "w.txt").string();
+  WriteFileWhole(path, "first");
+  WriteFileWhole(path, "second\n");
+  std::ifstream in(path, std::ios::binary);
+  EXPECT_EQ(std::string((std::istreambuf_iterator<char>(in)), {}), "second\n");
+  EXPECT_ERROR_HAS(WriteFileWhole((dir_ / "none" / "w.txt").string(), "x"), "does not exist");
+}
+
+TEST_F(MatchIoTest, KeypointsRoundTripIsExact) {
+  const Matches m = RandomMatches(200, &rng_);
+  const std::string path = (dir_ / "k.txt").string();
+  WriteFileWhole(path, FormatKeypoints(m.source_keypoints, "sub/a b.jpg"));
+  const std::vector<Point2f> read = ReadKeypoints(path);
+  ASSERT_EQ(read.size(), m.source_keypoints.size());
+  for (std::size_t i = 0; i < read.size(); ++i) {
+    EXPECT_EQ(read[i].x, m.source_keypoints[i].x);
+    EXPECT_EQ(read[i].y, m.source_keypoints[i].y);
+  }
+  WriteFileWhole(path, FormatKeypoints({}, "empty.png"));
+  EXPECT_TRUE(ReadKeypoints(path).empty());
+}
+
+TEST_F(MatchIoTest, BadKeypointFilesNameTheProblem) {
+  const std::string path = (dir_ / "k.txt").string();
+  std::string bytes = FormatKeypoints({{1.f, 2.f}, {3.f, 4.f}}, "a.png");
+  WriteFileWhole(path, bytes.substr(0, bytes.size() - 2));  // the last row cut
+  EXPECT_ERROR_HAS(ReadKeypoints(path), "line 6");
+  WriteFileWhole(path, bytes.substr(0, bytes.find("3 4")));
+  EXPECT_ERROR_HAS(ReadKeypoints(path), "declares num_keypoints: 2 but has 1");
+  WriteFileWhole(path, "1 2\n");
+  EXPECT_ERROR_HAS(ReadKeypoints(path), "no '# num_keypoints:' line");
+  EXPECT_ERROR_HAS(ReadKeypoints((dir_ / "none.txt").string()), "keypoint file");
+  EXPECT_ERROR_HAS(FormatKeypoints({{NAN, 1.f}}, "a.png"), "non-finite");
 }
 
 TEST_F(MatchIoTest, EmptyMatchesRoundTrip) {

@@ -5,7 +5,7 @@
 find_package(SQLite3 REQUIRED)
 add_library(rcm_sfm image_pairs.cc tracks.cc colmap_database.cc colmap_model.cc
                     colmap_runner.cc exif.cc sfm_evaluation.cc pair_matching.cc
-                    reconstruction.cc)
+                    sfm_shards.cc reconstruction.cc)
 target_link_libraries(rcm_sfm PUBLIC rcm_cv SQLite::SQLite3)
 target_compile_options(rcm_sfm PRIVATE ${RCM_WARNINGS})
 
@@ -14,4 +14,5 @@ rcm_add_test(sfm tracks SOURCES tracks_test.cc LIBS rcm_sfm)
 rcm_add_test(sfm colmap_database SOURCES colmap_database_test.cc LIBS rcm_sfm)
 rcm_add_test(sfm sfm_evaluation SOURCES sfm_evaluation_test.cc LIBS rcm_sfm)
 rcm_add_test(sfm pair_matching SOURCES pair_matching_test.cc LIBS rcm_sfm)
+rcm_add_test(sfm sfm_shards SOURCES sfm_shards_test.cc LIBS rcm_sfm)
 rcm_add_test(sfm reconstruction SOURCES reconstruction_test.cc LIBS rcm_sfm)

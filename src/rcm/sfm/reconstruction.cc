@@ -18,6 +18,7 @@
 #include "rcm/sfm/exif.h"
 #include "rcm/sfm/image_pairs.h"
 #include "rcm/sfm/pair_matching.h"
+#include "rcm/sfm/sfm_shards.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -28,8 +29,9 @@ using Json = nlohmann::ordered_json;
 namespace {
 
 // What rcm sfm writes into its output folder (and --overwrite removes).
-const char* const kOutputs[] = {"database.db", "matches", "mapper", "sparse", "logs",
-                                "pairs.txt",   "image_list.txt", "run.json"};
+const char* const kOutputs[] = {"database.db",    "matches",  "keypoints", "mapper", "sparse",
+                                "logs",           "pairs.txt", "image_list.txt", "run.json",
+                                "failed.txt"};
 
 bool IsColmapSift(const SfmOptions& o) { return o.method == "colmap-sift"; }
 
@@ -60,9 +62,20 @@ void PrepareOutput(const SfmOptions& o, const Json& settings) {
   });
   const fs::path out(o.output);
   std::error_code ec;
-  fs::create_directories(out / "matches");
+  fs::create_directories(out / kSfmMatchesDir);
+  fs::create_directories(out / kSfmKeypointsDir);
   fs::create_directories(out / "logs");
   for (const char* stale : {"database.db", "mapper", "sparse"}) fs::remove_all(out / stale, ec);
+}
+
+// COLMAP, logging into OUTPUT/logs; throws rcm::Error when it is missing.
+ColmapRunner Colmap(const SfmOptions& o) {
+  ColmapRunner colmap;
+  colmap.executable = o.colmap;
+  colmap.log_dir = fs::path(o.output) / "logs";
+  RCM_CHECK(colmap.Available(), "COLMAP executable '", o.colmap,
+            "' not found (Debian: apt install colmap; or pass --colmap PATH)");
+  return colmap;
 }
 
 std::vector<double> ParseNumbers(const std::string& s) {
@@ -168,62 +181,124 @@ void SfmOptions::Check() const {
   }
 }
 
-SfmResult RunSfm(const SfmOptions& options) {
-  SfmOptions o = options;
+SfmPlan PlanSfm(const SfmOptions& options) {
+  SfmPlan plan;
+  SfmOptions& o = plan.options;
+  o = options;
   o.Check();
-  SfmResult r;
   std::error_code ec;
   RCM_CHECK(fs::is_directory(o.images, ec), "image folder ", o.images, " does not exist");
   RCM_CHECK(!fs::exists(o.output, ec) ||
                 fs::weakly_canonical(o.output) != fs::weakly_canonical(o.images),
             "the output folder must not be the image folder");
   // 1. Images: unreadable ones are skipped and reported.
-  std::vector<std::string> paths;
-  std::vector<cv::Size> sizes;
   for (const std::string& name : ListPhotoFiles(o.images)) {
     const std::string path = (fs::path(o.images) / name).string();
     try {
       const cv::Mat image = ReadGrayImage(path);
-      r.images.push_back(name);
-      paths.push_back(path);
-      sizes.push_back(image.size());
+      plan.images.push_back(name);
+      plan.paths.push_back(path);
+      plan.sizes.push_back(image.size());
     } catch (const Error& e) {
-      r.skipped.push_back(name + ": " + e.what());
+      plan.skipped.push_back(name + ": " + e.what());
       Say(o, "skipping unreadable image " + name + " (" + e.what() + ")");
     }
   }
-  RCM_CHECK(r.images.size() >= 2, "fewer than two readable images in ", o.images, " (",
-            r.images.size(), " readable, ", r.skipped.size(), " skipped)");
-  const auto pairs = SelectImagePairs(r.images, o.pairs);
-  r.pairs = static_cast<int>(pairs.size());
+  RCM_CHECK(plan.images.size() >= 2, "fewer than two readable images in ", o.images, " (",
+            plan.images.size(), " readable, ", plan.skipped.size(), " skipped)");
+  // 2. Pairs.
+  plan.pairs = SelectImagePairs(plan.images, o.pairs);
   if (!IsColmapSift(o)) {
     o.matcher.method = ParseMatcherMethod(o.method);
     if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
       o.matcher.weights = DefaultWeightsPath(o.matcher.method);
     }
   }
-  PrepareOutput(o, Settings(o, r.images));
+  PrepareOutput(o, Settings(o, plan.images));
+  Colmap(o);  // before any matching: hours of it would be lost at the end
   const fs::path out(o.output);
-  ColmapRunner colmap;
-  colmap.executable = o.colmap;
-  colmap.log_dir = out / "logs";
-  RCM_CHECK(colmap.Available(), "COLMAP executable '", o.colmap,
-            "' not found (Debian: apt install colmap; or pass --colmap PATH)");
   {
     std::vector<std::string> lines;
-    for (const auto& [a, b] : pairs) lines.push_back(r.images[a] + " " + r.images[b]);
+    for (const auto& [a, b] : plan.pairs) lines.push_back(plan.images[a] + " " + plan.images[b]);
     WriteLines(out / "pairs.txt", lines);
-    WriteLines(out / "image_list.txt", r.images);
+    WriteLines(out / "image_list.txt", plan.images);
   }
   if (o.single_camera) {
-    for (const auto& s : sizes) {
-      RCM_CHECK(s == sizes[0], "images of different sizes (", sizes[0].width, "x",
-                sizes[0].height, " and ", s.width, "x", s.height,
+    for (const auto& s : plan.sizes) {
+      RCM_CHECK(s == plan.sizes[0], "images of different sizes (", plan.sizes[0].width, "x",
+                plan.sizes[0].height, " and ", s.width, "x", s.height,
                 ") cannot share one camera; pass --camera-per-image");
     }
   }
-  const std::string db_path = (out / "database.db").string();
+  if (!IsColmapSift(o)) {
+    for (int p = 0; p < static_cast<int>(plan.pairs.size()); ++p) {
+      const auto& [a, b] = plan.pairs[p];
+      const fs::path file = out / kSfmMatchesDir / PairMatchFileName(plan.images[a], plan.images[b]);
+      if (!(o.resume && ReadCompleteMatchFile(file.string()))) plan.todo.push_back(p);
+    }
+  }
+  return plan;
+}
 
+SfmResult RunSfm(const SfmOptions& options) {
+  const SfmPlan plan = PlanSfm(options);
+  SfmMatchingReport matching;
+  if (!plan.todo.empty()) {
+    // 3. Matching in this process: one shard of every pair left, each file
+    // stored as it is made so that an interrupted run keeps what it matched.
+    const SfmOptions& o = plan.options;
+    ImageSetMatcherOptions so;
+    so.matcher = o.matcher;
+    so.cache_images = o.cache_images;
+    auto matcher = CreateImageSetMatcher(plan.paths, so);
+    SfmShard shard;
+    for (const int p : plan.todo) shard.pairs.push_back(plan.pairs[p]);
+    Progress progress("sfm " + o.method, static_cast<int>(plan.pairs.size()), o.progress);
+    for (size_t i = plan.todo.size(); i < plan.pairs.size(); ++i) progress.Step(false, true);
+    const auto sink = [&](const SfmShardFile& file) {
+      StoreSfmShardFiles(o.output, {file});
+      if (fs::path(file.path).parent_path() == kSfmMatchesDir) progress.Step(false);
+    };
+    SfmShardResult r = MatchSfmShard(shard, plan.images, o.method, *matcher, sink);
+    for (const std::string& e : r.errors) {
+      progress.Warn(e);
+      progress.Step(true);
+    }
+    progress.Finish();
+    matching.pairs_matched = r.pairs_matched;
+    matching.seconds = r.seconds;
+    matching.extractions = r.stats.extractions;
+    matching.errors = std::move(r.errors);
+  }
+  return FinishSfm(plan, matching);
+}
+
+SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
+  const SfmOptions& o = plan.options;
+  SfmResult r;
+  r.images = plan.images;
+  r.skipped = plan.skipped;
+  r.pairs = static_cast<int>(plan.pairs.size());
+  r.pairs_matched = matching.pairs_matched;
+  r.pairs_resumed = static_cast<int>(plan.pairs.size() - plan.todo.size());
+  r.matching_seconds = matching.seconds;
+  r.extractions = matching.extractions;
+  const fs::path out(o.output);
+  std::error_code ec;
+  if (!matching.errors.empty()) {
+    std::ofstream failed(out / "failed.txt");
+    for (const std::string& e : matching.errors) failed << e << "\n";
+    RCM_THROW(matching.errors.size(), " of ", plan.todo.size(), " pairs failed to match (listed in ",
+              (out / "failed.txt").string(), "); first: ", matching.errors[0],
+              ". The other pairs' matches are kept: fix the input and pass --resume");
+  }
+  fs::remove(out / "failed.txt", ec);
+  const std::vector<std::string>& paths = plan.paths;
+  const std::vector<cv::Size>& sizes = plan.sizes;
+  const auto& pairs = plan.pairs;
+  const ColmapRunner colmap = Colmap(o);
+  const std::string db_path = (out / "database.db").string();
+  fs::remove(db_path, ec);
   if (IsColmapSift(o)) {
     // COLMAP's own pipeline: SIFT extraction and matching on the CPU.
     std::vector<std::string> args = {"--database_path", db_path, "--image_path", o.images,
@@ -255,48 +330,38 @@ SfmResult RunSfm(const SfmOptions& options) {
       colmap.Run("matches_importer", margs);
     }
   } else {
-    // 3. Matching, each pair kept on disk as it completes.
-    ImageSetMatcherOptions so;
-    so.matcher = o.matcher;
-    so.cache_images = o.cache_images;
-    auto matcher = CreateImageSetMatcher(paths, so);
+    // The pairs' matches from their files, in the plan's order.
     std::vector<PairMatches> raw;
-    Progress progress("sfm " + o.method, static_cast<int>(pairs.size()), o.progress);
-    const auto start = std::chrono::steady_clock::now();
     for (const auto& pair : pairs) {
-      const fs::path file =
-          out / "matches" / PairMatchFileName(r.images[pair.first], r.images[pair.second]);
-      PairMatches pm{pair, {}};
-      bool loaded = false;
-      if (o.resume) {
-        if (auto kept = ReadCompleteMatchFile(file.string())) {
-          pm.matches = std::move(kept->matches);
-          loaded = true;
+      const fs::path file = out / kSfmMatchesDir /
+                            PairMatchFileName(r.images[pair.first], r.images[pair.second]);
+      auto kept = ReadCompleteMatchFile(file.string());
+      RCM_CHECK(kept.has_value(), "pair ", r.images[pair.first], " ", r.images[pair.second],
+                " has no complete match file ", file.string(), "; pass --resume to match it");
+      raw.push_back({pair, std::move(kept->matches)});
+    }
+    // 4. Tracks: the three modes side by side, the chosen one for COLMAP.
+    // Each image's detected keypoints: from its file, or computed here.
+    std::vector<std::vector<Point2f>> detected(paths.size());
+    std::unique_ptr<ImageSetMatcher> local;
+    for (int i = 0; i < static_cast<int>(paths.size()); ++i) {
+      const fs::path file = out / kSfmKeypointsDir / (SafeFileName(r.images[i]) + ".txt");
+      if (fs::is_regular_file(file, ec)) {
+        try {
+          detected[i] = ReadKeypoints(file.string());
+          continue;
+        } catch (const Error&) {
+          // Unreadable: computed again below.
         }
       }
-      if (!loaded) {
-        pm.matches = matcher->Match(pair.first, pair.second);
-        MatchFileInfo info;
-        info.method = o.method;
-        info.image0 = r.images[pair.first];
-        info.image1 = r.images[pair.second];
-        info.size0 = {sizes[pair.first].width, sizes[pair.first].height};
-        info.size1 = {sizes[pair.second].width, sizes[pair.second].height};
-        WriteMatches(file.string(), pm.matches, info);  // whole or not at all
-        ++r.pairs_matched;
-      } else {
-        ++r.pairs_resumed;
+      if (!local) {
+        ImageSetMatcherOptions so;
+        so.matcher = o.matcher;
+        so.cache_images = 1;
+        local = CreateImageSetMatcher(paths, so);
       }
-      raw.push_back(std::move(pm));
-      progress.Step(false, loaded);
+      detected[i] = local->Keypoints(i);
     }
-    progress.Finish();
-    r.matching_seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-
-    // 4. Tracks: the three modes side by side, the chosen one for COLMAP.
-    std::vector<std::vector<Point2f>> detected;
-    for (int i = 0; i < static_cast<int>(paths.size()); ++i) detected.push_back(matcher->Keypoints(i));
     TrackGraph chosen;
     for (TrackMerging mode : {TrackMerging::kNone, TrackMerging::kQuantize, TrackMerging::kSnap}) {
       TrackOptions t = o.tracks;

@@ -14,12 +14,14 @@
 #pragma once
 
 #include <filesystem>
+#include <opencv2/core.hpp>
 #include <ostream>
 #include <string>
 #include <vector>
 
 #include "rcm/matching/matcher.h"
 #include "rcm/sfm/colmap_database.h"
+#include "rcm/sfm/image_pairs.h"
 #include "rcm/sfm/tracks.h"
 
 namespace rcm {
@@ -72,6 +74,9 @@ struct SfmResult {
   std::vector<std::string> skipped;  // unreadable, with the reason
   int pairs = 0, pairs_matched = 0, pairs_resumed = 0;
   double matching_seconds = 0;
+  // Per-image computations of the matching (cache misses over all matchers):
+  // one per image at best; more when a cache or the shards repeat work.
+  int64_t extractions = 0;
   // The three merging modes side by side (not for colmap-sift).
   std::vector<TrackReport> track_reports;
   int64_t verified_matches = 0;  // inliers of COLMAP's verification
@@ -82,7 +87,52 @@ struct SfmResult {
 
 // Throws rcm::Error naming the problem: no readable images (or fewer than 2),
 // a bad pairs spec or file, an output folder in use, a resume with other
-// settings, COLMAP missing or failing, or a mapper that registered nothing.
+// settings, COLMAP missing or failing, pairs that failed to match (their
+// message; the others' matches are kept for --resume), or a mapper that
+// registered nothing. RunSfm is PlanSfm, the plan's pairs matched in this
+// process (MatchSfmShard, sfm_shards.h), and FinishSfm.
 SfmResult RunSfm(const SfmOptions& options);
+
+// rcm sfm in steps that any scheduler can drive (issue 19): PlanSfm here,
+// the pairs still to match cut into shards and matched anywhere
+// (sfm_shards.h), their files stored in OUTPUT, then FinishSfm here.
+struct SfmPlan {
+  // The options checked, with the method parsed into matcher.method and the
+  // shipped weights filled in when none were given.
+  SfmOptions options;
+  // The images used (names relative to options.images, sorted), their paths
+  // and sizes; the unreadable ones skipped, with the reason.
+  std::vector<std::string> images;
+  std::vector<std::string> paths;
+  std::vector<cv::Size> sizes;
+  std::vector<std::string> skipped;
+  // Every pair, in the database's order.
+  std::vector<ImagePair> pairs;
+  // The pairs (indices into `pairs`) with no complete match file in
+  // OUTPUT/matches: all of them unless resuming. Empty for colmap-sift.
+  std::vector<int> todo;
+};
+
+// Steps 1–2 of RunSfm: reads the images (skipping unreadable ones), selects
+// the pairs, takes over the output folder (new, --resume or --overwrite, as
+// RunSfm) and writes pairs.txt and image_list.txt there. Throws as RunSfm.
+SfmPlan PlanSfm(const SfmOptions& options);
+
+// How the plan's matching went, for FinishSfm's checks and report.
+struct SfmMatchingReport {
+  int pairs_matched = 0;            // matched by this run
+  double seconds = 0;               // matching's wall time
+  int64_t extractions = 0;          // per-image computations, over all matchers
+  std::vector<std::string> errors;  // pairs that failed, one message each
+};
+
+// Steps 4–6 of RunSfm over the match files in OUTPUT/matches (all of the
+// plan's pairs, read in the plan's order) and the keypoint files in
+// OUTPUT/keypoints (an image without one has its keypoints computed here):
+// tracks, the database, COLMAP's verification and mapper. The database does
+// not depend on where or in which order the pairs were matched. Throws
+// rcm::Error when `matching` has errors (the first named, with their count),
+// when a pair has no complete match file, or as RunSfm.
+SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching);
 
 }  // namespace rcm

@@ -49,7 +49,9 @@ TEST(Reconstruction, SiftOnEntryP10RegistersEveryImageAndResumes) {
   EXPECT_NE(r.skipped[0].find("zz_corrupt.jpg"), std::string::npos);
   EXPECT_EQ(r.pairs, 45);
   EXPECT_EQ(r.pairs_matched, 45);
+  EXPECT_EQ(r.extractions, 10);  // each image once: all ten fit the cache
   EXPECT_EQ(r.registered, 10);
+  EXPECT_TRUE(fs::exists(dir / "out" / "keypoints" / "entry-P10_0009.png.txt"));
   EXPECT_GT(r.verified_matches, 1000);
   ASSERT_EQ(r.track_reports.size(), 3u);  // SIFT: the same tracks in every mode
   EXPECT_EQ(r.track_reports[0].tracks, r.track_reports[2].tracks);
@@ -68,6 +70,7 @@ TEST(Reconstruction, SiftOnEntryP10RegistersEveryImageAndResumes) {
   const SfmResult again = RunSfm(o);
   EXPECT_EQ(again.pairs_resumed, 45);
   EXPECT_EQ(again.pairs_matched, 0);
+  EXPECT_EQ(again.extractions, 0);  // keypoints read back too: no image decoded for matching
   EXPECT_EQ(again.registered, 10);
   // Resuming with other matcher settings is refused.
   o.matcher.resize_long_side = 800;

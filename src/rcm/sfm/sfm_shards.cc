@@ -1,0 +1,112 @@
+#include "rcm/sfm/sfm_shards.h"
+
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <set>
+
+#include "rcm/eval/runner.h"
+#include "rcm/io/match_io.h"
+#include "rcm/sfm/pair_matching.h"
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+namespace fs = std::filesystem;
+
+std::vector<SfmShard> ShardSfmPairs(const std::vector<ImagePair>& pairs, int block_images) {
+  RCM_CHECK(block_images >= 1, "block_images must be >= 1, got ", block_images);
+  std::map<std::pair<int, int>, SfmShard> by_blocks;
+  for (const ImagePair& p : pairs) {
+    const int a = p.first / block_images, b = p.second / block_images;
+    by_blocks[{std::min(a, b), std::max(a, b)}].pairs.push_back(p);
+  }
+  std::vector<SfmShard> shards;
+  for (auto& [blocks, shard] : by_blocks) {
+    shard.index = static_cast<int>(shards.size());
+    shards.push_back(std::move(shard));
+  }
+  return shards;
+}
+
+int64_t ShardImageVisits(const std::vector<SfmShard>& shards) {
+  int64_t visits = 0;
+  for (const SfmShard& s : shards) {
+    std::set<int> images;
+    for (const ImagePair& p : s.pairs) images.insert({p.first, p.second});
+    visits += static_cast<int64_t>(images.size());
+  }
+  return visits;
+}
+
+SfmShardResult MatchSfmShard(const SfmShard& shard, const std::vector<std::string>& names,
+                             const std::string& method, ImageSetMatcher& matcher,
+                             const std::function<void(const SfmShardFile&)>& sink) {
+  SfmShardResult r;
+  r.index = shard.index;
+  const ImageSetMatcherStats before = matcher.stats();
+  const auto start = std::chrono::steady_clock::now();
+  const auto emit = [&](SfmShardFile file) {
+    if (sink) {
+      sink(file);
+    } else {
+      r.files.push_back(std::move(file));
+    }
+  };
+  std::set<int> keypoints_done;
+  for (const ImagePair& p : shard.pairs) {
+    RCM_CHECK(p.first >= 0 && p.second >= 0 && p.first < static_cast<int>(names.size()) &&
+                  p.second < static_cast<int>(names.size()),
+              "shard ", shard.index, ": pair (", p.first, ", ", p.second, ") is outside the ",
+              names.size(), " images");
+    const std::string& name0 = names[p.first];
+    const std::string& name1 = names[p.second];
+    try {
+      const Matches m = matcher.Match(p.first, p.second);
+      MatchFileInfo info;
+      info.method = method;
+      info.image0 = name0;
+      info.image1 = name1;
+      const cv::Size s0 = matcher.Size(p.first), s1 = matcher.Size(p.second);
+      info.size0 = {s0.width, s0.height};
+      info.size1 = {s1.width, s1.height};
+      const std::string path = std::string(kSfmMatchesDir) + "/" + PairMatchFileName(name0, name1);
+      emit({path, FormatMatches(path, m, info)});
+      ++r.pairs_matched;
+      // The images' keypoints while they are still in the matcher's cache.
+      for (const int i : {p.first, p.second}) {
+        if (!keypoints_done.insert(i).second) continue;
+        emit({std::string(kSfmKeypointsDir) + "/" + SafeFileName(names[i]) + ".txt",
+              FormatKeypoints(matcher.Keypoints(i), names[i])});
+      }
+    } catch (const std::exception& e) {
+      r.errors.push_back(name0 + " " + name1 + ": " + e.what());
+    }
+  }
+  const ImageSetMatcherStats& after = matcher.stats();
+  r.stats.pairs = after.pairs - before.pairs;
+  r.stats.extractions = after.extractions - before.extractions;
+  r.stats.cache_hits = after.cache_hits - before.cache_hits;
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return r;
+}
+
+void StoreSfmShardFiles(const std::string& output, const std::vector<SfmShardFile>& files) {
+  for (const SfmShardFile& f : files) {
+    const fs::path rel(f.path);
+    const fs::path folder = rel.parent_path();
+    // Only the two folders, and a plain file name in them: a result never
+    // writes anywhere else in the output folder.
+    RCM_CHECK((folder == kSfmMatchesDir || folder == kSfmKeypointsDir) &&
+                  rel.filename() == rel.filename().lexically_normal() &&
+                  rel.filename() != ".." && rel.filename() != "." && !rel.filename().empty(),
+              "shard file '", f.path, "' is not in ", kSfmMatchesDir, "/ or ", kSfmKeypointsDir,
+              "/ of the output folder");
+    const fs::path dir = fs::path(output) / folder;
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    WriteFileWhole((dir / rel.filename()).string(), f.bytes);
+  }
+}
+
+}  // namespace rcm
