@@ -14,13 +14,20 @@ round trip of an empty task beside it. Run it on a quiet machine.
 """
 import argparse
 import json
+import os
 import pickle
 import statistics
 import sys
 import tempfile
 import time
 
-import rcm
+# The one-process baseline with the threads a Dask worker gets (Dask's nanny
+# sets these to 1): read when the libraries load, so set before importing rcm.
+if os.environ.get("OPENBLAS_NUM_THREADS") != "1" or os.environ.get("OMP_NUM_THREADS") != "1":
+    os.environ.update(OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    os.execv(sys.executable, [sys.executable] + sys.argv)
+
+import rcm  # noqa: E402
 
 
 def main():
@@ -38,6 +45,9 @@ def main():
 
     options = dict(method=args.method, weights=args.weights, resize=args.resize,
                    pairs=args.pairs, threads=1)
+    # The one-process baseline as a Dask worker runs: one BLAS thread, and
+    # freed memory kept for reuse (as rcm.distributed sets up its workers).
+    rcm._rcm.keep_freed_memory_for_reuse()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         r = rcm.sfm(args.images, tmp + "/single", **options)

@@ -31,6 +31,7 @@
 #include "rcm/matching/matcher.h"
 #include "rcm/model/kernel_cache.h"
 #include "rcm/util/check.h"
+#include "rcm/util/malloc_tuning.h"
 
 namespace py = pybind11;
 
@@ -651,6 +652,12 @@ PYBIND11_MODULE(_rcm, m) {
       .def("match", &PySfmShardMatcher::Match, py::arg("index"), py::arg("pairs"),
            "Matches a shard's pairs: a dict of files [(path, bytes)], pairs_matched, errors, "
            "extractions, cache_hits, seconds.");
+  m.def(
+      "keep_freed_memory_for_reuse", &KeepFreedMemoryForReuse,
+      "Process-wide: glibc keeps freed memory for reuse instead of returning it (what the rcm "
+      "executables do at start; rcm/util/malloc_tuning.h). For processes that only run rcm, "
+      "such as rcm.distributed's Dask workers: Dask starts them with MALLOC_TRIM_THRESHOLD_=65536, "
+      "and every large tensor then faults its pages in again.");
   m.def(
       "store_sfm_shard_files",
       [](const std::string& output, const std::vector<std::pair<std::string, py::bytes>>& files) {

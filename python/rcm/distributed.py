@@ -33,6 +33,11 @@ _WORKER_LOCK = threading.Lock()
 
 
 def _worker_matcher(spec):
+    if _WORKER["run"] is None and _WORKER["matcher"] is None:
+        # A process that runs rcm's tasks: allocate as the rcm executables do
+        # (Dask starts workers with MALLOC_TRIM_THRESHOLD_=65536, and each
+        # large tensor would fault its pages in again: 2x slower here).
+        _rcm.keep_freed_memory_for_reuse()
     if _WORKER["run"] != spec["run"]:
         if _WORKER["dir"]:
             shutil.rmtree(_WORKER["dir"], ignore_errors=True)
