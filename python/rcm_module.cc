@@ -318,6 +318,32 @@ SfmOptions MakeSfmOptions(const std::string& images, const std::string& output,
   return o;
 }
 
+// Defines m.`name` with rcm sfm's keyword arguments (one list for rcm.sfm and
+// _rcm.plan_sfm, so that they never drift apart); `fn` gets the SfmOptions
+// built from them (MakeSfmOptions).
+template <typename Fn>
+void DefSfmFunction(py::module_& m, const char* name, Fn fn, const char* doc) {
+  m.def(
+      name,
+      [fn](const std::string& images, const std::string& output, const std::string& method,
+         std::optional<std::string> weights, const std::string& pairs, const std::string& tracks,
+         std::optional<int> resize, int max_keypoints, bool single_camera,
+         std::optional<std::string> camera, bool resume, bool overwrite, int threads,
+         int cache_images, bool progress) {
+        const SfmOptions o = MakeSfmOptions(images, output, method, weights, pairs, tracks, resize,
+                                            max_keypoints, single_camera, camera, resume,
+                                            overwrite, threads, cache_images, progress);
+        return fn(o);
+      },
+      py::arg("images"), py::arg("output"), py::kw_only(), py::arg("method") = "rcm",
+      py::arg("weights") = py::none(), py::arg("pairs") = "exhaustive",
+      py::arg("tracks") = "snap", py::arg("resize") = py::none(),
+      py::arg("max_keypoints") = 2048, py::arg("single_camera") = true,
+      py::arg("camera") = py::none(), py::arg("resume") = false, py::arg("overwrite") = false,
+      py::arg("threads") = 0, py::arg("cache_images") = 16, py::arg("progress") = false,
+      doc);
+}
+
 py::dict SfmResultDict(const SfmResult& r) {
   py::dict d;
   d["images"] = r.images;
@@ -546,16 +572,9 @@ PYBIND11_MODULE(_rcm, m) {
       py::arg("resume") = false, py::arg("progress") = false,
       "`rcm eval homography`: returns the dict its --json writes ({method: summary}).");
 
-  m.def(
-      "sfm",
-      [](const std::string& images, const std::string& output, const std::string& method,
-         std::optional<std::string> weights, const std::string& pairs, const std::string& tracks,
-         std::optional<int> resize, int max_keypoints, bool single_camera,
-         std::optional<std::string> camera, bool resume, bool overwrite, int threads,
-         int cache_images, bool progress) {
-        const SfmOptions o = MakeSfmOptions(images, output, method, weights, pairs, tracks, resize,
-                                            max_keypoints, single_camera, camera, resume,
-                                            overwrite, threads, cache_images, progress);
+  DefSfmFunction(
+      m, "sfm",
+      [](const SfmOptions& o) {
         SfmResult r;
         {
           py::gil_scoped_release release;
@@ -563,12 +582,6 @@ PYBIND11_MODULE(_rcm, m) {
         }
         return SfmResultDict(r);
       },
-      py::arg("images"), py::arg("output"), py::kw_only(), py::arg("method") = "rcm",
-      py::arg("weights") = py::none(), py::arg("pairs") = "exhaustive",
-      py::arg("tracks") = "snap", py::arg("resize") = py::none(),
-      py::arg("max_keypoints") = 2048, py::arg("single_camera") = true,
-      py::arg("camera") = py::none(), py::arg("resume") = false, py::arg("overwrite") = false,
-      py::arg("threads") = 0, py::arg("cache_images") = 16, py::arg("progress") = false,
       "`rcm sfm` in this process: photos to a COLMAP reconstruction in OUTPUT/sparse; returns a "
       "summary dict. rcm.sfm(..., client=...) runs the matching on a Dask cluster.");
 
@@ -598,16 +611,9 @@ PYBIND11_MODULE(_rcm, m) {
           py::arg("block_images"),
           "The pairs still to match in shards of image blocks (sfm_shards.h): a list of lists "
           "of (i, j).");
-  m.def(
-      "plan_sfm",
-      [](const std::string& images, const std::string& output, const std::string& method,
-         std::optional<std::string> weights, const std::string& pairs, const std::string& tracks,
-         std::optional<int> resize, int max_keypoints, bool single_camera,
-         std::optional<std::string> camera, bool resume, bool overwrite, int threads,
-         int cache_images, bool progress) {
-        const SfmOptions o = MakeSfmOptions(images, output, method, weights, pairs, tracks, resize,
-                                            max_keypoints, single_camera, camera, resume,
-                                            overwrite, threads, cache_images, progress);
+  DefSfmFunction(
+      m, "plan_sfm",
+      [](const SfmOptions& o) {
         if (o.method == "colmap-sift") {
           throw py::value_error("colmap-sift runs COLMAP's own matching; it has no shards to "
                                 "distribute (run it without a client)");
@@ -615,12 +621,6 @@ PYBIND11_MODULE(_rcm, m) {
         py::gil_scoped_release release;
         return PlanSfm(o);
       },
-      py::arg("images"), py::arg("output"), py::kw_only(), py::arg("method") = "rcm",
-      py::arg("weights") = py::none(), py::arg("pairs") = "exhaustive",
-      py::arg("tracks") = "snap", py::arg("resize") = py::none(),
-      py::arg("max_keypoints") = 2048, py::arg("single_camera") = true,
-      py::arg("camera") = py::none(), py::arg("resume") = false, py::arg("overwrite") = false,
-      py::arg("threads") = 0, py::arg("cache_images") = 16, py::arg("progress") = false,
       "rcm sfm's steps 1-2 (images, pairs, the output folder taken over): an SfmPlan.");
   m.def(
       "finish_sfm",

@@ -164,6 +164,7 @@ def sfm(images, output, *, client, ship_images=False, block_images=8, progress=F
             except Exception as e:  # the task itself failed (not a bad image: those are listed)
                 errors += ["%s %s: shard %d failed on the cluster: %s"
                            % (names[i], names[j], index, e) for i, j in shards[index]]
+                meter.step(len(shards[index]))
                 continue
             finally:
                 future.release()

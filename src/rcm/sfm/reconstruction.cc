@@ -345,7 +345,7 @@ SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
     std::vector<std::vector<Point2f>> detected(paths.size());
     std::unique_ptr<ImageSetMatcher> local;
     for (int i = 0; i < static_cast<int>(paths.size()); ++i) {
-      const fs::path file = out / kSfmKeypointsDir / (SafeFileName(r.images[i]) + ".txt");
+      const fs::path file = out / kSfmKeypointsDir / SfmKeypointFileName(r.images[i]);
       if (fs::is_regular_file(file, ec)) {
         try {
           detected[i] = ReadKeypoints(file.string());

@@ -14,6 +14,8 @@ namespace rcm {
 
 namespace fs = std::filesystem;
 
+std::string SfmKeypointFileName(const std::string& name) { return SafeFileName(name) + ".txt"; }
+
 std::vector<SfmShard> ShardSfmPairs(const std::vector<ImagePair>& pairs, int block_images) {
   RCM_CHECK(block_images >= 1, "block_images must be >= 1, got ", block_images);
   std::map<std::pair<int, int>, SfmShard> by_blocks;
@@ -76,7 +78,7 @@ SfmShardResult MatchSfmShard(const SfmShard& shard, const std::vector<std::strin
       // The images' keypoints while they are still in the matcher's cache.
       for (const int i : {p.first, p.second}) {
         if (!keypoints_done.insert(i).second) continue;
-        emit({std::string(kSfmKeypointsDir) + "/" + SafeFileName(names[i]) + ".txt",
+        emit({std::string(kSfmKeypointsDir) + "/" + SfmKeypointFileName(names[i]),
               FormatKeypoints(matcher.Keypoints(i), names[i])});
       }
     } catch (const std::exception& e) {

@@ -61,11 +61,15 @@ struct SfmShardResult {
 constexpr char kSfmMatchesDir[] = "matches";
 constexpr char kSfmKeypointsDir[] = "keypoints";
 
+// The file in keypoints/ that holds image `name`'s detected keypoints:
+// SafeFileName(name) + ".txt".
+std::string SfmKeypointFileName(const std::string& name);
+
 // Matches the shard's pairs with `matcher` (built over the plan's image paths,
 // in the plan's order; `names` are the plan's image names): each pair's
 // matches as matches/PairMatchFileName(name0, name1) with `method` in its
 // header, and, the first time the shard touches an image, its detected
-// keypoints as keypoints/SafeFileName(name).txt. A pair whose matching throws
+// keypoints as keypoints/SfmKeypointFileName(name). A pair whose matching throws
 // (an unreadable image) is an entry in `errors`, and the others go on. Each
 // file goes to `sink` as soon as it is made when one is given (RunSfm writes
 // them at once, so an interrupted run keeps them), else into `files`.
