@@ -1,19 +1,30 @@
 // rcm_match_benchmark: time per pair, peak memory and achieved GFLOP/s of RCM
-// inference on CPU, next to this machine's matrix-product peak measured in the
-// same run. Each size runs in a fresh process so that its peak RSS is its own.
+// inference on CPU in float32 and bfloat16, next to this machine's
+// matrix-product peak measured in the same run, and the share of the float32
+// matches that bf16 reproduces within 1 px. Each size and precision runs in a
+// fresh process so that its peak RSS is its own. With --rcm, also the whole
+// `rcm match` process for one pair at each size (start-up included).
 //
 //   rcm_match_benchmark --weights W [--sizes 640x480,1216x912] [--threads 2]
-//                       [--repeats 3] [--image0 A --image1 B]
+//                       [--repeats 3] [--precisions fp32,bf16] [--image0 A --image1 B]
+//                       [--rcm build/tools/rcm]
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <sstream>
+#include <vector>
 
 #include <CLI/CLI.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <torch/torch.h>
 
@@ -88,13 +99,10 @@ double ModelFlops(const rcm::ModelConfig& cfg, double h, double w, double n, dou
   return 2 * img + 2 * n * d * 448 + 2 * grid * d * 448 + attention + assign + fine;
 }
 
-int RunOne(const std::string& weights, int width, int height, int repeats, int max_keypoints,
-           const std::string& image0, const std::string& image1) {
-  rcm::MatcherOptions options;
-  options.method = rcm::MatcherMethod::kRcm;
-  options.weights = weights;
-  options.max_keypoints = max_keypoints;
-  auto matcher = rcm::CreateRcmMatcher(options);
+// The benchmark's pair at one size: the given images resized, or a synthetic
+// pair (blurred noise and a rotated, scaled copy).
+std::pair<cv::Mat, cv::Mat> BenchmarkPair(int width, int height, const std::string& image0,
+                                          const std::string& image1) {
   cv::Mat a, b;
   if (!image0.empty()) {
     cv::resize(rcm::ReadGrayImage(image0), a, cv::Size(width, height), 0, 0, cv::INTER_AREA);
@@ -105,6 +113,53 @@ int RunOne(const std::string& weights, int width, int height, int repeats, int m
     cv::GaussianBlur(a, a, cv::Size(0, 0), 2.0);
     cv::warpAffine(a, b, cv::getRotationMatrix2D({width / 2.f, height / 2.f}, 10, 1.1), a.size());
   }
+  return {a, b};
+}
+
+// Matches as text, one "x0 y0 x1 y1" per line (passed between the processes).
+void WriteMatchesText(const rcm::Matches& m, const std::string& path) {
+  std::ofstream out(path);
+  out.precision(9);
+  for (size_t i = 0; i < m.size(); ++i) {
+    out << m.points0[i].x << ' ' << m.points0[i].y << ' ' << m.points1[i].x << ' '
+        << m.points1[i].y << '\n';
+  }
+}
+
+std::vector<std::array<float, 4>> ReadMatchesText(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::array<float, 4>> out;
+  std::array<float, 4> r{};
+  while (in >> r[0] >> r[1] >> r[2] >> r[3]) out.push_back(r);
+  return out;
+}
+
+// The share of `reference` matches that `other` has within `px` in both images.
+double ReproducedShare(const std::vector<std::array<float, 4>>& reference,
+                       const std::vector<std::array<float, 4>>& other, double px) {
+  if (reference.empty()) return 1.0;
+  int found = 0;
+  for (const auto& r : reference) {
+    for (const auto& o : other) {
+      if (std::hypot(r[0] - o[0], r[1] - o[1]) <= px && std::hypot(r[2] - o[2], r[3] - o[3]) <= px) {
+        ++found;
+        break;
+      }
+    }
+  }
+  return static_cast<double>(found) / reference.size();
+}
+
+int RunOne(const std::string& weights, int width, int height, int repeats, int max_keypoints,
+           const std::string& image0, const std::string& image1, rcm::Precision precision,
+           const std::string& matches_out) {
+  rcm::MatcherOptions options;
+  options.method = rcm::MatcherMethod::kRcm;
+  options.weights = weights;
+  options.max_keypoints = max_keypoints;
+  options.precision = precision;
+  auto matcher = rcm::CreateRcmMatcher(options);
+  const auto [a, b] = BenchmarkPair(width, height, image0, image1);
   rcm::Matches m = matcher->Match(a, b);  // warm-up
   std::vector<double> times;
   for (int i = 0; i < repeats; ++i) {
@@ -117,10 +172,12 @@ int RunOne(const std::string& weights, int width, int height, int repeats, int m
   const auto model = rcm::LoadRcmModel(weights);
   const double flops = ModelFlops(model->config, height, width, m.source_keypoints.size(), m.size());
   const double peak = MatmulPeakGflops();
-  std::printf("%-6s %5dx%-5d threads %d  keypoints %5zu  matches %5zu  time/pair %7.3f s  "
+  if (!matches_out.empty()) WriteMatchesText(m, matches_out);
+  std::printf("%-8s %-4s %5dx%-5d threads %d  keypoints %5zu  matches %5zu  time/pair %7.3f s  "
               "(min %.3f)  peak RSS %7.0f MiB  model %6.1f GFLOP  achieved %6.1f GFLOP/s  "
               "matmul peak %6.1f GFLOP/s\n",
-              rcm::VariantName(model->config.variant).c_str(), width, height,
+              rcm::VariantName(model->config.variant).c_str(),
+              rcm::PrecisionName(precision).c_str(), width, height,
               torch::get_num_threads(), m.source_keypoints.size(), m.size(), t, times.front(),
               PeakRssMiB(), flops / 1e9, flops / t / 1e9, peak);
   return 0;
@@ -131,7 +188,8 @@ int RunOne(const std::string& weights, int width, int height, int repeats, int m
 int main(int argc, char** argv) {
   rcm::KeepFreedMemoryForReuse();
   CLI::App app{"RCM inference benchmark (time per pair, peak memory, GFLOP/s)"};
-  std::string weights, sizes = "640x480,1216x912", image0, image1, single;
+  std::string weights, sizes = "640x480,1216x912", image0, image1, single, precisions = "fp32,bf16",
+              single_precision = "fp32", matches_out, rcm_tool;
   int threads = 2, repeats = 3, max_keypoints = 2048;
   app.add_option("--weights", weights, "weights (safetensors)")->required();
   app.add_option("--sizes", sizes, "comma-separated WxH list");
@@ -140,26 +198,82 @@ int main(int argc, char** argv) {
   app.add_option("--max-keypoints", max_keypoints, "source keypoints kept");
   app.add_option("--image0", image0, "first image (resized to each size; default: synthetic)");
   app.add_option("--image1", image1, "second image");
+  app.add_option("--precisions", precisions, "comma-separated: fp32, bf16");
+  app.add_option("--rcm", rcm_tool,
+                 "the rcm executable: also time a whole `rcm match` process per size and precision");
   app.add_option("--single", single, "internal: run one size in this process");
+  app.add_option("--single-precision", single_precision, "internal: its precision");
+  app.add_option("--matches-out", matches_out, "internal: write its matches here");
   CLI11_PARSE(app, argc, argv);
   try {
     torch::set_num_threads(threads);
     if (!single.empty()) {
       int w = 0, h = 0;
       if (std::sscanf(single.c_str(), "%dx%d", &w, &h) != 2) throw std::runtime_error("bad size");
-      return RunOne(weights, w, h, repeats, max_keypoints, image0, image1);
+      return RunOne(weights, w, h, repeats, max_keypoints, image0, image1,
+                    rcm::ParsePrecision(single_precision), matches_out);
     }
-    std::stringstream ss(sizes);
-    std::string size;
+    auto split = [](const std::string& list) {
+      std::vector<std::string> items;
+      std::stringstream ss(list);
+      std::string item;
+      while (std::getline(ss, item, ',')) items.push_back(item);
+      return items;
+    };
+    const auto precision_list = split(precisions);
+    for (const auto& p : precision_list) rcm::ParsePrecision(p);  // fail before running
+    const auto tmp = std::filesystem::temp_directory_path() /
+                     ("rcm_match_benchmark_" + std::to_string(::getpid()));
+    std::filesystem::create_directories(tmp);
     int status = 0;
-    while (std::getline(ss, size, ',')) {
-      std::ostringstream cmd;
-      cmd << "'" << argv[0] << "' --single " << size << " --weights '" << weights << "' --threads "
-          << threads << " --repeats " << repeats << " --max-keypoints " << max_keypoints;
-      if (!image0.empty()) cmd << " --image0 '" << image0 << "' --image1 '" << image1 << "'";
-      std::cout.flush();
-      status |= std::system(cmd.str().c_str());
+    for (const auto& size : split(sizes)) {
+      int w = 0, h = 0;
+      if (std::sscanf(size.c_str(), "%dx%d", &w, &h) != 2) throw std::runtime_error("bad size " + size);
+      std::vector<std::string> files;
+      for (const auto& p : precision_list) {
+        const std::string out = (tmp / (size + "_" + p + ".txt")).string();
+        std::ostringstream cmd;
+        cmd << "'" << argv[0] << "' --single " << size << " --single-precision " << p
+            << " --matches-out '" << out << "' --weights '" << weights << "' --threads " << threads
+            << " --repeats " << repeats << " --max-keypoints " << max_keypoints;
+        if (!image0.empty()) cmd << " --image0 '" << image0 << "' --image1 '" << image1 << "'";
+        std::cout.flush();
+        status |= std::system(cmd.str().c_str());
+        files.push_back(out);
+      }
+      const auto reference = ReadMatchesText(files.front());
+      for (size_t i = 1; i < files.size(); ++i) {
+        const auto other = ReadMatchesText(files[i]);
+        std::printf("%5dx%-5d %s reproduces %.1f %% of the %zu %s matches within 1 px "
+                    "(%.1f %% within 3 px; %zu matches)\n",
+                    w, h, precision_list[i].c_str(), 100 * ReproducedShare(reference, other, 1.0),
+                    reference.size(), precision_list.front().c_str(),
+                    100 * ReproducedShare(reference, other, 3.0), other.size());
+      }
+      if (!rcm_tool.empty()) {
+        // The whole process, start-up included, on the pair written as PNGs.
+        const auto [a, b] = BenchmarkPair(w, h, image0, image1);
+        const std::string pa = (tmp / "a.png").string(), pb = (tmp / "b.png").string();
+        cv::imwrite(pa, a);
+        cv::imwrite(pb, b);
+        for (const auto& p : precision_list) {
+          std::ostringstream cmd;
+          cmd << "'" << rcm_tool << "' match '" << pa << "' '" << pb << "' --weights '" << weights
+              << "' --threads " << threads << " --max-keypoints " << max_keypoints
+              << " --precision " << p << " > /dev/null";
+          std::vector<double> times;
+          for (int r = 0; r < repeats; ++r) {
+            const auto t0 = Clock::now();
+            status |= std::system(cmd.str().c_str());
+            times.push_back(Seconds(t0, Clock::now()));
+          }
+          std::sort(times.begin(), times.end());
+          std::printf("%5dx%-5d %s whole `rcm match` process %.3f s (min %.3f, %d runs)\n", w, h,
+                      p.c_str(), times[times.size() / 2], times.front(), repeats);
+        }
+      }
     }
+    std::filesystem::remove_all(tmp);
     return status == 0 ? 0 : 1;
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";

@@ -3,6 +3,7 @@
 // a pair's time goes.
 //
 //   rcm_stage_benchmark --weights W [--size 640x480] [--threads 2] [--repeats 3]
+//                       [--precision fp32|bf16] [--extractor P] [--linears P] [--products P]
 #include <chrono>
 #include <cstdio>
 #include <map>
@@ -29,6 +30,11 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "intra-op threads");
   app.add_option("--repeats", repeats, "runs (the last is reported)");
   app.add_option("--block-elements", block, "attention block size in scores (0: unblocked)");
+  std::string precision = "fp32", extractor, linears, products;
+  app.add_option("--precision", precision, "fp32 or bf16: every part (InferenceOptions::SetPrecision)");
+  app.add_option("--extractor", extractor, "fp32 or bf16: the extractor's (overrides --precision)");
+  app.add_option("--linears", linears, "fp32 or bf16: the attention linears'");
+  app.add_option("--products", products, "fp32 or bf16: the attention score/value products'");
   CLI11_PARSE(app, argc, argv);
   int w = 0, h = 0;
   if (std::sscanf(size.c_str(), "%dx%d", &w, &h) != 2) return 2;
@@ -39,6 +45,10 @@ int main(int argc, char** argv) {
     torch::InferenceMode guard;
     rcm::InferenceOptions options;
     options.attention_block_elements = block;
+    options.SetPrecision(rcm::ParsePrecision(precision));
+    if (!extractor.empty()) options.extractor_precision = rcm::ParsePrecision(extractor);
+    if (!linears.empty()) options.attention_linear_precision = rcm::ParsePrecision(linears);
+    if (!products.empty()) options.attention_product_precision = rcm::ParsePrecision(products);
     // Smooth random texture: plenty of keypoints for any weights.
     auto img = torch::rand({2, 1, h / 4, w / 4});
     img = torch::nn::functional::interpolate(
@@ -55,12 +65,11 @@ int main(int argc, char** argv) {
         t[name] += std::chrono::duration<double>(now - tick).count();
         tick = now;
       };
-      const auto f = model->extractor->Forward(img, options.nms_radius, options.encoder_strip_elements);
+      const auto src = model->Extract(img.narrow(0, 0, 1), options);
+      const auto tgt = model->Extract(img.narrow(0, 1, 1), options);
       lap("1 extractor (both images)");
-      const auto p = model->extractor->EstimateScale(f.cDa.narrow(0, 0, 1), f.cDa.narrow(0, 1, 1));
+      const auto p = model->extractor->EstimateScale(src.cDa, tgt.cDa);
       lap("2 switcher");
-      const auto fs = f.Split();
-      const auto &src = fs[0], &tgt = fs[1];
       const auto kp = rcm::SelectKeypoints(src.scores[0], h, w, options);
       const auto d0 = model->extractor->SparseDescriptors(src, kp.xy);
       const auto d1 = model->extractor->DenseDescriptors(tgt);
@@ -84,8 +93,11 @@ int main(int argc, char** argv) {
       model->Refine(src.feat_f, tgt.feat_f, a, b, kp.xy, i_ids, j_ids, wc);
       lap("6 fine");
       if (r == repeats - 1) {
-        std::printf("%s %dx%d, %d threads, %lld keypoints, %lld grid cells, %lld matches\n",
-                    rcm::VariantName(model->config.variant).c_str(), w, h, threads,
+        std::printf("%s %dx%d, extractor %s, linears %s, products %s, %d threads, %lld keypoints, %lld grid cells, %lld matches\n",
+                    rcm::VariantName(model->config.variant).c_str(), w, h,
+                    rcm::PrecisionName(options.extractor_precision).c_str(),
+                    rcm::PrecisionName(options.attention_linear_precision).c_str(),
+                    rcm::PrecisionName(options.attention_product_precision).c_str(), threads,
                     static_cast<long long>(kp.xy.size(0)), static_cast<long long>(hc * wc),
                     static_cast<long long>(i_ids.size(0)));
       }

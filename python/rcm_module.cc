@@ -149,9 +149,10 @@ PyMatches ToPython(const Matches& m) {
 MatcherOptions MakeOptions(const std::string& method, std::optional<std::string> weights,
                            int max_keypoints, std::optional<float> match_threshold,
                            std::optional<int> resize, const std::string& device,
-                           std::optional<int> threads) {
+                           std::optional<int> threads, const std::string& precision = "fp32") {
   MatcherOptions o;
   o.method = AsValueError([&] { return ParseMatcherMethod(method); });
+  o.precision = AsValueError([&] { return ParsePrecision(precision); });
   o.max_keypoints = max_keypoints;
   o.match_threshold = match_threshold;
   if (resize) {
@@ -388,6 +389,7 @@ py::dict MatcherOptionsDict(const MatcherOptions& m, int cache_images) {
   d["max_features"] = m.max_features;
   d["ratio"] = m.ratio;
   d["device"] = m.device;
+  d["precision"] = PrecisionName(m.precision);
   d["cache_images"] = cache_images;
   return d;
 }
@@ -404,6 +406,10 @@ ImageSetMatcherOptions MatcherOptionsFromDict(const py::dict& d, int threads) {
     o.matcher.max_features = d["max_features"].cast<int>();
     o.matcher.ratio = d["ratio"].cast<float>();
     o.matcher.device = d["device"].cast<std::string>();
+    if (d.contains("precision")) {
+      o.matcher.precision =
+          AsValueError([&] { return ParsePrecision(d["precision"].cast<std::string>()); });
+    }
     o.cache_images = d["cache_images"].cast<int>();
   } catch (const py::error_already_set& e) {
     throw py::value_error(std::string("matcher settings: ") + e.what());
@@ -511,20 +517,23 @@ PYBIND11_MODULE(_rcm, m) {
       .def(py::init([](std::optional<std::string> weights, int max_keypoints,
                        std::optional<float> match_threshold, std::optional<int> resize,
                        const std::string& device, std::optional<int> threads,
-                       const std::string& method) {
+                       const std::string& method, const std::string& precision) {
              return std::make_unique<PyMatcher>(MakeOptions(method, weights, max_keypoints,
                                                             match_threshold, resize, device,
-                                                            threads));
+                                                            threads, precision));
            }),
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
            py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
-           py::arg("device") = "cpu", py::arg("threads") = py::none(), py::arg("method") = "rcm")
+           py::arg("device") = "cpu", py::arg("threads") = py::none(), py::arg("method") = "rcm",
+           py::arg("precision") = "fp32")
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
       .def_property_readonly(
           "method", [](const PyMatcher& p) { return MatcherMethodName(p.options().method); })
       .def_property_readonly("weights", [](const PyMatcher& p) { return p.options().weights; })
+      .def_property_readonly("precision",
+                             [](const PyMatcher& p) { return PrecisionName(p.options().precision); })
       .def("__repr__", [](const PyMatcher& p) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
                (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";

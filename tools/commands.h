@@ -22,6 +22,12 @@ int ParseResize(const std::string& value);
 // (defined in tools/match_command.cc).
 void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 
+// Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
+// MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`
+// (defined in tools/match_command.cc).
+enum class Precision;
+void AddPrecisionOption(CLI::App* cmd, Precision* precision);
+
 // `rcm match IMG0 IMG1 ...` (tools/match_command.cc).
 void AddMatchCommand(CLI::App& app);
 

@@ -101,6 +101,7 @@ void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* thresho
   cmd->add_option("--max-keypoints", o.matcher.max_keypoints, "RCM: source keypoints kept")
       ->capture_default_str();
   AddMatchThresholdOption(cmd, &o.matcher.match_threshold);
+  AddPrecisionOption(cmd, &o.matcher.precision);
   cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
   cmd->add_option("--ratio", o.matcher.ratio, "SIFT/ORB/AKAZE: Lowe's ratio test threshold")

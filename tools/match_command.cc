@@ -28,6 +28,14 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold) {
       ->check(CLI::Range(0.0f, 1.0f));
 }
 
+void AddPrecisionOption(CLI::App* cmd, Precision* precision) {
+  cmd->add_option_function<std::string>(
+         "--precision", [precision](const std::string& p) { *precision = ParsePrecision(p); },
+         "RCM: fp32 (default; the authors' numerics) or bf16 (convolutions and attention "
+         "products in bfloat16; CPU only, about 2x faster with AVX-512 BF16)")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
+}
+
 int ParseResize(const std::string& value) {
   if (value == "none") return 0;
   std::size_t used = 0;
@@ -171,6 +179,7 @@ void AddMatchCommand(CLI::App& app) {
   cmd->add_option("--max-keypoints", o->matcher.max_keypoints, "RCM: source keypoints kept")
       ->capture_default_str();
   AddMatchThresholdOption(cmd, &o->matcher.match_threshold);
+  AddPrecisionOption(cmd, &o->matcher.precision);
   cmd->add_option("--resize", o->resize,
                   "Resize so the long side has this many pixels, or 'none' (matches are "
                   "reported in the given images' pixels)")

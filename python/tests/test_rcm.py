@@ -79,6 +79,21 @@ def test_rcm_matches_equal_the_cli(tmp_path):
     assert m.keypoints.ndim == 2 and m.keypoints.shape[1] == 2
 
 
+@needs_samples
+@needs_shared
+def test_bf16_matches_equal_the_cli_bf16(tmp_path):
+    w = random_weights()
+    m = rcm.Matcher(weights=w, method="rcm-lite", resize=320, threads=2,
+                    precision="bf16").match(GRAF1, GRAF3)
+    assert rcm.Matcher(weights=w, method="rcm-lite").precision == "fp32"
+    cli, _ = cli_matches(tmp_path, GRAF1, GRAF3, "--method", "rcm-lite", "--weights", w,
+                         "--resize", "320", "--threads", "2", "--precision", "bf16")
+    np.testing.assert_array_equal(m.points0, cli[:, 0:2])
+    np.testing.assert_array_equal(m.points1, cli[:, 2:4])
+    with pytest.raises(ValueError, match="fp32 or bf16"):
+        rcm.Matcher(weights=w, method="rcm-lite", precision="fp16")
+
+
 def homography_1_to_3():
     text = (SAMPLES / "H1to3p.xml").read_text()
     data = text.split("<data>")[1].split("</data>")[0]

@@ -89,6 +89,10 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
         s << "weights";
       }
       s << " keypoint_threshold=" << row.options.keypoint_threshold;
+      // Only when set, so that float32 results logs resume as before.
+      if (row.options.precision != Precision::kFloat32) {
+        s << " precision=" << PrecisionName(row.options.precision);
+      }
     } else if (IsAlike(row.options.method)) {
       s << " max_features=" << row.options.max_features << " mutual_nn";
     } else {

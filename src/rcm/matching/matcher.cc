@@ -95,6 +95,12 @@ void MatcherOptions::Check() const {
               resize_long_side);
   }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
+  if (precision != Precision::kFloat32 && precision != Precision::kBFloat16) {
+    RCM_THROW("MatcherOptions.precision is out of range");
+  }
+  if (precision == Precision::kBFloat16 && IsRcm(method) && device != "cpu") {
+    RCM_THROW("MatcherOptions.precision bf16 runs on the CPU only, got device '", device, "'");
+  }
   if (!(ratio > 0.f && ratio <= 1.f)) {
     RCM_THROW("MatcherOptions.ratio must be in (0, 1], got ", ratio);
   }

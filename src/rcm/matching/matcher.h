@@ -8,6 +8,7 @@
 #include <string>
 
 #include "rcm/matching/matches.h"
+#include "rcm/model/config.h"
 
 namespace rcm {
 
@@ -67,6 +68,10 @@ struct MatcherOptions {
   // rounded to the coarse stride); 0 keeps the given size (padded to the stride).
   // Every method.
   int resize_long_side = 0;
+  // RCM: kBFloat16 runs the extractor's convolutions and the attention's
+  // linears and products in bfloat16 (rcm/model/config.h; CPU only, needs
+  // AVX-512 BF16 to be fast). ALIKE and the OpenCV methods ignore it.
+  Precision precision = Precision::kFloat32;
 
   // --- SIFT / ORB / AKAZE (OpenCV), ALIKE ---
   // Most features per image (SIFT, ORB, ALIKE; AKAZE keeps what it finds).

@@ -114,6 +114,9 @@ class RcmMatcher : public Matcher {
     inference_.match_threshold =
         options.match_threshold.value_or(calibrated.value_or(kPaperMatchThreshold));
     inference_.keypoint_threshold = options.keypoint_threshold;
+    inference_.SetPrecision(options.precision);
+    RCM_CHECK(options.precision == Precision::kFloat32 || device_.is_cpu(),
+              "bf16 precision runs on the CPU only; the model is on ", device_.str());
     inference_.Check();
   }
 

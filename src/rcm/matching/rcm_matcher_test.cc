@@ -59,6 +59,55 @@ TEST(PrepareImageTest, RejectsEmptyAndTinyImages) {
             std::string::npos);
 }
 
+// The shipped model in bfloat16 (issue 20) on a real pair: nearly every
+// float32 match comes back within 1 px (docs/performance.md has the measured
+// shares; the benchmark's criterion is 98 %), with the same view switch.
+TEST(RcmMatcherBFloat16Test, ReproducesTheFloat32MatchesOfTheShippedModel) {
+  const std::string samples = "/usr/share/doc/opencv-doc/examples/data";
+  std::string weights;
+  try {
+    weights = DefaultWeightsPath(MatcherMethod::kRcm);
+  } catch (const Error& e) {
+    GTEST_SKIP() << e.what();
+  }
+  const cv::Mat a = cv::imread(samples + "/graf1.png", cv::IMREAD_GRAYSCALE);
+  const cv::Mat b = cv::imread(samples + "/graf3.png", cv::IMREAD_GRAYSCALE);
+  if (a.empty() || b.empty()) GTEST_SKIP() << "opencv-doc samples missing under " << samples;
+  MatcherOptions o;
+  o.weights = weights;
+  o.resize_long_side = 640;
+  const Matches f32 = CreateRcmMatcher(o)->Match(a, b);
+  o.precision = Precision::kBFloat16;
+  const Matches bf16 = CreateRcmMatcher(o)->Match(a, b);
+  ASSERT_GT(f32.size(), 50u);
+  EXPECT_EQ(bf16.switched, f32.switched);
+  int reproduced = 0;
+  for (size_t i = 0; i < f32.size(); ++i) {
+    for (size_t j = 0; j < bf16.size(); ++j) {
+      auto near = [](const Point2f& p, const Point2f& q) {
+        return std::hypot(p.x - q.x, p.y - q.y) <= 1;
+      };
+      if (near(f32.points0[i], bf16.points0[j]) && near(f32.points1[i], bf16.points1[j])) {
+        ++reproduced;
+        break;
+      }
+    }
+  }
+  EXPECT_GE(reproduced, 0.95 * f32.size()) << reproduced << " of " << f32.size();
+  EXPECT_NEAR(static_cast<double>(bf16.size()), f32.size(), 0.1 * f32.size());
+}
+
+TEST(RcmMatcherBFloat16Test, RunsOnTheCpuOnly) {
+  MatcherOptions o;
+  o.precision = Precision::kBFloat16;
+  o.device = "cuda";
+  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("bf16 runs on the CPU only"), std::string::npos);
+  o.method = MatcherMethod::kSift;  // the OpenCV methods ignore it
+  o.Check();
+  EXPECT_NE(ErrorOf([] { ParsePrecision("fp16"); }).find("fp32 or bf16, got 'fp16'"),
+            std::string::npos);
+}
+
 class RcmMatcherTest : public ::testing::Test {
  protected:
   void SetUp() override { RCM_REQUIRE_SHARED_DIR(); }

@@ -1,7 +1,7 @@
 # model/: the RCM network, one file per part of the spec.
 target_sources(rcm_core PRIVATE config.cc layers.cc extractor.cc attention.cc assignment.cc fine.cc
                                 rcm_model.cc model_metadata.cc extractor_base.cc kernel_cache.cc
-                                alike.cc)
+                                alike.cc bfloat16.cc)
 target_link_libraries(rcm_core PRIVATE ${CMAKE_DL_LIBS})  # kernel_cache.cc: dlsym
 rcm_add_test(model parity SOURCES parity_test.cc LIBS rcm_core)
 rcm_add_test(model extractor_base SOURCES extractor_base_test.cc LIBS rcm_core)

@@ -57,15 +57,21 @@ SelfBlockImpl::SelfBlockImpl() {
 }
 
 torch::Tensor SelfBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& mask,
-                                     long block_elements, AttentionWorkspace* workspace) {
+                                     const AttentionSettings& settings,
+                                     AttentionWorkspace* workspace) {
   const int64_t b = x.size(0), n = x.size(1);
-  const auto qkv = LinearForward(*Wqkv, x).reshape({b, n, kHeads, kHeadDim, 3}).transpose(1, 2);
+  const Precision lp = settings.linear_precision;
+  BFloat16Cache* cache = workspace != nullptr ? &workspace->weights_bf16 : nullptr;
+  const auto qkv =
+      LinearForward(*Wqkv, x, lp, cache).reshape({b, n, kHeads, kHeadDim, 3}).transpose(1, 2);
   const auto q = qkv.select(-1, 0).contiguous();
   const auto k = ApplyMask(qkv.select(-1, 1), mask).contiguous();
   const auto v = ApplyMask(qkv.select(-1, 2), mask).contiguous();
-  const auto m = LinearForward(
-      *out_proj, MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, block_elements, workspace)));
-  return x + FeedForwardForward(*ffn, torch::cat({x, m}, -1));
+  const auto m = LinearForward(*out_proj,
+                               MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, settings.block_elements,
+                                                           workspace, settings.product_precision)),
+                               lp, cache);
+  return x + FeedForwardForward(*ffn, torch::cat({x, m}, -1), lp, cache);
 }
 
 CrossBlockImpl::CrossBlockImpl() {
@@ -77,19 +83,27 @@ CrossBlockImpl::CrossBlockImpl() {
 
 std::pair<torch::Tensor, torch::Tensor> CrossBlockImpl::forward(
     const torch::Tensor& x0, const torch::Tensor& x1, const torch::Tensor& mask0,
-    const torch::Tensor& mask1, long block_elements, AttentionWorkspace* workspace) {
-  const auto qk0 = SplitHeads(LinearForward(*to_qk, x0));
-  const auto qk1 = SplitHeads(LinearForward(*to_qk, x1));
-  const auto v0 = ApplyMask(SplitHeads(LinearForward(*to_v, x0)), mask0).contiguous();
-  const auto v1 = ApplyMask(SplitHeads(LinearForward(*to_v, x1)), mask1).contiguous();
+    const torch::Tensor& mask1, const AttentionSettings& settings,
+    AttentionWorkspace* workspace) {
+  const Precision lp = settings.linear_precision;
+  BFloat16Cache* cache = workspace != nullptr ? &workspace->weights_bf16 : nullptr;
+  auto linear = [&](nn::Linear& l, const torch::Tensor& x) {
+    return LinearForward(*l, x, lp, cache);
+  };
+  auto attend = [&](const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v) {
+    return MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, settings.block_elements, workspace,
+                                       settings.product_precision));
+  };
+  const auto qk0 = SplitHeads(linear(to_qk, x0));
+  const auto qk1 = SplitHeads(linear(to_qk, x1));
+  const auto v0 = ApplyMask(SplitHeads(linear(to_v, x0)), mask0).contiguous();
+  const auto v1 = ApplyMask(SplitHeads(linear(to_v, x1)), mask1).contiguous();
   const auto k0 = ApplyMask(qk0, mask0).contiguous(), k1 = ApplyMask(qk1, mask1).contiguous();
   // m0 = softmax_rows(S)·v1 and m1 = softmax_rows(Sᵀ)·v0 with S = qk0·qk1ᵀ/8.
-  const auto m0 = LinearForward(
-      *to_out, MergeHeads(BlockedAttention(qk0, k1, v1, 1.0 / 8, block_elements, workspace)));
-  const auto m1 = LinearForward(
-      *to_out, MergeHeads(BlockedAttention(qk1, k0, v0, 1.0 / 8, block_elements, workspace)));
-  return {x0 + FeedForwardForward(*ffn, torch::cat({x0, m0}, -1)),
-          x1 + FeedForwardForward(*ffn, torch::cat({x1, m1}, -1))};
+  const auto m0 = linear(to_out, attend(qk0, k1, v1));
+  const auto m1 = linear(to_out, attend(qk1, k0, v0));
+  return {x0 + FeedForwardForward(*ffn, torch::cat({x0, m0}, -1), lp, cache),
+          x1 + FeedForwardForward(*ffn, torch::cat({x1, m1}, -1), lp, cache)};
 }
 
 AttentionGnnImpl::AttentionGnnImpl() {
@@ -103,16 +117,16 @@ AttentionGnnImpl::AttentionGnnImpl() {
 
 std::pair<torch::Tensor, torch::Tensor> AttentionGnnImpl::forward(
     const torch::Tensor& desc0, const torch::Tensor& desc1, const torch::Tensor& mask0,
-    const torch::Tensor& mask1, long block_elements,
+    const torch::Tensor& mask1, const AttentionSettings& settings,
     std::vector<std::pair<torch::Tensor, torch::Tensor>>* all_layers) {
   auto x0 = desc0.transpose(1, 2).contiguous();
   auto x1 = desc1.transpose(1, 2).contiguous();
   for (int i = 0; i < kLayers; ++i) {
     auto self = self_layers->ptr<SelfBlockImpl>(i);
-    x0 = self->forward(x0, mask0, block_elements, &workspace);
-    x1 = self->forward(x1, mask1, block_elements, &workspace);
+    x0 = self->forward(x0, mask0, settings, &workspace);
+    x1 = self->forward(x1, mask1, settings, &workspace);
     std::tie(x0, x1) = cross_layers->ptr<CrossBlockImpl>(i)->forward(x0, x1, mask0, mask1,
-                                                                     block_elements, &workspace);
+                                                                     settings, &workspace);
     if (all_layers != nullptr) all_layers->emplace_back(x0.transpose(1, 2), x1.transpose(1, 2));
   }
   return {x0.transpose(1, 2), x1.transpose(1, 2)};

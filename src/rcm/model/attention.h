@@ -27,8 +27,8 @@ TORCH_MODULE(KeypointEncoder);
 struct SelfBlockImpl : torch::nn::Module {
   SelfBlockImpl();
   // x [B, N, 256]; mask [B, N] bool (true = valid) or undefined.
-  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& mask, long block_elements,
-                        AttentionWorkspace* workspace = nullptr);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& mask,
+                        const AttentionSettings& settings, AttentionWorkspace* workspace = nullptr);
   torch::nn::Linear Wqkv{nullptr}, out_proj{nullptr};
   torch::nn::Sequential ffn{nullptr};
 };
@@ -40,7 +40,8 @@ struct CrossBlockImpl : torch::nn::Module {
   // Updates both sets from the layer's inputs; masks as in SelfBlock.
   std::pair<torch::Tensor, torch::Tensor> forward(const torch::Tensor& x0, const torch::Tensor& x1,
                                                   const torch::Tensor& mask0,
-                                                  const torch::Tensor& mask1, long block_elements,
+                                                  const torch::Tensor& mask1,
+                                                  const AttentionSettings& settings,
                                                   AttentionWorkspace* workspace = nullptr);
   torch::nn::Linear to_qk{nullptr}, to_v{nullptr}, to_out{nullptr};
   torch::nn::Sequential ffn{nullptr};
@@ -54,10 +55,11 @@ struct AttentionGnnImpl : torch::nn::Module {
   // null, receives every layer's output pair (training supervises all five).
   std::pair<torch::Tensor, torch::Tensor> forward(
       const torch::Tensor& desc0, const torch::Tensor& desc1, const torch::Tensor& mask0,
-      const torch::Tensor& mask1, long block_elements,
+      const torch::Tensor& mask1, const AttentionSettings& settings,
       std::vector<std::pair<torch::Tensor, torch::Tensor>>* all_layers = nullptr);
   torch::nn::ModuleList self_layers{nullptr}, cross_layers{nullptr};
-  // Scratch for the score blocks, kept between calls (not thread-safe).
+  // Scratch for the score blocks and the bf16 weight copies, kept between
+  // calls (not thread-safe).
   AttentionWorkspace workspace;
 };
 TORCH_MODULE(AttentionGnn);

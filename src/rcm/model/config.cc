@@ -8,6 +8,26 @@ std::string VariantName(Variant variant) {
   return variant == Variant::kRcmLite ? "rcm-lite" : "rcm";
 }
 
+std::string PrecisionName(Precision precision) {
+  return precision == Precision::kBFloat16 ? "bf16" : "fp32";
+}
+
+Precision ParsePrecision(const std::string& name) {
+  if (name == "fp32") return Precision::kFloat32;
+  if (name == "bf16") return Precision::kBFloat16;
+  RCM_THROW("precision must be fp32 or bf16, got '", name, "'");
+}
+
+void InferenceOptions::SetPrecision(Precision precision) {
+  extractor_precision = attention_linear_precision = attention_product_precision = precision;
+}
+
+bool InferenceOptions::AnyBFloat16() const {
+  return extractor_precision == Precision::kBFloat16 ||
+         attention_linear_precision == Precision::kBFloat16 ||
+         attention_product_precision == Precision::kBFloat16;
+}
+
 void InferenceOptions::Check() const {
   RCM_CHECK(max_keypoints > 0, "max_keypoints must be positive, got ", max_keypoints);
   RCM_CHECK(keypoint_threshold >= 0 && keypoint_threshold < 1,

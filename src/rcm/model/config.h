@@ -13,6 +13,20 @@ enum class Variant {
 
 std::string VariantName(Variant variant);  // "rcm" / "rcm-lite"
 
+// Number format of a part of the network's inference (issue 20). bfloat16
+// runs that part's convolutions or matrix products on oneDNN's bf16 kernels
+// (float32 accumulation, results rounded to bf16 and read back as float32);
+// everything between them (softmax, normalisations, the detector's scores,
+// the assignment, the fine stage) stays float32. CPU only.
+enum class Precision {
+  kFloat32,   // the authors' numerics
+  kBFloat16,  // about 2x faster on CPUs with AVX-512 BF16 (docs/performance.md)
+};
+
+std::string PrecisionName(Precision precision);  // "fp32" / "bf16"
+// "fp32" or "bf16"; throws rcm::Error naming the value otherwise.
+Precision ParsePrecision(const std::string& name);
+
 struct ModelConfig {
   Variant variant = Variant::kRcm;
 
@@ -50,6 +64,19 @@ struct InferenceOptions {
   // full-resolution map holds at most this many floats (exact: convolutions
   // are local; the halo rows are computed and dropped). 0: whole images.
   long encoder_strip_elements = 8L << 20;
+  // Precision of the extractor's descriptor head and decoder convolutions
+  // (the encoder and detector stay float32, so that the keypoints are
+  // float32's: in bf16 they moved 7 % of the matches, docs/performance.md).
+  Precision extractor_precision = Precision::kFloat32;
+  // Precision of the attention layers' linears (q/k/v, outputs, feed-forward).
+  Precision attention_linear_precision = Precision::kFloat32;
+  // Precision of the attention's score (q·kᵀ) and value (softmax·v) products.
+  Precision attention_product_precision = Precision::kFloat32;
+
+  // Sets the three precisions above at once.
+  void SetPrecision(Precision precision);
+  // Whether any part runs in bfloat16.
+  bool AnyBFloat16() const;
 
   // Throws rcm::Error naming the first bad field.
   void Check() const;

@@ -141,7 +141,8 @@ torch::Tensor ExtractorImpl::EncodeHighResolution(const torch::Tensor& img, long
   return out;
 }
 
-ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, long strip_elements) {
+ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, long strip_elements,
+                                     ExtractorImpl* encoder) {
   RCM_CHECK(img.dim() == 4 && img.size(1) == 1, "images must be [B, 1, H, W], got ", img.sizes());
   const int64_t m = config.size_multiple();
   RCM_CHECK(img.size(2) % m == 0 && img.size(3) % m == 0, "image size ", img.size(3), "x",
@@ -153,13 +154,14 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, l
   // Channels-last (NHWC) convolutions run 2–3× faster on CPU here than NCHW
   // (measured 168 vs 46 GFLOP/s for the full-resolution 64→64 conv); the
   // maps stay channels-last through the network.
-  const torch::Tensor x1 =
-      EncodeHighResolution(img.contiguous(torch::MemoryFormat::ChannelsLast), strip_elements);
-  const auto x2 = block(conv3a, conv3b, pool(x1));
-  const auto x3 = block(conv4a, conv4b, pool(x2));
+  ExtractorImpl& enc = encoder != nullptr ? *encoder : *this;
+  const torch::Tensor x1e = enc.EncodeHighResolution(
+      img.contiguous(torch::MemoryFormat::ChannelsLast), strip_elements);
+  const auto x2e = block(enc.conv3a, enc.conv3b, pool(x1e));
+  const auto x3e = block(enc.conv4a, enc.conv4b, pool(x2e));
 
   // Detector: softmax over 65 channels, drop "no keypoint", 8×8 depth-to-space.
-  const auto logits = convPb(relu(convPa(x3)));
+  const auto logits = enc.convPb(relu(enc.convPa(x3e))).to(torch::kFloat);
   auto s = torch::softmax(logits, 1).narrow(1, 0, 64);
   const int64_t b = s.size(0), h = s.size(2), w = s.size(3);
   s = s.permute({0, 2, 3, 1})
@@ -168,8 +170,11 @@ ImageFeatures ExtractorImpl::Forward(const torch::Tensor& img, int nms_radius, l
           .reshape({b, h * 8, w * 8});
   f.scores = SimpleNms(s, nms_radius);
   f.logits = logits;
-  f.x3 = x3;
+  f.x3 = x3e;
 
+  // The heads and decoder in this module's number format.
+  const auto dtype = conv7a->weight.scalar_type();
+  const auto x1 = x1e.to(dtype), x2 = x2e.to(dtype), x3 = x3e.to(dtype);
   f.cDa = DescriptorHead(x3);
   // Decoder, one step per statement (see `block`); concatenation is always
   // [encoder skip, upsampled].

@@ -34,8 +34,15 @@ struct ExtractorImpl : torch::nn::Module {
   // descriptor head and decoder. `strip_elements` > 0 runs the encoder's
   // full- and half-resolution blocks in row strips of that many floats per
   // full-resolution map (InferenceOptions::encoder_strip_elements; same
-  // values, a fraction of the peak memory).
-  ImageFeatures Forward(const torch::Tensor& images, int nms_radius, long strip_elements = 0);
+  // values, a fraction of the peak memory). `encoder`, when given, is the
+  // module whose encoder and detector (conv1a–conv4b, convPa/convPb) run, on
+  // `images` in its own number format, instead of this one's; the descriptor
+  // head and decoder run in this module's format on its maps. bf16 inference
+  // passes the float32 extractor: keypoints and scores are float32's
+  // exactly, and the decoder runs in bf16. The logits and scores are
+  // float32 either way.
+  ImageFeatures Forward(const torch::Tensor& images, int nms_radius, long strip_elements = 0,
+                        ExtractorImpl* encoder = nullptr);
 
   // x1 of spec §1 (conv1a–conv2b with the pool between), in row strips when
   // `strip_elements` > 0 (see Forward).

@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -48,9 +50,37 @@ nn::Sequential FeedForward(int64_t in, int64_t out) {
                         nn::Linear(in, out));
 }
 
-torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x) {
+namespace {
+// Whether a product on `x` with `weight` may run in bfloat16: asked for, on
+// the CPU, on float32 values, with no gradient wanted.
+bool UseBFloat16(Precision precision, const torch::Tensor& x, const torch::Tensor& weight) {
+  return precision == Precision::kBFloat16 && x.device().is_cpu() &&
+         x.scalar_type() == torch::kFloat &&
+         !(torch::GradMode::is_enabled() && (x.requires_grad() || weight.requires_grad()));
+}
+}  // namespace
+
+torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x, Precision precision,
+                            BFloat16Cache* cache) {
   constexpr int64_t kMinRows = 256;  // below this the convolution's set-up costs more
   const int64_t in = linear.weight.size(1), out = linear.weight.size(0);
+  if (UseBFloat16(precision, x, linear.weight) && x.dim() >= 1 && x.size(-1) == in) {
+    auto bf16 = [cache](const torch::Tensor& t) {
+      if (!t.defined()) return t;
+      return cache != nullptr ? cache->Get(t) : t.to(torch::kBFloat16);
+    };
+    const auto w = bf16(linear.weight), b = bf16(linear.bias);
+    const auto rows = x.reshape({-1, in}).to(torch::kBFloat16).contiguous();
+    const int64_t n = rows.size(0);
+    std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
+    shape.back() = out;
+    if (n < kMinRows || !at::hasMKLDNN()) {
+      return torch::linear(rows, w, b).to(torch::kFloat).reshape(shape);
+    }
+    const auto image = rows.view({1, n, 1, in}).permute({0, 3, 1, 2});
+    const auto y = torch::conv2d(image, w.view({out, in, 1, 1}), b);
+    return y.permute({0, 2, 3, 1}).to(torch::kFloat).reshape(shape);
+  }
   const bool fast = x.device().is_cpu() &&
                     x.scalar_type() == torch::kFloat && linear.weight.scalar_type() == torch::kFloat &&
                     at::hasMKLDNN() && x.dim() >= 1 && x.size(-1) == in &&
@@ -66,11 +96,20 @@ torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x) {
   return y.permute({0, 2, 3, 1}).reshape(shape);
 }
 
-torch::Tensor FeedForwardForward(nn::SequentialImpl& ffn, const torch::Tensor& x) {
-  auto h = LinearForward(*ffn.ptr<nn::LinearImpl>(0), x);
+torch::Tensor FeedForwardForward(nn::SequentialImpl& ffn, const torch::Tensor& x,
+                                 Precision precision, BFloat16Cache* cache) {
+  auto h = LinearForward(*ffn.ptr<nn::LinearImpl>(0), x, precision, cache);
   h = ffn.ptr<nn::LayerNormImpl>(1)->forward(h);
   h = ffn.ptr<nn::GELUImpl>(2)->forward(h);
-  return LinearForward(*ffn.ptr<nn::LinearImpl>(3), h);
+  return LinearForward(*ffn.ptr<nn::LinearImpl>(3), h, precision, cache);
+}
+
+AttentionSettings AttentionSettingsOf(const InferenceOptions& options) {
+  AttentionSettings s;
+  s.block_elements = options.attention_block_elements;
+  s.linear_precision = options.attention_linear_precision;
+  s.product_precision = options.attention_product_precision;
+  return s;
 }
 
 torch::Tensor BatchedMatmul(const torch::Tensor& a, const torch::Tensor& b) {
@@ -172,6 +211,68 @@ __attribute__((target("avx2,fma"))) void ExpRowsAvx2(float* s, int64_t rows, int
   }
 }
 
+// bfloat16 <-> float32: a bf16 is the top half of a float32; the rounding
+// is to nearest, ties to even (the values here are finite and >= 0).
+inline float Bf16ToFloat(uint16_t b) {
+  const uint32_t bits = static_cast<uint32_t>(b) << 16;
+  float f;
+  std::memcpy(&f, &bits, sizeof f);
+  return f;
+}
+inline uint16_t FloatToBf16(float f) {
+  uint32_t bits;
+  std::memcpy(&bits, &f, sizeof bits);
+  bits += 0x7FFFu + ((bits >> 16) & 1u);
+  return static_cast<uint16_t>(bits >> 16);
+}
+__attribute__((target("avx2,fma"))) inline __m256 LoadBf16x8(const uint16_t* p) {
+  const __m128i h = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
+  return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_cvtepu16_epi32(h), 16));
+}
+// Rounds 8 floats to bf16, stores them at p and returns the rounded values.
+__attribute__((target("avx2,fma"))) inline __m256 StoreBf16x8(uint16_t* p, __m256 x) {
+  __m256i bits = _mm256_castps_si256(x);
+  const __m256i lsb = _mm256_and_si256(_mm256_srli_epi32(bits, 16), _mm256_set1_epi32(1));
+  bits = _mm256_add_epi32(bits, _mm256_add_epi32(lsb, _mm256_set1_epi32(0x7FFF)));
+  const __m256i hi = _mm256_srli_epi32(bits, 16);
+  const __m128i packed =
+      _mm_packus_epi32(_mm256_castsi256_si128(hi), _mm256_extracti128_si256(hi, 1));
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(p), packed);
+  return _mm256_castsi256_ps(_mm256_slli_epi32(hi, 16));
+}
+
+// ExpRowsAvx2 on bfloat16 scores: each row of s [rows, cols] (contiguous)
+// becomes bf16(exp(row − max(row))), in place, computed in float32, and
+// sums[i] is the sum of the rounded values.
+__attribute__((target("avx2,fma"))) void ExpRowsBf16Avx2(uint16_t* s, int64_t rows, int64_t cols,
+                                                         float* sums) {
+  for (int64_t i = 0; i < rows; ++i) {
+    uint16_t* row = s + i * cols;
+    __m256 vmax = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
+    int64_t j = 0;
+    for (; j + 8 <= cols; j += 8) vmax = _mm256_max_ps(vmax, LoadBf16x8(row + j));
+    alignas(32) float lanes[8];
+    _mm256_store_ps(lanes, vmax);
+    float m = lanes[0];
+    for (int l = 1; l < 8; ++l) m = std::max(m, lanes[l]);
+    for (; j < cols; ++j) m = std::max(m, Bf16ToFloat(row[j]));
+    const __m256 vm = _mm256_set1_ps(m);
+    __m256 vsum = _mm256_setzero_ps();
+    for (j = 0; j + 8 <= cols; j += 8) {
+      const __m256 e = ExpNonPositive8(_mm256_sub_ps(LoadBf16x8(row + j), vm));
+      vsum = _mm256_add_ps(vsum, StoreBf16x8(row + j, e));
+    }
+    _mm256_store_ps(lanes, vsum);
+    float sum = 0;
+    for (int l = 0; l < 8; ++l) sum += lanes[l];
+    for (; j < cols; ++j) {
+      row[j] = FloatToBf16(std::exp(Bf16ToFloat(row[j]) - m));
+      sum += Bf16ToFloat(row[j]);
+    }
+    sums[i] = sum;
+  }
+}
+
 bool HaveAvx2() {
   static const bool have = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   return have;
@@ -179,6 +280,7 @@ bool HaveAvx2() {
 #else
 bool HaveAvx2() { return false; }
 void ExpRowsAvx2(float*, int64_t, int64_t, float*) {}
+void ExpRowsBf16Avx2(uint16_t*, int64_t, int64_t, float*) {}
 #endif
 
 }  // namespace
@@ -235,6 +337,48 @@ void ParallelTasks(bool cpu, int64_t n, const Fn& fn) {
     at::ThreadLocalStateGuard state_guard(caller_state);
     fn(begin, end);
   });
+}
+
+// BlockedAttentionForward in bfloat16 (see BlockedAttention): the same
+// blocks and tasks, with bf16 score buffers.
+torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::Tensor& k,
+                                          const torch::Tensor& v, double scale,
+                                          long block_elements, AttentionWorkspace* workspace) {
+  const int64_t nq = q.size(-2), nk = k.size(-2), d = q.size(-1), dv = v.size(-1);
+  std::vector<int64_t> out_shape(q.sizes().begin(), q.sizes().end());
+  out_shape.back() = dv;
+  const auto bf16 = q.options().dtype(torch::kBFloat16);
+  // The scale goes onto q before rounding (exact for a power of two).
+  const auto q3 = (q * scale).reshape({-1, nq, d}).to(torch::kBFloat16).contiguous();
+  const auto k3 = k.reshape({-1, nk, d}).to(torch::kBFloat16).contiguous();
+  const auto v3 = v.reshape({-1, nk, dv}).to(torch::kBFloat16).contiguous();
+  const int64_t heads = q3.size(0);
+  auto out = torch::empty({heads, nq, dv}, q.options());
+  const int64_t rows = BlockRows(nq, nk, block_elements, true);
+  const int64_t tasks_per_head = (nq + rows - 1) / rows;
+  AttentionWorkspace local;
+  AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
+  const int threads = at::get_num_threads();
+  ws.Reserve(threads);
+  for (int t = 0; t < threads; ++t) ws.Buffer(t, rows, nk, bf16);
+  ParallelTasks(true, heads * tasks_per_head, [&](int64_t begin, int64_t end) {
+    const int thread = at::get_thread_num();
+    std::vector<float> sums(rows);
+    auto ob = torch::empty({rows, dv}, bf16);
+    for (int64_t task = begin; task < end; ++task) {
+      const int64_t h = task / tasks_per_head, start = (task % tasks_per_head) * rows;
+      const int64_t n = std::min(rows, nq - start);
+      auto s = ws.Buffer(thread, n, nk, bf16);
+      torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
+      ExpRowsBf16Avx2(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk, sums.data());
+      auto obn = ob.narrow(0, 0, n);
+      torch::mm_out(obn, s, v3[h]);
+      auto o = out[h].narrow(0, start, n);
+      o.copy_(obn);
+      o.div_(torch::from_blob(sums.data(), {n, 1}));
+    }
+  });
+  return out.view(out_shape);
 }
 
 torch::Tensor BlockedAttentionForward(const torch::Tensor& q, const torch::Tensor& k,
@@ -359,7 +503,7 @@ class AttentionFunction : public torch::autograd::Function<AttentionFunction> {
 
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, double scale, long block_elements,
-                               AttentionWorkspace* workspace) {
+                               AttentionWorkspace* workspace, Precision precision) {
   const int64_t nq = q.size(-2), nk = k.size(-2);
   if (nq == 0 || nk == 0) {
     std::vector<int64_t> out_shape(q.sizes().begin(), q.sizes().end());
@@ -369,6 +513,10 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
   if (torch::GradMode::is_enabled() &&
       (q.requires_grad() || k.requires_grad() || v.requires_grad())) {
     return AttentionFunction::apply(q, k, v, scale, static_cast<int64_t>(block_elements));
+  }
+  if (precision == Precision::kBFloat16 && q.device().is_cpu() && HaveAvx2() &&
+      q.scalar_type() == torch::kFloat) {
+    return BlockedAttentionForwardBf16(q, k, v, scale, block_elements, workspace);
   }
   return BlockedAttentionForward(q, k, v, scale, block_elements, workspace);
 }

@@ -6,6 +6,9 @@
 
 #include <vector>
 
+#include "rcm/model/bfloat16.h"
+#include "rcm/model/config.h"
+
 namespace rcm {
 
 // LayerNorm over the channel dimension (dim 1) of [B, C, N] or [B, C, H, W]
@@ -39,9 +42,17 @@ torch::nn::Sequential FeedForward(int64_t in, int64_t out);
 // torch::linear in inference (4800×256→768: 364 against 174 GFLOP/s) and
 // 1.7× with the backward pass (2224×512→512), with the same values and
 // gradients to float rounding. Otherwise it is linear->forward(x).
-torch::Tensor LinearForward(torch::nn::LinearImpl& linear, const torch::Tensor& x);
-// A FeedForward sequence applied with LinearForward for its two linears.
-torch::Tensor FeedForwardForward(torch::nn::SequentialImpl& ffn, const torch::Tensor& x);
+// kBFloat16 (CPU, no gradient wanted): the product runs in bfloat16 on
+// oneDNN (weights from `cache`, converted once, or converted per call
+// without one) and the result comes back as float32.
+torch::Tensor LinearForward(torch::nn::LinearImpl& linear, const torch::Tensor& x,
+                            Precision precision = Precision::kFloat32,
+                            BFloat16Cache* cache = nullptr);
+// A FeedForward sequence applied with LinearForward for its two linears (the
+// LayerNorm and GELU between them stay float32).
+torch::Tensor FeedForwardForward(torch::nn::SequentialImpl& ffn, const torch::Tensor& x,
+                                 Precision precision = Precision::kFloat32,
+                                 BFloat16Cache* cache = nullptr);
 
 // a·b for a [.., n, k] and b [.., k, m] with the same leading dimensions,
 // like torch::matmul. On the CPU it runs one torch::mm per matrix: LibTorch
@@ -58,6 +69,8 @@ torch::Tensor BatchedMatmul(const torch::Tensor& a, const torch::Tensor& b);
 // concurrent calls.
 struct AttentionWorkspace {
   std::vector<torch::Tensor> scores;
+  // bfloat16 copies of the layers' linear weights (bf16 linears).
+  BFloat16Cache weights_bf16;
   // A [rows, cols] view of thread `thread`'s buffer, grown when too small.
   // Reserve(threads) must have been called first (outside parallel regions).
   torch::Tensor Buffer(int thread, int64_t rows, int64_t cols,
@@ -74,9 +87,23 @@ struct AttentionWorkspace {
 // LibTorch's threads as independent tasks with single-threaded matrix
 // products, so that each score block stays in cache. Keys and values are
 // masked (zeroed) by the caller where needed. `workspace` may be null
-// (temporary buffers are used).
+// (temporary buffers are used). kBFloat16 (CPU with AVX2, no gradient
+// wanted): q·kᵀ and softmax·v run in bfloat16 on oneDNN, and the softmax
+// reads the bf16 scores and writes bf16 probabilities in one float32 pass
+// (its row sums from the rounded probabilities, so each row still sums to 1).
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, double scale, long block_elements,
-                               AttentionWorkspace* workspace = nullptr);
+                               AttentionWorkspace* workspace = nullptr,
+                               Precision precision = Precision::kFloat32);
+
+// How the attention layers run (from InferenceOptions).
+struct AttentionSettings {
+  // Scores per block (InferenceOptions::attention_block_elements).
+  long block_elements = InferenceOptions().attention_block_elements;
+  // The linears' and the score/value products' precisions.
+  Precision linear_precision = Precision::kFloat32;
+  Precision product_precision = Precision::kFloat32;
+};
+AttentionSettings AttentionSettingsOf(const InferenceOptions& options);
 
 }  // namespace rcm

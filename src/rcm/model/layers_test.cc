@@ -152,5 +152,87 @@ TEST(LinearForwardTest, EqualsTheModuleForward) {
   }
 }
 
+// bfloat16 attention (scores and probabilities rounded to bf16, the softmax
+// in float32) stays within bf16 rounding of the double-precision expression,
+// for key counts that are not multiples of the 8-wide kernel, and it did run
+// in bf16 (it differs from the float32 result). With autograd it falls back
+// to float32 (bf16 is for inference).
+TEST(BlockedAttentionTest, BFloat16IsWithinItsRoundingOfFloat32) {
+  const int saved = torch::get_num_threads();
+  torch::set_num_threads(2);
+  torch::manual_seed(3);
+  for (int64_t nk : {900, 901, 5}) {
+    const auto q = torch::randn({1, 4, 700, 64}), k = torch::randn({1, 4, nk, 64}),
+               v = torch::randn({1, 4, nk, 64});
+    const auto ref = torch::softmax(torch::matmul(q.to(torch::kDouble) / 8,
+                                                  k.to(torch::kDouble).transpose(-1, -2)),
+                                    -1)
+                         .matmul(v.to(torch::kDouble));
+    torch::InferenceMode guard;
+    AttentionWorkspace ws;
+    const auto f32 = BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws);
+    const auto bf16 = BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws, Precision::kBFloat16);
+    EXPECT_EQ(bf16.scalar_type(), torch::kFloat);
+    EXPECT_EQ(bf16.sizes(), q.sizes());
+    const double scale = ref.abs().max().item<double>();
+    EXPECT_LT(MaxAbsDiff(bf16, ref), 0.03 * scale) << nk;
+    EXPECT_LT((bf16.to(torch::kDouble) - ref).abs().mean().item<double>(), 0.005 * scale) << nk;
+    EXPECT_GT(MaxAbsDiff(bf16, f32), 1e-6) << nk;
+    // The workspace, grown in bf16, serves float32 again.
+    EXPECT_LT(MaxAbsDiff(BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws), f32), 1e-7) << nk;
+  }
+  const auto q = torch::randn({1, 4, 50, 64}).requires_grad_(true), k = torch::randn({1, 4, 60, 64});
+  const auto out = BlockedAttention(q, k, k, 1.0 / 8, 16L << 20, nullptr, Precision::kBFloat16);
+  const auto f32 = BlockedAttention(q, k, k, 1.0 / 8, 16L << 20, nullptr);
+  EXPECT_LT(MaxAbsDiff(out, f32), 1e-7);
+  out.sum().backward();
+  EXPECT_TRUE(q.grad().defined());
+  torch::set_num_threads(saved);
+}
+
+// LinearForward in bf16: within bf16 rounding of float32 above and below the
+// oneDNN row threshold, with cached weight copies that follow an in-place
+// update of the weights; with autograd it stays float32.
+TEST(LinearForwardTest, BFloat16IsWithinItsRoundingAndFollowsWeightUpdates) {
+  torch::manual_seed(4);
+  torch::nn::Linear linear(256, 768);
+  BFloat16Cache cache;
+  for (int64_t rows : {1, 255, 256, 3000}) {
+    const auto x = torch::randn({1, rows, 256});
+    torch::Tensor ref, y;
+    {
+      torch::InferenceMode guard;
+      ref = LinearForward(*linear, x);
+      y = LinearForward(*linear, x, Precision::kBFloat16, &cache);
+    }
+    EXPECT_EQ(y.scalar_type(), torch::kFloat);
+    EXPECT_EQ(y.sizes(), ref.sizes());
+    const double scale = ref.abs().max().item<double>();
+    EXPECT_LT(MaxAbsDiff(y, ref), 0.02 * scale) << rows;
+    EXPECT_GT(MaxAbsDiff(y, ref), 0) << rows;
+  }
+  const auto x = torch::randn({300, 256});
+  torch::Tensor before, after;
+  {
+    torch::InferenceMode guard;
+    before = LinearForward(*linear, x, Precision::kBFloat16, &cache);
+  }
+  {
+    torch::NoGradGuard no_grad;
+    linear->weight.mul_(2);
+    linear->bias.mul_(2);
+  }
+  {
+    torch::InferenceMode guard;
+    after = LinearForward(*linear, x, Precision::kBFloat16, &cache);
+  }
+  EXPECT_LT(MaxAbsDiff(after, 2 * before), 1e-5 * before.abs().max().item<double>() + 1e-6);
+  const auto xg = x.clone().requires_grad_(true);
+  const auto yg = LinearForward(*linear, xg, Precision::kBFloat16, &cache);
+  EXPECT_LT(MaxAbsDiff(yg, linear->forward(x)), 1e-4);
+  yg.sum().backward();
+  EXPECT_TRUE(xg.grad().defined());
+}
+
 }  // namespace
 }  // namespace rcm

@@ -29,7 +29,7 @@ std::pair<torch::Tensor, torch::Tensor> RcmModelImpl::Attend(
     std::vector<std::pair<torch::Tensor, torch::Tensor>>* all_layers) {
   const auto d0 = desc0 + kenc(kpts0, scores0, size0.height, size0.width);
   const auto d1 = desc1 + kenc(kpts1, scores1, size1.height, size1.width);
-  return gnn(d0, d1, torch::Tensor(), mask1, options.attention_block_elements, all_layers);
+  return gnn(d0, d1, torch::Tensor(), mask1, AttentionSettingsOf(options), all_layers);
 }
 
 torch::Tensor RcmModelImpl::Refine(const torch::Tensor& feat_f_source,
@@ -154,8 +154,8 @@ std::vector<PairOutput> RcmModelImpl::Match(const torch::Tensor& images0,
             " sizes");
   // The shared extractor runs on all first images, then all second images
   // (two batches rather than one keeps the full-resolution peak at half).
-  const auto f0 = extractor->Forward(images0, options.nms_radius, options.encoder_strip_elements);
-  const auto f1 = extractor->Forward(images1, options.nms_radius, options.encoder_strip_elements);
+  const auto f0 = RunExtractor(images0, options);
+  const auto f1 = RunExtractor(images1, options);
   const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
   const ImageSize full{images0.size(2), images0.size(3)};
   const auto f0s = f0.Split(), f1s = f1.Split();
@@ -168,6 +168,35 @@ std::vector<PairOutput> RcmModelImpl::Match(const torch::Tensor& images0,
   return outputs;
 }
 
+ImageFeatures RcmModelImpl::RunExtractor(const torch::Tensor& images,
+                                         const InferenceOptions& options) {
+  if (options.extractor_precision == Precision::kFloat32) {
+    return extractor->Forward(images, options.nms_radius, options.encoder_strip_elements);
+  }
+  RCM_CHECK(images.device().is_cpu(), "bf16 precision runs on the CPU only; the images are on ",
+            images.device());
+  RCM_CHECK(!torch::GradMode::is_enabled(),
+            "bf16 precision is for inference (under torch::InferenceMode or NoGradGuard): the "
+            "bf16 extractor is a copy that does not train");
+  auto fingerprint = WeightsFingerprint(*extractor);
+  if (!extractor_bf16_ || fingerprint != extractor_bf16_source_) {
+    // Ordinary tensors, not inference tensors: the copy's parameters are
+    // written with set_data and may serve NoGrad callers too.
+    c10::InferenceMode not_inference(false);
+    extractor_bf16_ = Extractor(config);
+    CopyWeightsAsBFloat16(*extractor, *extractor_bf16_);
+    extractor_bf16_->eval();
+    extractor_bf16_source_ = std::move(fingerprint);
+  }
+  ImageFeatures f =
+      extractor_bf16_->Forward(images, options.nms_radius, options.encoder_strip_elements,
+                               extractor.get());
+  for (torch::Tensor* t : {&f.d1, &f.d2, &f.cDa, &f.d4, &f.feat_f, &f.x3}) {
+    if (t->defined()) *t = t->to(torch::kFloat);
+  }
+  return f;
+}
+
 PairOutput RcmModelImpl::MatchPair(const torch::Tensor& image0, const torch::Tensor& image1,
                                    const InferenceOptions& options, ImageSize valid0,
                                    ImageSize valid1) {
@@ -178,8 +207,8 @@ PairOutput RcmModelImpl::MatchPair(const torch::Tensor& image0, const torch::Ten
   if (valid1.height == 0) valid1 = {image1.size(2), image1.size(3)};
   if (image0.sizes() == image1.sizes())
     return Match(image0, image1, options, {valid0}, {valid1})[0];
-  const auto f0 = extractor->Forward(image0, options.nms_radius, options.encoder_strip_elements);
-  const auto f1 = extractor->Forward(image1, options.nms_radius, options.encoder_strip_elements);
+  const auto f0 = RunExtractor(image0, options);
+  const auto f1 = RunExtractor(image1, options);
   const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
   return MatchFeatures(f0, f1, probs[0], valid0, valid1, options);
 }
@@ -188,7 +217,7 @@ ImageFeatures RcmModelImpl::Extract(const torch::Tensor& image, const InferenceO
   options.Check();
   RCM_CHECK(image.dim() == 4 && image.size(0) == 1 && image.size(1) == 1,
             "Extract takes a [1, 1, H, W] image, got ", image.sizes());
-  ImageFeatures f = extractor->Forward(image, options.nms_radius, options.encoder_strip_elements);
+  ImageFeatures f = RunExtractor(image, options);
   f.logits = torch::Tensor();  // training only; a cache of many images need not keep it
   return f;
 }

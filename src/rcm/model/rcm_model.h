@@ -97,9 +97,19 @@ struct RcmModelImpl : torch::nn::Module {
   torch::nn::Linear down_proj{nullptr}, merge_feat{nullptr};
 
  private:
+  // The extractor at options.extractor_precision: `extractor` itself, or for
+  // bf16 its encoder and detector in float32 and its descriptor head and
+  // decoder on a bfloat16 copy (made on first use and again whenever
+  // `extractor`'s weights change); all outputs float32.
+  ImageFeatures RunExtractor(const torch::Tensor& images, const InferenceOptions& options);
   PairOutput MatchFeatures(const ImageFeatures& f0, const ImageFeatures& f1,
                            const torch::Tensor& switch_probs, ImageSize valid0, ImageSize valid1,
                            const InferenceOptions& options);
+
+  // RunExtractor's bfloat16 copy (not a registered submodule: not saved,
+  // loaded or trained) and the fingerprint of the weights it was made from.
+  Extractor extractor_bf16_{nullptr};
+  std::vector<int64_t> extractor_bf16_source_;
 };
 TORCH_MODULE(RcmModel);
 

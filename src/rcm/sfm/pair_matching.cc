@@ -95,6 +95,8 @@ nlohmann::ordered_json MatcherSettingsJson(const MatcherOptions& m) {
   j["resize_long_side"] = m.resize_long_side;
   j["max_features"] = m.max_features;
   j["ratio"] = m.ratio;
+  // Only when set: run folders of float32 runs keep their settings.
+  if (m.precision != Precision::kFloat32) j["precision"] = PrecisionName(m.precision);
   return j;
 }
 
