@@ -12,7 +12,6 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -31,6 +30,7 @@
 #include "rcm/util/malloc_tuning.h"
 
 #include "rcm/io/image.h"
+#include "rcm/matching/match_agreement.h"
 #include "rcm/matching/rcm_matcher.h"
 #include "rcm/model/rcm_model.h"
 
@@ -126,28 +126,15 @@ void WriteMatchesText(const rcm::Matches& m, const std::string& path) {
   }
 }
 
-std::vector<std::array<float, 4>> ReadMatchesText(const std::string& path) {
+rcm::Matches ReadMatchesText(const std::string& path) {
   std::ifstream in(path);
-  std::vector<std::array<float, 4>> out;
-  std::array<float, 4> r{};
-  while (in >> r[0] >> r[1] >> r[2] >> r[3]) out.push_back(r);
-  return out;
-}
-
-// The share of `reference` matches that `other` has within `px` in both images.
-double ReproducedShare(const std::vector<std::array<float, 4>>& reference,
-                       const std::vector<std::array<float, 4>>& other, double px) {
-  if (reference.empty()) return 1.0;
-  int found = 0;
-  for (const auto& r : reference) {
-    for (const auto& o : other) {
-      if (std::hypot(r[0] - o[0], r[1] - o[1]) <= px && std::hypot(r[2] - o[2], r[3] - o[3]) <= px) {
-        ++found;
-        break;
-      }
-    }
+  rcm::Matches out;
+  rcm::Point2f a, b;
+  while (in >> a.x >> a.y >> b.x >> b.y) {
+    out.points0.push_back(a);
+    out.points1.push_back(b);
   }
-  return static_cast<double>(found) / reference.size();
+  return out;
 }
 
 int RunOne(const std::string& weights, int width, int height, int repeats, int max_keypoints,
@@ -246,9 +233,9 @@ int main(int argc, char** argv) {
         const auto other = ReadMatchesText(files[i]);
         std::printf("%5dx%-5d %s reproduces %.1f %% of the %zu %s matches within 1 px "
                     "(%.1f %% within 3 px; %zu matches)\n",
-                    w, h, precision_list[i].c_str(), 100 * ReproducedShare(reference, other, 1.0),
+                    w, h, precision_list[i].c_str(), 100 * rcm::SharedMatchShare(reference, other, 1.0),
                     reference.size(), precision_list.front().c_str(),
-                    100 * ReproducedShare(reference, other, 3.0), other.size());
+                    100 * rcm::SharedMatchShare(reference, other, 3.0), other.size());
       }
       if (!rcm_tool.empty()) {
         // The whole process, start-up included, on the pair written as PNGs.

@@ -18,6 +18,7 @@
 #include <torch/torch.h>
 
 #include "rcm/io/image.h"
+#include "rcm/matching/match_agreement.h"
 #include "rcm/matching/rcm_matcher.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/util/malloc_tuning.h"
@@ -30,25 +31,6 @@ struct Config {
   const char* name;
   bool extractor, linears, products;
 };
-
-struct PairMatches {
-  std::vector<rcm::Point2f> p0, p1;
-};
-
-double Share(const PairMatches& ref, const PairMatches& other, double px) {
-  if (ref.p0.empty()) return 1.0;
-  int found = 0;
-  for (size_t i = 0; i < ref.p0.size(); ++i) {
-    for (size_t j = 0; j < other.p0.size(); ++j) {
-      if (std::hypot(ref.p0[i].x - other.p0[j].x, ref.p0[i].y - other.p0[j].y) <= px &&
-          std::hypot(ref.p1[i].x - other.p1[j].x, ref.p1[i].y - other.p1[j].y) <= px) {
-        ++found;
-        break;
-      }
-    }
-  }
-  return static_cast<double>(found) / ref.p0.size();
-}
 
 }  // namespace
 
@@ -83,7 +65,7 @@ int main(int argc, char** argv) {
                                        torch::kCPU);
       const auto b = rcm::PrepareImage(rcm::ReadGrayImage(images[2 * p + 1]), stride, resize,
                                        torch::kCPU);
-      PairMatches ref;
+      rcm::Matches ref;
       for (size_t c = 0; c < configs.size(); ++c) {
         rcm::InferenceOptions o;
         auto pick = [](bool bf16) {
@@ -105,15 +87,17 @@ int main(int argc, char** argv) {
           times.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
         }
         std::sort(times.begin(), times.end());
-        PairMatches m{rcm::ToCallerPoints(out.mkpts0_f, a), rcm::ToCallerPoints(out.mkpts1_f, b)};
+        rcm::Matches m;
+        m.points0 = rcm::ToCallerPoints(out.mkpts0_f, a);
+        m.points1 = rcm::ToCallerPoints(out.mkpts1_f, b);
         if (c == 0) ref = m;
-        const double s1 = Share(ref, m, 1.0), s3 = Share(ref, m, 3.0);
+        const double s1 = rcm::SharedMatchShare(ref, m, 1.0), s3 = rcm::SharedMatchShare(ref, m, 3.0);
         total_time[c] += times[times.size() / 2];
         total_share1[c] += s1;
         total_share3[c] += s3;
         std::printf("pair %d  %-22s %6.3f s/pair  %5zu matches  %5.1f %% of fp32 within 1 px, "
                     "%5.1f %% within 3 px\n",
-                    p + 1, configs[c].name, times[times.size() / 2], m.p0.size(), 100 * s1,
+                    p + 1, configs[c].name, times[times.size() / 2], m.size(), 100 * s1,
                     100 * s3);
         std::fflush(stdout);
       }

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "rcm/io/safetensors.h"
+#include "rcm/matching/match_agreement.h"
 #include "rcm/matching/test_util.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/util/check.h"
@@ -81,19 +82,8 @@ TEST(RcmMatcherBFloat16Test, ReproducesTheFloat32MatchesOfTheShippedModel) {
   const Matches bf16 = CreateRcmMatcher(o)->Match(a, b);
   ASSERT_GT(f32.size(), 50u);
   EXPECT_EQ(bf16.switched, f32.switched);
-  int reproduced = 0;
-  for (size_t i = 0; i < f32.size(); ++i) {
-    for (size_t j = 0; j < bf16.size(); ++j) {
-      auto near = [](const Point2f& p, const Point2f& q) {
-        return std::hypot(p.x - q.x, p.y - q.y) <= 1;
-      };
-      if (near(f32.points0[i], bf16.points0[j]) && near(f32.points1[i], bf16.points1[j])) {
-        ++reproduced;
-        break;
-      }
-    }
-  }
-  EXPECT_GE(reproduced, 0.95 * f32.size()) << reproduced << " of " << f32.size();
+  const double reproduced = SharedMatchShare(f32, bf16, 1.0);
+  EXPECT_GE(reproduced, 0.95) << reproduced * f32.size() << " of " << f32.size();
   EXPECT_NEAR(static_cast<double>(bf16.size()), f32.size(), 0.1 * f32.size());
 }
 

@@ -64,36 +64,33 @@ torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x, Prec
                             BFloat16Cache* cache) {
   constexpr int64_t kMinRows = 256;  // below this the convolution's set-up costs more
   const int64_t in = linear.weight.size(1), out = linear.weight.size(0);
-  if (UseBFloat16(precision, x, linear.weight) && x.dim() >= 1 && x.size(-1) == in) {
-    auto bf16 = [cache](const torch::Tensor& t) {
+  const bool shaped = x.dim() >= 1 && x.size(-1) == in;
+  const bool bf16 = shaped && UseBFloat16(precision, x, linear.weight);
+  const bool fast = shaped && x.device().is_cpu() && x.scalar_type() == torch::kFloat &&
+                    linear.weight.scalar_type() == torch::kFloat && at::hasMKLDNN() &&
+                    x.numel() / std::max<int64_t>(in, 1) >= kMinRows;
+  if (!bf16 && !fast) return linear.forward(x);
+  auto rows = x.reshape({-1, in});
+  torch::Tensor w = linear.weight, b = linear.bias;
+  if (bf16) {
+    auto convert = [cache](const torch::Tensor& t) {
       if (!t.defined()) return t;
       return cache != nullptr ? cache->Get(t) : t.to(torch::kBFloat16);
     };
-    const auto w = bf16(linear.weight), b = bf16(linear.bias);
-    const auto rows = x.reshape({-1, in}).to(torch::kBFloat16).contiguous();
-    const int64_t n = rows.size(0);
-    std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
-    shape.back() = out;
-    if (n < kMinRows || !at::hasMKLDNN()) {
-      return torch::linear(rows, w, b).to(torch::kFloat).reshape(shape);
-    }
-    const auto image = rows.view({1, n, 1, in}).permute({0, 3, 1, 2});
-    const auto y = torch::conv2d(image, w.view({out, in, 1, 1}), b);
-    return y.permute({0, 2, 3, 1}).to(torch::kFloat).reshape(shape);
+    rows = rows.to(torch::kBFloat16);
+    w = convert(w);
+    b = convert(b);
   }
-  const bool fast = x.device().is_cpu() &&
-                    x.scalar_type() == torch::kFloat && linear.weight.scalar_type() == torch::kFloat &&
-                    at::hasMKLDNN() && x.dim() >= 1 && x.size(-1) == in &&
-                    x.numel() / std::max<int64_t>(in, 1) >= kMinRows;
-  if (!fast) return linear.forward(x);
-  const auto rows = x.reshape({-1, in}).contiguous();
+  rows = rows.contiguous();
   const int64_t n = rows.size(0);
-  // [n, in] row-major is the channels-last layout of an [1, in, n, 1] image.
-  const auto image = rows.view({1, n, 1, in}).permute({0, 3, 1, 2});
-  const auto y = torch::conv2d(image, linear.weight.view({out, in, 1, 1}), linear.bias);
   std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
   shape.back() = out;
-  return y.permute({0, 2, 3, 1}).reshape(shape);
+  // Only bf16 reaches here with few rows (or without oneDNN).
+  if (!fast) return torch::linear(rows, w, b).to(x.scalar_type()).reshape(shape);
+  // [n, in] row-major is the channels-last layout of an [1, in, n, 1] image.
+  const auto image = rows.view({1, n, 1, in}).permute({0, 3, 1, 2});
+  const auto y = torch::conv2d(image, w.view({out, in, 1, 1}), b);
+  return y.permute({0, 2, 3, 1}).to(x.scalar_type()).reshape(shape);
 }
 
 torch::Tensor FeedForwardForward(nn::SequentialImpl& ffn, const torch::Tensor& x,
@@ -177,60 +174,36 @@ __attribute__((target("avx2,fma"))) inline __m256 ExpNonPositive8(__m256 x) {
   return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
 }
 
-// Each row of s [rows, cols] (contiguous) becomes exp(row − max(row)), in
-// place, and its sum goes to sums[i]: a softmax without the division, which
-// is applied to the (much smaller) product with v instead. Two passes over
-// the row, both in cache, against three for the library's softmax.
-__attribute__((target("avx2,fma"))) void ExpRowsAvx2(float* s, int64_t rows, int64_t cols,
-                                                     float* sums) {
-  for (int64_t i = 0; i < rows; ++i) {
-    float* row = s + i * cols;
-    __m256 vmax = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
-    int64_t j = 0;
-    for (; j + 8 <= cols; j += 8) vmax = _mm256_max_ps(vmax, _mm256_loadu_ps(row + j));
-    alignas(32) float lanes[8];
-    _mm256_store_ps(lanes, vmax);
-    float m = lanes[0];
-    for (int l = 1; l < 8; ++l) m = std::max(m, lanes[l]);
-    for (; j < cols; ++j) m = std::max(m, row[j]);
-    const __m256 vm = _mm256_set1_ps(m);
-    __m256 vsum = _mm256_setzero_ps();
-    for (j = 0; j + 8 <= cols; j += 8) {
-      const __m256 e = ExpNonPositive8(_mm256_sub_ps(_mm256_loadu_ps(row + j), vm));
-      _mm256_storeu_ps(row + j, e);
-      vsum = _mm256_add_ps(vsum, e);
-    }
-    _mm256_store_ps(lanes, vsum);
-    float sum = 0;
-    for (int l = 0; l < 8; ++l) sum += lanes[l];
-    for (; j < cols; ++j) {
-      row[j] = std::exp(row[j] - m);
-      sum += row[j];
-    }
-    sums[i] = sum;
-  }
-}
-
 // bfloat16 <-> float32: a bf16 is the top half of a float32; the rounding
 // is to nearest, ties to even (the values here are finite and >= 0).
-inline float Bf16ToFloat(uint16_t b) {
+inline float ToFloat(float f) { return f; }
+inline float ToFloat(uint16_t b) {
   const uint32_t bits = static_cast<uint32_t>(b) << 16;
   float f;
   std::memcpy(&f, &bits, sizeof f);
   return f;
 }
-inline uint16_t FloatToBf16(float f) {
+inline void StoreFloat(float* p, float f) { *p = f; }
+inline void StoreFloat(uint16_t* p, float f) {
   uint32_t bits;
   std::memcpy(&bits, &f, sizeof bits);
   bits += 0x7FFFu + ((bits >> 16) & 1u);
-  return static_cast<uint16_t>(bits >> 16);
+  *p = static_cast<uint16_t>(bits >> 16);
 }
-__attribute__((target("avx2,fma"))) inline __m256 LoadBf16x8(const uint16_t* p) {
+// 8 values as floats.
+__attribute__((target("avx2,fma"))) inline __m256 Load8(const float* p) {
+  return _mm256_loadu_ps(p);
+}
+__attribute__((target("avx2,fma"))) inline __m256 Load8(const uint16_t* p) {
   const __m128i h = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
   return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_cvtepu16_epi32(h), 16));
 }
-// Rounds 8 floats to bf16, stores them at p and returns the rounded values.
-__attribute__((target("avx2,fma"))) inline __m256 StoreBf16x8(uint16_t* p, __m256 x) {
+// Stores 8 floats at p (bf16: rounded) and returns the values stored.
+__attribute__((target("avx2,fma"))) inline __m256 Store8(float* p, __m256 x) {
+  _mm256_storeu_ps(p, x);
+  return x;
+}
+__attribute__((target("avx2,fma"))) inline __m256 Store8(uint16_t* p, __m256 x) {
   __m256i bits = _mm256_castps_si256(x);
   const __m256i lsb = _mm256_and_si256(_mm256_srli_epi32(bits, 16), _mm256_set1_epi32(1));
   bits = _mm256_add_epi32(bits, _mm256_add_epi32(lsb, _mm256_set1_epi32(0x7FFF)));
@@ -241,33 +214,37 @@ __attribute__((target("avx2,fma"))) inline __m256 StoreBf16x8(uint16_t* p, __m25
   return _mm256_castsi256_ps(_mm256_slli_epi32(hi, 16));
 }
 
-// ExpRowsAvx2 on bfloat16 scores: each row of s [rows, cols] (contiguous)
-// becomes bf16(exp(row − max(row))), in place, computed in float32, and
-// sums[i] is the sum of the rounded values.
-__attribute__((target("avx2,fma"))) void ExpRowsBf16Avx2(uint16_t* s, int64_t rows, int64_t cols,
-                                                         float* sums) {
+// Each row of s [rows, cols] (contiguous; float, or bf16 as uint16_t)
+// becomes exp(row − max(row)), computed in float32 and stored in place in
+// s's format, and the sum of the stored values goes to sums[i]: a softmax
+// without the division, which is applied to the (much smaller) product with
+// v instead. Two passes over the row, both in cache, against three for the
+// library's softmax.
+template <typename T>
+__attribute__((target("avx2,fma"))) void ExpRowsAvx2(T* s, int64_t rows, int64_t cols,
+                                                     float* sums) {
   for (int64_t i = 0; i < rows; ++i) {
-    uint16_t* row = s + i * cols;
+    T* row = s + i * cols;
     __m256 vmax = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
     int64_t j = 0;
-    for (; j + 8 <= cols; j += 8) vmax = _mm256_max_ps(vmax, LoadBf16x8(row + j));
+    for (; j + 8 <= cols; j += 8) vmax = _mm256_max_ps(vmax, Load8(row + j));
     alignas(32) float lanes[8];
     _mm256_store_ps(lanes, vmax);
     float m = lanes[0];
     for (int l = 1; l < 8; ++l) m = std::max(m, lanes[l]);
-    for (; j < cols; ++j) m = std::max(m, Bf16ToFloat(row[j]));
+    for (; j < cols; ++j) m = std::max(m, ToFloat(row[j]));
     const __m256 vm = _mm256_set1_ps(m);
     __m256 vsum = _mm256_setzero_ps();
     for (j = 0; j + 8 <= cols; j += 8) {
-      const __m256 e = ExpNonPositive8(_mm256_sub_ps(LoadBf16x8(row + j), vm));
-      vsum = _mm256_add_ps(vsum, StoreBf16x8(row + j, e));
+      const __m256 e = ExpNonPositive8(_mm256_sub_ps(Load8(row + j), vm));
+      vsum = _mm256_add_ps(vsum, Store8(row + j, e));
     }
     _mm256_store_ps(lanes, vsum);
     float sum = 0;
     for (int l = 0; l < 8; ++l) sum += lanes[l];
     for (; j < cols; ++j) {
-      row[j] = FloatToBf16(std::exp(Bf16ToFloat(row[j]) - m));
-      sum += Bf16ToFloat(row[j]);
+      StoreFloat(row + j, std::exp(ToFloat(row[j]) - m));
+      sum += ToFloat(row[j]);
     }
     sums[i] = sum;
   }
@@ -279,8 +256,8 @@ bool HaveAvx2() {
 }
 #else
 bool HaveAvx2() { return false; }
-void ExpRowsAvx2(float*, int64_t, int64_t, float*) {}
-void ExpRowsBf16Avx2(uint16_t*, int64_t, int64_t, float*) {}
+template <typename T>
+void ExpRowsAvx2(T*, int64_t, int64_t, float*) {}
 #endif
 
 }  // namespace
@@ -370,7 +347,7 @@ torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::T
       const int64_t n = std::min(rows, nq - start);
       auto s = ws.Buffer(thread, n, nk, bf16);
       torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
-      ExpRowsBf16Avx2(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk, sums.data());
+      ExpRowsAvx2(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk, sums.data());
       auto obn = ob.narrow(0, 0, n);
       torch::mm_out(obn, s, v3[h]);
       auto o = out[h].narrow(0, start, n);

@@ -11,6 +11,15 @@ double MaxAbsDiff(const torch::Tensor& a, const torch::Tensor& b) {
   return (a.to(torch::kDouble) - b.to(torch::kDouble)).abs().max().item<double>();
 }
 
+// softmax(q·kᵀ·scale)·v in double precision, the plain expression.
+torch::Tensor PlainAttention(const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v,
+                             double scale) {
+  return torch::softmax(torch::matmul(q.to(torch::kDouble) * scale,
+                                      k.to(torch::kDouble).transpose(-1, -2)),
+                        -1)
+      .matmul(v.to(torch::kDouble));
+}
+
 // The inference path (tasks of <= 128 query rows spread over two threads,
 // in-place softmax) against the plain expression in double precision, under
 // InferenceMode as the matcher runs it: worker threads must see that mode too.
@@ -20,10 +29,7 @@ TEST(BlockedAttentionTest, ThreadedBlocksEqualThePlainExpression) {
   torch::manual_seed(0);
   const auto q = torch::randn({1, 4, 700, 64}), k = torch::randn({1, 4, 900, 64}),
              v = torch::randn({1, 4, 900, 64});
-  const auto ref = torch::softmax(torch::matmul(q.to(torch::kDouble) / 8,
-                                                k.to(torch::kDouble).transpose(-1, -2)),
-                                  -1)
-                       .matmul(v.to(torch::kDouble));
+  const auto ref = PlainAttention(q, k, v, 1.0 / 8);
   {
     torch::InferenceMode guard;
     AttentionWorkspace ws;
@@ -34,11 +40,7 @@ TEST(BlockedAttentionTest, ThreadedBlocksEqualThePlainExpression) {
     }
     // A scale that is not a power of two is applied to the scores.
     const auto out = BlockedAttention(q, k, v, 0.1, 16L << 20, &ws);
-    const auto ref01 = torch::softmax(torch::matmul(q.to(torch::kDouble) * 0.1,
-                                                    k.to(torch::kDouble).transpose(-1, -2)),
-                                      -1)
-                           .matmul(v.to(torch::kDouble));
-    EXPECT_LT(MaxAbsDiff(out, ref01), 1e-5);
+    EXPECT_LT(MaxAbsDiff(out, PlainAttention(q, k, v, 0.1)), 1e-5);
     // Empty inputs give empty (or zero) outputs.
     EXPECT_EQ(BlockedAttention(q.narrow(2, 0, 0), k, v, 0.125, 0).size(2), 0);
   }
@@ -164,10 +166,7 @@ TEST(BlockedAttentionTest, BFloat16IsWithinItsRoundingOfFloat32) {
   for (int64_t nk : {900, 901, 5}) {
     const auto q = torch::randn({1, 4, 700, 64}), k = torch::randn({1, 4, nk, 64}),
                v = torch::randn({1, 4, nk, 64});
-    const auto ref = torch::softmax(torch::matmul(q.to(torch::kDouble) / 8,
-                                                  k.to(torch::kDouble).transpose(-1, -2)),
-                                    -1)
-                         .matmul(v.to(torch::kDouble));
+    const auto ref = PlainAttention(q, k, v, 1.0 / 8);
     torch::InferenceMode guard;
     AttentionWorkspace ws;
     const auto f32 = BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws);
