@@ -4,8 +4,10 @@ project(rcm VERSION 0.1.0 LANGUAGES CXX)
 # rcm: a C++ implementation of RCM (Lu & Du, ECCV 2024).
 # Layers, bottom to top:
 #   rcm_util                      (no dependencies)
-#   rcm_core   = io + model + train + core matching   (LibTorch only; builds against CUDA LibTorch)
-#   rcm_cv     = image io, OpenCV matchers, geometry, eval, viz (OpenCV on top of rcm_core)
+#   rcm_core   = io + model + train                   (LibTorch only; builds against CUDA LibTorch)
+#   rcm_cv     = image io, OpenCV matchers, geometry, eval, viz (OpenCV, no LibTorch)
+#   rcm_sfm    = COLMAP reconstruction (rcm_cv + SQLite)
+#   rcm_learned = RCM and ALIKE matchers (rcm_cv + rcm_core; loaded by rcm_cv when asked for)
 #   tools/     = the `rcm` command line
 
 set(CMAKE_CXX_STANDARD 17)

@@ -1,29 +1,38 @@
 # tools: the `rcm` command line. One file per subcommand (see commands.h).
-# Without OpenCV (e.g. against a CUDA LibTorch on a GPU machine) it has the
-# commands of the OpenCV-free core only: train and ceiling.
+# The LibTorch commands (pack, import-base, export, train, train-descriptors,
+# ceiling) are a module beside the executable, which `rcm` loads only when one
+# of them runs, so that `rcm` itself does not link LibTorch (commands.h says
+# why). Without OpenCV (e.g. against a CUDA LibTorch on a GPU machine) `rcm`
+# has those commands only, linked in, and no pack.
+set(RCM_TORCH_COMMAND_SOURCES torch_commands.cc train_command.cc train_descriptors_command.cc
+                              import_base_command.cc export_command.cc ceiling_command.cc)
 if(RCM_WITH_OPENCV)
-  add_executable(rcm
-    rcm.cc
-    match_command.cc
-    eval_command.cc
-    pack_command.cc
-    train_command.cc
-    train_descriptors_command.cc
-    import_base_command.cc
-    export_command.cc
-    ceiling_command.cc
-    sfm_command.cc
-  )
-  target_link_libraries(rcm PRIVATE rcm_sfm CLI11::CLI11)
-  target_compile_definitions(rcm PRIVATE RCM_WITH_OPENCV=1)
+  add_executable(rcm rcm.cc match_command.cc eval_command.cc sfm_command.cc)
+  target_link_libraries(rcm PRIVATE rcm_sfm CLI11::CLI11 ${CMAKE_DL_LIBS})
+
+  add_library(rcm_torch_commands MODULE ${RCM_TORCH_COMMAND_SOURCES} pack_command.cc)
+  set_target_properties(rcm_torch_commands PROPERTIES DEFINE_SYMBOL ""
+                        LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  target_link_libraries(rcm_torch_commands PRIVATE rcm_learned CLI11::CLI11)
+  if(NOT (RCM_SANITIZE OR RCM_FUZZ))
+    target_link_options(rcm_torch_commands PRIVATE -Wl,--no-undefined)
+  endif()
+  # Building `rcm` builds what it loads.
+  add_dependencies(rcm rcm_torch_commands rcm_learned)
+  set(RCM_TOOL_TARGETS rcm rcm_torch_commands)
 else()
-  add_executable(rcm rcm.cc train_command.cc train_descriptors_command.cc import_base_command.cc export_command.cc
-                     ceiling_command.cc)
+  add_executable(rcm rcm.cc ${RCM_TORCH_COMMAND_SOURCES})
   target_link_libraries(rcm PRIVATE rcm_core CLI11::CLI11)
+  set(RCM_TOOL_TARGETS rcm)
 endif()
-target_include_directories(rcm PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(rcm PRIVATE RCM_VERSION="${PROJECT_VERSION}")
-target_compile_options(rcm PRIVATE ${RCM_WARNINGS})
+foreach(t IN LISTS RCM_TOOL_TARGETS)
+  target_include_directories(${t} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${t} PRIVATE RCM_VERSION="${PROJECT_VERSION}")
+  target_compile_options(${t} PRIVATE ${RCM_WARNINGS})
+  if(RCM_WITH_OPENCV)
+    target_compile_definitions(${t} PRIVATE RCM_WITH_OPENCV=1)
+  endif()
+endforeach()
 
 # Command-line tests: tools/rcm_<name>, run through expect_run.cmake, which
 # checks the exit status, the output and the files written.
@@ -41,6 +50,9 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   endfunction()
 
   rcm_cli_test(help 0 "match" COMMAND --help)
+  add_test(NAME tools/rcm_startup_without_libtorch
+           COMMAND ${CMAKE_COMMAND} -DRCM=$<TARGET_FILE:rcm> -DWORK=${out}/moved_rcm
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/startup_test.cmake)
   rcm_cli_test(match_help 0 "--method.*--viz" COMMAND match --help)
   rcm_cli_test(missing_image 1 "rcm: error: .*no_such_image\\.png does not exist"
                COMMAND match --method sift ${out}/no_such_image.png ${out}/no_such_image.png)

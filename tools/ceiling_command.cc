@@ -290,10 +290,7 @@ void RunCeiling(CeilingCommandOptions o) {
 
 void AddCeilingCommand(CLI::App& app) {
   auto o = std::make_shared<CeilingCommandOptions>();
-  CLI::App* cmd = app.add_subcommand(
-      "ceiling",
-      "GT coarse matches one-to-one vs many-to-one, with and without view switching "
-      "(the paper's ceiling claim; docs/ceiling.md)");
+  CLI::App* cmd = app.add_subcommand(kCeilingCommand.name, kCeilingCommand.description);
   cmd->add_option("--photos", o->photos, "photo pack (.safetensors, see docs/training_data.md)")
       ->required();
   cmd->add_option("--split", o->split, "photos of this split: val or train")->capture_default_str();

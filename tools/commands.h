@@ -28,6 +28,48 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 enum class Precision;
 void AddPrecisionOption(CLI::App* cmd, Precision* precision);
 
+// A subcommand's name and its line in `rcm --help`.
+struct CommandSummary {
+  const char* name;
+  const char* description;
+};
+
+inline constexpr CommandSummary kPackCommand{
+    "pack", "Pack training photos (or depth + pose pairs) into one safetensors file"};
+inline constexpr CommandSummary kImportBaseCommand{
+    "import-base",
+    "Convert a pretrained encoder + detector (MagicPoint, SuperPoint) into RCM's extractor names"};
+inline constexpr CommandSummary kExportCommand{
+    "export", "Write a training checkpoint's model as F16 inference weights (for models/)"};
+inline constexpr CommandSummary kTrainCommand{
+    "train",
+    "Train RCM / RCM-Lite on homography pairs from a photo pack (see rcm/train/trainer.h)"};
+inline constexpr CommandSummary kTrainDescriptorsCommand{
+    "train-descriptors",
+    "Train the descriptors before the matcher (dual-softmax NLL on GT cells and/or "
+    "distillation from ALIKE), then initialise the matcher from them"};
+inline constexpr CommandSummary kCeilingCommand{
+    "ceiling",
+    "GT coarse matches one-to-one vs many-to-one, with and without view switching "
+    "(the paper's ceiling claim; docs/ceiling.md)"};
+
+// The commands that run on LibTorch, in the order of `rcm --help` (pack needs
+// OpenCV too). In the OpenCV build they live in librcm_torch_commands.so
+// beside the executable, which `rcm` loads only when one of them is run: the
+// rest of `rcm` does not link LibTorch, whose libraries take about 0.5 s to
+// load, so that `rcm --help` and the OpenCV matchers start at once (RCM and
+// ALIKE load it through rcm/matching/learned_matchers.h). Without OpenCV they
+// are linked into `rcm`.
+inline constexpr CommandSummary kTorchCommands[] = {
+    kPackCommand,  kImportBaseCommand,       kExportCommand,
+    kTrainCommand, kTrainDescriptorsCommand, kCeilingCommand};
+inline constexpr char kTorchCommandsLibrary[] = "librcm_torch_commands.so";
+// The library's C entry point, which calls AddTorchCommands.
+inline constexpr char kTorchCommandsEntry[] = "rcm_add_torch_commands";
+
+// Registers the LibTorch commands on `app` (tools/torch_commands.cc).
+void AddTorchCommands(CLI::App& app);
+
 // `rcm match IMG0 IMG1 ...` (tools/match_command.cc).
 void AddMatchCommand(CLI::App& app);
 

@@ -74,8 +74,7 @@ void RunExport(const ExportOptions& o) {
 
 void AddExportCommand(CLI::App& app) {
   auto o = std::make_shared<ExportOptions>();
-  CLI::App* cmd = app.add_subcommand(
-      "export", "Write a training checkpoint's model as F16 inference weights (for models/)");
+  CLI::App* cmd = app.add_subcommand(kExportCommand.name, kExportCommand.description);
   cmd->add_option("--weights", o->weights, "checkpoint or weights (safetensors)")->required();
   cmd->add_option("--output", o->output, "F16 weights file to write")->required();
   cmd->add_option_function<float>(

@@ -55,9 +55,7 @@ void RunImportBase(const ImportBaseOptions& o) {
 
 void AddImportBaseCommand(CLI::App& app) {
   auto o = std::make_shared<ImportBaseOptions>();
-  CLI::App* cmd = app.add_subcommand(
-      "import-base",
-      "Convert a pretrained encoder + detector (MagicPoint, SuperPoint) into RCM's extractor names");
+  CLI::App* cmd = app.add_subcommand(kImportBaseCommand.name, kImportBaseCommand.description);
   cmd->add_option("input", o->input, "MagicPoint / SuperPoint / RCM safetensors file")->required();
   cmd->add_option("--output", o->output, "converted base (safetensors)")->required();
   cmd->add_flag("--force", o->force, "replace an existing --output");

@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "rcm/io/depth_pairs_reader.h"
-#include "rcm/io/photo_folder.h"
+#include "rcm/io/photo_folder_pack.h"
 #include "rcm/train/depth_pairs.h"
 #include "rcm/util/check.h"
 #include "tools/commands.h"
@@ -82,8 +82,7 @@ void RunPack(PackCommandOptions o) {
 
 void AddPackCommand(CLI::App& app) {
   auto o = std::make_shared<PackCommandOptions>();
-  CLI::App* cmd = app.add_subcommand(
-      "pack", "Pack training photos (or depth + pose pairs) into one safetensors file");
+  CLI::App* cmd = app.add_subcommand(kPackCommand.name, kPackCommand.description);
   cmd->add_option("folders", o->folders, "Photo folders, read recursively");
   cmd->add_option("--output,-o", o->output, "The pack to write (.safetensors)")->required();
   cmd->add_option("--max-side", o->max_side,

@@ -2,15 +2,54 @@
 // every rcm::Error or other exception becomes one line on stderr and exit
 // status 1, CLI11's parse errors keep CLI11's usual messages and statuses.
 #include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <cstring>
 #include <exception>
 #include <iostream>
 
 #include "rcm/util/malloc_tuning.h"
 #include "tools/commands.h"
 
+#if RCM_WITH_OPENCV
+#include "rcm/util/shared_library.h"
+#endif
+
 #ifndef RCM_VERSION
 #define RCM_VERSION "unknown"
 #endif
+
+namespace {
+
+#if RCM_WITH_OPENCV
+// True when the subcommand (the first argument that is not an option: the
+// app's own options take no values) is one of the LibTorch commands.
+bool RunsTorchCommand(int argc, char** argv) {
+  for (int i = 1; i < argc; ++i) {
+    if (argv[i][0] == '-') continue;
+    for (const rcm::CommandSummary& c : rcm::kTorchCommands) {
+      if (std::strcmp(argv[i], c.name) == 0) return true;
+    }
+    return false;
+  }
+  return false;
+}
+
+// The LibTorch commands, loaded from beside the executable when one of them
+// runs; otherwise only their names and descriptions, for `rcm --help`.
+void AddTorchCommandsWhenRun(CLI::App& app, int argc, char** argv) {
+  if (!RunsTorchCommand(argc, argv)) {
+    for (const rcm::CommandSummary& c : rcm::kTorchCommands) app.add_subcommand(c.name, c.description);
+    return;
+  }
+  void* library = rcm::OpenSharedLibrary(rcm::FolderOfExecutable(), rcm::kTorchCommandsLibrary,
+                                         "rcm's LibTorch commands");
+  auto add = reinterpret_cast<void (*)(CLI::App*)>(
+      rcm::SharedLibrarySymbol(library, rcm::kTorchCommandsLibrary, rcm::kTorchCommandsEntry));
+  add(&app);
+}
+#endif
+
+}  // namespace
 
 int main(int argc, char** argv) {
   rcm::KeepFreedMemoryForReuse();
@@ -18,19 +57,15 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "rcm " RCM_VERSION);
   app.require_subcommand(1);
 
-#if RCM_WITH_OPENCV
-  rcm::AddMatchCommand(app);
-  rcm::AddEvalCommand(app);
-  rcm::AddPackCommand(app);
-  rcm::AddSfmCommand(app);
-#endif
-  rcm::AddImportBaseCommand(app);
-  rcm::AddExportCommand(app);
-  rcm::AddTrainCommand(app);
-  rcm::AddTrainDescriptorsCommand(app);
-  rcm::AddCeilingCommand(app);
-
   try {
+#if RCM_WITH_OPENCV
+    rcm::AddMatchCommand(app);
+    rcm::AddEvalCommand(app);
+    rcm::AddSfmCommand(app);
+    AddTorchCommandsWhenRun(app, argc, argv);
+#else
+    rcm::AddTorchCommands(app);
+#endif
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
@@ -41,5 +76,10 @@ int main(int argc, char** argv) {
     std::cerr << "rcm: error: unknown exception" << std::endl;
     return 1;
   }
-  return 0;
+  // Everything is written and closed; skip tearing down what LibTorch and
+  // oneDNN built (thread pools, kernel caches, the model's memory), which
+  // takes about 0.1 s after a pair and changes nothing a user sees.
+  std::cout.flush();
+  std::cerr.flush();
+  std::_Exit(0);
 }

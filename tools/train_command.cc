@@ -151,8 +151,7 @@ void RunTrain(TrainCommandOptions o) {
 void AddTrainCommand(CLI::App& app) {
   auto o = std::make_shared<TrainCommandOptions>();
   TrainerOptions& t = o->trainer;
-  CLI::App* cmd = app.add_subcommand(
-      "train", "Train RCM / RCM-Lite on homography pairs from a photo pack (see rcm/train/trainer.h)");
+  CLI::App* cmd = app.add_subcommand(kTrainCommand.name, kTrainCommand.description);
   // A flag given twice takes its last value, so that scripts (scripts/gpu_train.sh)
   // can set defaults that their callers override.
   cmd->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);

@@ -75,10 +75,8 @@ void AddTrainDescriptorsCommand(CLI::App& app) {
   t.pad_keypoints_to = 0;
   t.workers = 1;
   s.cached_pairs = 400;
-  CLI::App* cmd = app.add_subcommand(
-      "train-descriptors",
-      "Train the descriptors before the matcher (dual-softmax NLL on GT cells and/or "
-      "distillation from ALIKE), then initialise the matcher from them");
+  CLI::App* cmd =
+      app.add_subcommand(kTrainDescriptorsCommand.name, kTrainDescriptorsCommand.description);
   cmd->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   cmd->add_option("--photos", o->photos, "photo pack (.safetensors, see rcm pack)")->required();
   cmd->add_option("--output", t.output_dir,

@@ -1,28 +1,55 @@
 # Libraries, bottom to top. Each module folder adds its sources and tests to one of them.
 #   rcm_util      util/                         header-level helpers, no dependencies
-#   rcm_core      io/safetensors, model/, matching/ (core), train/     LibTorch, no OpenCV
+#   rcm_config    model/config                  the model's option enums and their names
+#   rcm_core      io/safetensors, model/, train/   LibTorch, no OpenCV
 #   rcm_geometry  geometry/                     OpenCV only
-#   rcm_cv        io/ (images, output), matching/ (OpenCV), eval/    OpenCV + rcm_core + rcm_geometry
+#   rcm_cv        io/ (images, match files, photo folders), matching/ (the interface, the
+#                 OpenCV matchers), eval/       OpenCV, no LibTorch
 #   rcm_sfm       sfm/                          rcm_cv + SQLite (+ the colmap CLI at run time)
+#   rcm_learned   matching/ (RCM, ALIKE), eval/training_validation, io/ (training packs)
+#                                               rcm_cv + rcm_core: OpenCV and LibTorch
+# They are shared libraries, so that each lives once in a process. LibTorch's
+# libraries take about 0.5 s to load and run their initialisers before main;
+# rcm_cv does not link them, and loads rcm_learned (matching/learned_matchers.h)
+# the first time RCM or ALIKE is asked for, so that `rcm --help` and the OpenCV
+# matchers start in a tenth of that.
 
 add_library(rcm_util INTERFACE)
 target_include_directories(rcm_util INTERFACE ${PROJECT_SOURCE_DIR}/src)
 
-add_library(rcm_core)
-target_include_directories(rcm_core PUBLIC ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(rcm_core PUBLIC rcm_util ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json Threads::Threads)
-target_compile_options(rcm_core PRIVATE ${RCM_WARNINGS})
+# rcm_add_library(name): a shared library in build/lib (where rcm_cv looks for
+# rcm_learned), compiled with the flags of the rest of the tree (no
+# <name>_EXPORTS define), refusing undefined symbols at its own link.
+function(rcm_add_library name)
+  add_library(${name} SHARED)
+  set_target_properties(${name} PROPERTIES DEFINE_SYMBOL "" LIBRARY_OUTPUT_DIRECTORY
+                                           ${CMAKE_BINARY_DIR}/lib)
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  target_compile_options(${name} PRIVATE ${RCM_WARNINGS})
+  if(NOT (RCM_SANITIZE OR RCM_FUZZ))  # the sanitizers' runtime is the executable's
+    target_link_options(${name} PRIVATE -Wl,--no-undefined)
+  endif()
+endfunction()
+
+rcm_add_library(rcm_config)
+target_link_libraries(rcm_config PUBLIC rcm_util)
+
+rcm_add_library(rcm_core)
+target_link_libraries(rcm_core PUBLIC rcm_util rcm_config ${TORCH_LIBRARIES}
+                               nlohmann_json::nlohmann_json Threads::Threads)
 
 if(RCM_WITH_OPENCV)
-  add_library(rcm_geometry)
-  target_include_directories(rcm_geometry PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  rcm_add_library(rcm_geometry)
   target_link_libraries(rcm_geometry PUBLIC rcm_util ${OpenCV_LIBS})
   target_include_directories(rcm_geometry SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
-  target_compile_options(rcm_geometry PRIVATE ${RCM_WARNINGS})
 
-  add_library(rcm_cv)
-  target_link_libraries(rcm_cv PUBLIC rcm_core rcm_geometry ${OpenCV_LIBS} nlohmann_json::nlohmann_json)
-  target_compile_options(rcm_cv PRIVATE ${RCM_WARNINGS})
+  rcm_add_library(rcm_cv)
+  target_link_libraries(rcm_cv PUBLIC rcm_config rcm_geometry ${OpenCV_LIBS}
+                               nlohmann_json::nlohmann_json Threads::Threads)
+  target_link_libraries(rcm_cv PRIVATE ${CMAKE_DL_LIBS})  # learned_matchers.cc: dlopen
+
+  rcm_add_library(rcm_learned)
+  target_link_libraries(rcm_learned PUBLIC rcm_cv rcm_core)
 endif()
 
 add_subdirectory(util)

@@ -1,12 +1,14 @@
-# matching/: the Matcher interface and factory (OpenCV layer) and the RCM pipeline.
+# matching/: the Matcher interface and factory (rcm_cv, no LibTorch) and the
+# learned matchers (rcm_learned), which the factory loads when asked for one
+# (learned_matchers.h).
 if(RCM_WITH_OPENCV)
-  target_sources(rcm_cv PRIVATE rcm_matcher.cc)
-  rcm_add_test(matching rcm_matcher SOURCES rcm_matcher_test.cc LIBS rcm_cv)
+  target_sources(rcm_learned PRIVATE rcm_matcher.cc learned_matchers_entry.cc)
+  rcm_add_test(matching rcm_matcher SOURCES rcm_matcher_test.cc LIBS rcm_learned)
 endif()
 
 # The factory and the classical baselines (SIFT, ORB, AKAZE + ratio test).
 if(RCM_WITH_OPENCV)
-  target_sources(rcm_cv PRIVATE matcher.cc feature_matcher.cc image_set_matcher.cc)
+  target_sources(rcm_cv PRIVATE matcher.cc feature_matcher.cc image_set_matcher.cc learned_matchers.cc)
   # Where DefaultWeightsPath looks first for models/rcm.safetensors.
   set_source_files_properties(matcher.cc TARGET_DIRECTORY rcm_cv PROPERTIES
                               COMPILE_DEFINITIONS "RCM_MODELS_DIR=\"${PROJECT_SOURCE_DIR}/models\"")
@@ -19,6 +21,6 @@ endif()
 
 # ALIKE keypoints and descriptors (model/alike) + mutual nearest neighbours.
 if(RCM_WITH_OPENCV)
-  target_sources(rcm_cv PRIVATE alike_matcher.cc)
-  rcm_add_test(matching alike_matcher SOURCES alike_matcher_test.cc LIBS rcm_cv)
+  target_sources(rcm_learned PRIVATE alike_matcher.cc)
+  rcm_add_test(matching alike_matcher SOURCES alike_matcher_test.cc LIBS rcm_learned)
 endif()

@@ -1,8 +1,7 @@
 #include "rcm/matching/image_set_matcher.h"
 
-#include "rcm/matching/alike_matcher.h"
 #include "rcm/matching/feature_matcher.h"
-#include "rcm/matching/rcm_matcher.h"
+#include "rcm/matching/learned_matchers.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -25,8 +24,7 @@ std::unique_ptr<ImageSetMatcher> CreateImageSetMatcher(const std::vector<std::st
   if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
     o.matcher.weights = DefaultWeightsPath(o.matcher.method);
   }
-  if (IsRcm(o.matcher.method)) return CreateRcmImageSetMatcher(paths, o);
-  if (IsAlike(o.matcher.method)) return CreateAlikeImageSetMatcher(paths, o);
+  if (TakesWeights(o.matcher.method)) return LearnedMatchers().create_image_set_matcher(paths, o);
   return CreateFeatureImageSetMatcher(paths, o);
 }
 

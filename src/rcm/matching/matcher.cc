@@ -5,9 +5,8 @@
 #include <vector>
 
 #include "rcm/io/image.h"
-#include "rcm/matching/alike_matcher.h"
 #include "rcm/matching/feature_matcher.h"
-#include "rcm/matching/rcm_matcher.h"
+#include "rcm/matching/learned_matchers.h"
 #include "rcm/util/check.h"
 
 #ifndef RCM_MODELS_DIR
@@ -150,8 +149,7 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   options.Check();
   MatcherOptions o = options;
   if (TakesWeights(o.method) && o.weights.empty()) o.weights = DefaultWeightsPath(o.method);
-  if (IsRcm(o.method)) return CreateRcmMatcher(o);
-  if (IsAlike(o.method)) return CreateAlikeMatcher(o);
+  if (TakesWeights(o.method)) return LearnedMatchers().create_matcher(o);
   return CreateFeatureMatcher(o);
 }
 

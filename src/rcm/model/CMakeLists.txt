@@ -1,5 +1,7 @@
 # model/: the RCM network, one file per part of the spec.
-target_sources(rcm_core PRIVATE config.cc layers.cc extractor.cc attention.cc assignment.cc fine.cc
+# config.cc: the option enums and their names, which rcm_cv needs too without LibTorch.
+target_sources(rcm_config PRIVATE config.cc)
+target_sources(rcm_core PRIVATE layers.cc extractor.cc attention.cc assignment.cc fine.cc
                                 rcm_model.cc model_metadata.cc extractor_base.cc kernel_cache.cc
                                 alike.cc bfloat16.cc)
 target_link_libraries(rcm_core PRIVATE ${CMAKE_DL_LIBS})  # kernel_cache.cc: dlsym

@@ -3,11 +3,11 @@
 # image io, eval's progress), with SQLite for COLMAP's database and COLMAP's
 # command line at run time.
 find_package(SQLite3 REQUIRED)
-add_library(rcm_sfm image_pairs.cc tracks.cc colmap_database.cc colmap_model.cc
+rcm_add_library(rcm_sfm)
+target_sources(rcm_sfm PRIVATE image_pairs.cc tracks.cc colmap_database.cc colmap_model.cc
                     colmap_runner.cc exif.cc sfm_evaluation.cc pair_matching.cc
                     sfm_shards.cc reconstruction.cc)
 target_link_libraries(rcm_sfm PUBLIC rcm_cv SQLite::SQLite3)
-target_compile_options(rcm_sfm PRIVATE ${RCM_WARNINGS})
 
 rcm_add_test(sfm image_pairs SOURCES image_pairs_test.cc LIBS rcm_sfm)
 rcm_add_test(sfm tracks SOURCES tracks_test.cc LIBS rcm_sfm)
