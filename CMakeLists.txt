@@ -77,6 +77,10 @@ function(rcm_add_test module name)
   add_executable(${target} ${ARG_SOURCES})
   target_link_libraries(${target} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_options(${target} PRIVATE ${RCM_WARNINGS})
+  # rcm_cv opens rcm_learned at run time for RCM and ALIKE (matching/learned_matchers.h).
+  if(TARGET rcm_learned)
+    add_dependencies(${target} rcm_learned)
+  endif()
   gtest_discover_tests(${target} TEST_PREFIX "${module}/${name}_test." DISCOVERY_TIMEOUT 120
                        PROPERTIES ENVIRONMENT "RCM_SOURCE_DIR=${PROJECT_SOURCE_DIR};${RCM_TEST_MALLOC}")
 endfunction()

@@ -2,6 +2,7 @@
 // every rcm::Error or other exception becomes one line on stderr and exit
 // status 1, CLI11's parse errors keep CLI11's usual messages and statuses.
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <exception>
@@ -81,5 +82,6 @@ int main(int argc, char** argv) {
   // takes about 0.1 s after a pair and changes nothing a user sees.
   std::cout.flush();
   std::cerr.flush();
+  std::fflush(nullptr);
   std::_Exit(0);
 }

@@ -48,7 +48,7 @@ if(RCM_WITH_OPENCV)
                                nlohmann_json::nlohmann_json Threads::Threads)
   target_link_libraries(rcm_cv PRIVATE ${CMAKE_DL_LIBS})  # learned_matchers.cc: dlopen
 
-  rcm_add_library(rcm_learned)
+  rcm_add_library(rcm_learned)  # librcm_learned.so: kLearnedMatchersLibrary in learned_matchers.h
   target_link_libraries(rcm_learned PUBLIC rcm_cv rcm_core)
 endif()
 

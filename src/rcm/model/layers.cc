@@ -316,6 +316,33 @@ void ParallelTasks(bool cpu, int64_t n, const Fn& fn) {
   });
 }
 
+// The blocks of one attention forward: heads x ceil(nq / rows) tasks of at
+// most `rows` query rows, spread over LibTorch's threads on the CPU. Each
+// thread's score buffer (`score_options`) is sized in the workspace before
+// the parallel region (no allocation races); inside it block(s, h, start, n)
+// computes the output rows [start, start + n) of head h from its score
+// buffer s [n, nk], with single-threaded products.
+template <typename Block>
+void RunAttentionBlocks(bool cpu, int64_t heads, int64_t nq, int64_t nk, int64_t rows,
+                        const torch::TensorOptions& score_options, AttentionWorkspace* workspace,
+                        const Block& block) {
+  const int64_t tasks_per_head = (nq + rows - 1) / rows;
+  AttentionWorkspace local;
+  AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
+  const int threads = cpu ? at::get_num_threads() : 1;
+  ws.Reserve(threads);
+  for (int t = 0; t < threads; ++t) ws.Buffer(t, rows, nk, score_options);
+  ParallelTasks(cpu, heads * tasks_per_head, [&](int64_t begin, int64_t end) {
+    const int thread = cpu ? at::get_thread_num() : 0;
+    for (int64_t task = begin; task < end; ++task) {
+      const int64_t h = task / tasks_per_head, start = (task % tasks_per_head) * rows;
+      const int64_t n = std::min(rows, nq - start);
+      auto s = ws.Buffer(thread, n, nk, score_options);
+      block(s, h, start, n);
+    }
+  });
+}
+
 // BlockedAttentionForward in bfloat16 (see BlockedAttention): the same
 // blocks and tasks, with bf16 score buffers.
 torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::Tensor& k,
@@ -332,29 +359,17 @@ torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::T
   const int64_t heads = q3.size(0);
   auto out = torch::empty({heads, nq, dv}, q.options());
   const int64_t rows = BlockRows(nq, nk, block_elements, true);
-  const int64_t tasks_per_head = (nq + rows - 1) / rows;
-  AttentionWorkspace local;
-  AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
-  const int threads = at::get_num_threads();
-  ws.Reserve(threads);
-  for (int t = 0; t < threads; ++t) ws.Buffer(t, rows, nk, bf16);
-  ParallelTasks(true, heads * tasks_per_head, [&](int64_t begin, int64_t end) {
-    const int thread = at::get_thread_num();
-    std::vector<float> sums(rows);
-    auto ob = torch::empty({rows, dv}, bf16);
-    for (int64_t task = begin; task < end; ++task) {
-      const int64_t h = task / tasks_per_head, start = (task % tasks_per_head) * rows;
-      const int64_t n = std::min(rows, nq - start);
-      auto s = ws.Buffer(thread, n, nk, bf16);
-      torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
-      ExpRowsAvx2(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk, sums.data());
-      auto obn = ob.narrow(0, 0, n);
-      torch::mm_out(obn, s, v3[h]);
-      auto o = out[h].narrow(0, start, n);
-      o.copy_(obn);
-      o.div_(torch::from_blob(sums.data(), {n, 1}));
-    }
-  });
+  RunAttentionBlocks(true, heads, nq, nk, rows, bf16, workspace,
+                     [&](torch::Tensor& s, int64_t h, int64_t start, int64_t n) {
+                       std::vector<float> sums(n);
+                       torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
+                       ExpRowsAvx2(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk,
+                                   sums.data());
+                       const auto ob = torch::mm(s, v3[h]);
+                       auto o = out[h].narrow(0, start, n);
+                       o.copy_(ob);
+                       o.div_(torch::from_blob(sums.data(), {n, 1}));
+                     });
   return out.view(out_shape);
 }
 
@@ -376,37 +391,22 @@ torch::Tensor BlockedAttentionForward(const torch::Tensor& q, const torch::Tenso
   // (A GPU wants few large products instead: there the blocks are only capped.)
   const bool cpu = q.device().is_cpu();
   const int64_t rows = BlockRows(nq, nk, block_elements, cpu);
-  const int64_t tasks_per_head = (nq + rows - 1) / rows;
-  AttentionWorkspace local;
-  AttentionWorkspace& ws = workspace != nullptr ? *workspace : local;
-  const int threads = cpu ? at::get_num_threads() : 1;
-  ws.Reserve(threads);
-  // Each thread's buffer is sized before the parallel region (no allocation
-  // races); inside it the products and the softmax run single-threaded.
-  for (int t = 0; t < threads; ++t) ws.Buffer(t, rows, nk, q.options());
   const bool fused_exp = UseFusedExp(q);
-  auto run = [&](int thread, int64_t begin, int64_t end) {
-    for (int64_t task = begin; task < end; ++task) {
-      const int64_t h = task / tasks_per_head, start = (task % tasks_per_head) * rows;
-      const int64_t n = std::min(rows, nq - start);
-      auto s = ws.Buffer(thread, n, nk, q.options());
-      torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
-      if (!scale_q) s.mul_(scale);
-      auto o = out[h].narrow(0, start, n);
-      if (fused_exp) {
-        std::vector<float> sums(n);
-        ExpRowsAvx2(s.data_ptr<float>(), n, nk, sums.data());
-        torch::mm_out(o, s, v3[h]);
-        o.div_(torch::from_blob(sums.data(), {n, 1}));
-      } else {
-        SoftmaxRowsInPlace(s, false);
-        torch::mm_out(o, s, v3[h]);
-      }
-    }
-  };
-  ParallelTasks(cpu, heads * tasks_per_head, [&](int64_t begin, int64_t end) {
-    run(cpu ? at::get_thread_num() : 0, begin, end);
-  });
+  RunAttentionBlocks(cpu, heads, nq, nk, rows, q.options(), workspace,
+                     [&](torch::Tensor& s, int64_t h, int64_t start, int64_t n) {
+                       torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
+                       if (!scale_q) s.mul_(scale);
+                       auto o = out[h].narrow(0, start, n);
+                       if (fused_exp) {
+                         std::vector<float> sums(n);
+                         ExpRowsAvx2(s.data_ptr<float>(), n, nk, sums.data());
+                         torch::mm_out(o, s, v3[h]);
+                         o.div_(torch::from_blob(sums.data(), {n, 1}));
+                       } else {
+                         SoftmaxRowsInPlace(s, false);
+                         torch::mm_out(o, s, v3[h]);
+                       }
+                     });
   return out.view(out_shape);
 }
 
