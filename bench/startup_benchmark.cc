@@ -7,10 +7,10 @@
 //     time before main, loading the learned matchers (LibTorch), making the
 //     matcher (weights), reading the images, the first pair, and warm pairs.
 // Like rcm_match_benchmark, it sets the tools' allocator (KeepFreedMemoryForReuse).
-#include <CLI/CLI.hpp>
 #include <time.h>
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -114,13 +114,15 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   try {
     if (weights.empty()) weights = rcm::DefaultWeightsPath(rcm::MatcherMethod::kRcm);
-    if (!phases_only.empty()) return RunPhases(weights, image0, image1, resize, threads, warm_pairs);
+    if (!phases_only.empty())
+      return RunPhases(weights, image0, image1, resize, threads, warm_pairs);
 
     const std::string q = "'", pair = " '" + image0 + "' '" + image1 + "'";
     const std::string threads_flag = " --threads " + std::to_string(threads);
     const std::vector<std::pair<std::string, std::string>> commands = {
         {"rcm --help", q + rcm_tool + q + " --help"},
-        {"rcm match --method sift", q + rcm_tool + q + " match --method sift" + pair + threads_flag},
+        {"rcm match --method sift",
+         q + rcm_tool + q + " match --method sift" + pair + threads_flag},
         {"rcm match (RCM)", q + rcm_tool + q + " match" + pair + " --weights '" + weights +
                                 "' --resize " + std::to_string(resize) + threads_flag},
     };
@@ -128,11 +130,13 @@ int main(int argc, char** argv) {
     std::vector<std::string> order;
     std::vector<std::vector<double>> whole(commands.size());
     for (int r = 0; r < repeats; ++r) {
-      for (size_t c = 0; c < commands.size(); ++c) whole[c].push_back(TimeCommand(commands[c].second));
+      for (size_t c = 0; c < commands.size(); ++c)
+        whole[c].push_back(TimeCommand(commands[c].second));
       // The phases, in a fresh process of this program.
       std::ostringstream cmd;
       cmd << "'" << argv[0] << "' --phases-only --rcm '" << rcm_tool << "' --weights '" << weights
-          << "'" << " --image0 '" << image0 << "' --image1 '" << image1 << "' --resize " << resize
+          << "'"
+          << " --image0 '" << image0 << "' --image1 '" << image1 << "' --resize " << resize
           << " --threads " << threads << " --warm-pairs " << warm_pairs;
       FILE* pipe = popen(cmd.str().c_str(), "r");
       if (pipe == nullptr) throw std::runtime_error("cannot run " + cmd.str());
@@ -157,8 +161,10 @@ int main(int argc, char** argv) {
       if (name != "warm_pair") before_warm += m;
     }
     const double warm = Median(phases["warm_pair"]);
-    std::printf("  start-up beyond a warm pair: %.3f s (the phases up to the first pair, less a "
-                "warm pair)\n", before_warm - warm);
+    std::printf(
+        "  start-up beyond a warm pair: %.3f s (the phases up to the first pair, less a "
+        "warm pair)\n",
+        before_warm - warm);
     std::printf("  whole rcm match less the warm pair: %.3f s\n", Median(whole[2]) - warm);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "rcm_startup_benchmark: %s\n", e.what());

@@ -39,7 +39,9 @@ bool RunsTorchCommand(int argc, char** argv) {
 // runs; otherwise only their names and descriptions, for `rcm --help`.
 void AddTorchCommandsWhenRun(CLI::App& app, int argc, char** argv) {
   if (!RunsTorchCommand(argc, argv)) {
-    for (const rcm::CommandSummary& c : rcm::kTorchCommands) app.add_subcommand(c.name, c.description);
+    for (const rcm::CommandSummary& c : rcm::kTorchCommands) {
+      app.add_subcommand(c.name, c.description);
+    }
     return;
   }
   void* library = rcm::OpenSharedLibrary(rcm::FolderOfExecutable(), rcm::kTorchCommandsLibrary,

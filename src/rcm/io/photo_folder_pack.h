@@ -28,11 +28,11 @@ struct PackPhotosOptions {
 };
 
 struct PackSummary {
-  int64_t photos = 0;    // packed
-  int64_t train = 0;     // of which in the train split
-  int64_t val = 0;       // ... and in the val split
-  int64_t resized = 0;   // photos shrunk to max_side
-  int64_t skipped = 0;   // unreadable photos (each with a warning)
+  int64_t photos = 0;   // packed
+  int64_t train = 0;    // of which in the train split
+  int64_t val = 0;      // ... and in the val split
+  int64_t resized = 0;  // photos shrunk to max_side
+  int64_t skipped = 0;  // unreadable photos (each with a warning)
   int64_t pixel_bytes = 0;
   int64_t file_bytes = 0;  // size of the written pack
   std::vector<std::string> warnings;

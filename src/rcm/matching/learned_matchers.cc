@@ -7,8 +7,9 @@ namespace rcm {
 const LearnedMatcherFactories& LearnedMatchers() {
   // Loaded beside this library (build/lib, or wherever both were installed).
   static const LearnedMatcherFactories* factories = [] {
-    void* handle = OpenSharedLibrary(FolderOfSharedLibrary(reinterpret_cast<const void*>(&LearnedMatchers)),
-                                     kLearnedMatchersLibrary, "the learned matchers (RCM, ALIKE)");
+    void* handle =
+        OpenSharedLibrary(FolderOfSharedLibrary(reinterpret_cast<const void*>(&LearnedMatchers)),
+                          kLearnedMatchersLibrary, "the learned matchers (RCM, ALIKE)");
     auto entry = reinterpret_cast<LearnedMatchersEntry>(
         SharedLibrarySymbol(handle, kLearnedMatchersLibrary, kLearnedMatchersEntry));
     return entry();

@@ -40,7 +40,8 @@ inline void* OpenSharedLibrary(const std::string& folder, const std::string& fil
   const std::string path = (std::filesystem::path(folder) / file).string();
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) {
-    RCM_THROW("cannot load ", what, ": ", path, " does not exist (it is built with rcm; was it "
+    RCM_THROW("cannot load ", what, ": ", path,
+              " does not exist (it is built with rcm; was it "
               "moved without the files beside it?)");
   }
   void* handle = dlopen(path.c_str(), RTLD_LAZY | RTLD_LOCAL);
