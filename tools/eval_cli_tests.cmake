@@ -45,4 +45,11 @@ if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
                      ${eval_out}/report/summary.json ${eval_out}/report/matches/sift/graf_1-3.png
                COMMAND eval homography --method sift,orb ${eval_out}/samples --threads 2
                        --json ${eval_out}/samples.json --report ${eval_out}/report)
+  # --seeds 3: the pair matched once, scored with seeds 4, 5 and 6, counted three times.
+  rcm_cli_test(eval_homography_seeds 0
+               "orb +3 +0 .*figures over 3 RANSAC seeds 4-6.*\\(1 pairs x 3\\)"
+               COMMAND eval homography --method orb ${eval_out}/samples --threads 2 --seed 4
+                       --seeds 3)
+  rcm_cli_test(eval_bad_seeds 1 "--seeds must be >= 1, got 0"
+               COMMAND eval homography --method orb ${eval_out}/samples --seeds 0)
 endif()

@@ -112,6 +112,10 @@ void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* thresho
   cmd->add_option("--ransac-threshold", o.ransac_threshold, threshold_help);
   cmd->add_option("--seed", o.seed, "Seed of OpenCV's RNG before each estimation")
       ->capture_default_str();
+  cmd->add_option("--seeds", o.seeds,
+                  "Score each pair's matches with N seeds (--seed, --seed + 1, ...), matching "
+                  "once, and report the figures over all of them")
+      ->capture_default_str();
   cmd->add_option("--max-pairs", o.max_pairs, "Evaluate only the first N pairs (0: all)")
       ->capture_default_str();
   cmd->add_option("--json", o.json, "Write the summary per method to FILE.json");

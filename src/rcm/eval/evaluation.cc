@@ -23,6 +23,80 @@ namespace {
 namespace fs = std::filesystem;
 
 
+// A matcher that keeps the matches of every image pair it has seen, keyed by
+// the images' contents: a second pass over a benchmark (another RANSAC seed)
+// takes them from here instead of matching again. The matchers are
+// deterministic, so equal images give equal matches.
+class RememberingMatcher : public Matcher {
+ public:
+  explicit RememberingMatcher(Matcher& matcher) : matcher_(matcher) {}
+  Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
+    const std::pair<uint64_t, uint64_t> key{ContentHash(image0), ContentHash(image1)};
+    const auto it = remembered_.find(key);
+    if (it != remembered_.end()) return it->second;
+    Matches matches = matcher_.Match(image0, image1);
+    remembered_.emplace(key, matches);
+    return matches;
+  }
+  std::string Name() const override { return matcher_.Name(); }
+
+ private:
+  // FNV-1a over the size, type and pixels.
+  static uint64_t ContentHash(const cv::Mat& image) {
+    uint64_t h = 1469598103934665603ull;
+    auto add = [&h](const unsigned char* p, size_t n) {
+      for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+    };
+    const int header[3] = {image.rows, image.cols, image.type()};
+    add(reinterpret_cast<const unsigned char*>(header), sizeof(header));
+    for (int y = 0; y < image.rows; ++y) add(image.ptr(y), image.cols * image.elemSize());
+    return h;
+  }
+  Matcher& matcher_;
+  std::map<std::pair<uint64_t, uint64_t>, Matches> remembered_;
+};
+
+// Runs one method over the benchmark once per seed (EvaluationOptions::seeds)
+// and pools the per-pair results; run_once(matcher, seed, run) runs one pass.
+// Passes after the first take the matches from the first (and their matching
+// time), and draw no pictures.
+template <typename Result, typename RunOnce>
+std::vector<Result> RunSeeds(const EvaluationOptions& c, Matcher& matcher, RunOptions run,
+                             const RunOnce& run_once) {
+  if (c.seeds == 1) return run_once(matcher, c.seed, run);
+  RememberingMatcher remembering(matcher);
+  std::vector<Result> pooled;
+  std::vector<Result> first;
+  for (int k = 0; k < c.seeds; ++k) {
+    std::vector<Result> results = run_once(remembering, c.seed + k, run);
+    if (k == 0) {
+      first = results;
+    } else {
+      for (size_t i = 0; i < results.size() && i < first.size(); ++i) {
+        results[i].seconds = first[i].seconds;
+      }
+    }
+    pooled.insert(pooled.end(), results.begin(), results.end());
+    run.picture_pairs = 0;
+  }
+  return pooled;
+}
+
+// "seed 3", or "seeds 0-4 (each pair's matches scored with each)".
+std::string SeedsText(const EvaluationOptions& c) {
+  if (c.seeds == 1) return "seed " + std::to_string(c.seed);
+  return "seeds " + std::to_string(c.seed) + "-" + std::to_string(c.seed + c.seeds - 1) +
+         " (each pair matched once, scored with each)";
+}
+
+// The note under a table whose figures pool several seeds.
+void NoteSeeds(const EvaluationOptions& c, int pairs, std::vector<std::string>& notes) {
+  if (c.seeds == 1) return;
+  notes.push_back("figures over " + std::to_string(c.seeds) + " RANSAC " + SeedsText(c) +
+                  ": every pair counts once per seed (" + std::to_string(pairs) + " pairs x " +
+                  std::to_string(c.seeds) + ")");
+}
+
 struct MethodRow {
   std::string label;
   MatcherOptions options;
@@ -136,6 +210,7 @@ RansacOptions MakeRansac(const EvaluationOptions& o, RansacOptions defaults) {
   defaults.method = ParseRobustMethod(o.ransac);
   if (o.ransac_threshold != 0.0) defaults.threshold = o.ransac_threshold;
   defaults.seed = o.seed;
+  RCM_CHECK(o.seeds >= 1, "--seeds must be >= 1, got ", o.seeds);
   defaults.Check();
   return defaults;
 }
@@ -219,7 +294,7 @@ EvaluationResult EvaluateHomography(const HomographyEvaluationOptions& o) {
   const int n = c.max_pairs > 0 ? std::min<int>(c.max_pairs, pairs.size()) : pairs.size();
   if (c.progress) *c.progress << "homography: " << n << " pairs from " << sequences.size()
             << " sequence(s); H by " << RobustMethodName(homography.ransac.method) << " at "
-            << homography.ransac.threshold << " px, seed " << homography.ransac.seed
+            << homography.ransac.threshold << " px, " << SeedsText(c)
             << "; matcher resize " << (resize ? std::to_string(resize) : "none") << std::endl;
   if (log != nullptr && log->resumed() > 0 && c.progress) {
     *c.progress << "resuming: " << log->resumed() << " records in " << log_path << std::endl;
@@ -227,16 +302,23 @@ EvaluationResult EvaluateHomography(const HomographyEvaluationOptions& o) {
 
   std::vector<HomographyRow> results;
   for (std::size_t i = 0; i < rows.size(); ++i) {
-    RunOptions run = MakeRun(c, rows[i], log.get());
-    run.settings = rows[i].settings + " ransac=" + RobustMethodName(homography.ransac.method) +
-                   " threshold=" + std::to_string(homography.ransac.threshold) +
-                   " seed=" + std::to_string(homography.ransac.seed);
-    results.push_back({rows[i].label, RunHomographyEval(*matchers[i], pairs, homography, run)});
+    auto run_once = [&](Matcher& matcher, int seed, RunOptions run) {
+      HomographyOptions h = homography;
+      h.ransac.seed = seed;
+      run.settings = rows[i].settings + " ransac=" + RobustMethodName(h.ransac.method) +
+                     " threshold=" + std::to_string(h.ransac.threshold) +
+                     " seed=" + std::to_string(seed);
+      return RunHomographyEval(matcher, pairs, h, run);
+    };
+    results.push_back({rows[i].label, RunSeeds<HomographyPairResult>(
+                                          c, *matchers[i], MakeRun(c, rows[i], log.get()),
+                                          run_once)});
   }
 
   EvaluationResult out;
   out.table = HomographyTable(results);
   out.pairs = n;
+  NoteSeeds(c, n, out.notes);
   out.all_failed = n > 0 && NoteFailures(results, out.notes);
   out.json = HomographyJson(results);
   if (!c.json.empty()) {
@@ -279,8 +361,8 @@ EvaluationResult EvaluatePose(const PoseEvaluationOptions& o) {
   const int n = c.max_pairs > 0 ? std::min<int>(c.max_pairs, pairs.size()) : pairs.size();
   if (c.progress) *c.progress << "pose: " << n << " pairs from " << o.pairs << "; E by "
             << RobustMethodName(eval.pose.ransac.method) << " at " << eval.pose.ransac.threshold
-            << " px / mean focal, confidence " << eval.pose.ransac.confidence << ", seed "
-            << eval.pose.ransac.seed << "; resize " << (resize ? std::to_string(resize) : "none")
+            << " px / mean focal, confidence " << eval.pose.ransac.confidence << ", "
+            << SeedsText(c) << "; resize " << (resize ? std::to_string(resize) : "none")
             << "; precision at epipolar error < " << eval.epipolar_threshold << std::endl;
   if (log != nullptr && log->resumed() > 0 && c.progress) {
     *c.progress << "resuming: " << log->resumed() << " records in " << log_path << std::endl;
@@ -288,20 +370,25 @@ EvaluationResult EvaluatePose(const PoseEvaluationOptions& o) {
 
   std::vector<PoseRow> results;
   for (std::size_t i = 0; i < rows.size(); ++i) {
-    RunOptions run = MakeRun(c, rows[i], log.get());
-    std::ostringstream s;
-    s << rows[i].settings << " ransac=" << RobustMethodName(eval.pose.ransac.method)
-      << " threshold=" << eval.pose.ransac.threshold << " seed=" << eval.pose.ransac.seed
-      << " resize=" << resize << " epi=" << eval.epipolar_threshold
-      << " root=" << fs::absolute(o.image_root).string();
-    run.settings = s.str();
-    results.push_back(
-        {rows[i].label, RunPoseEval(*matchers[i], pairs, o.image_root, resize, eval, run)});
+    auto run_once = [&](Matcher& matcher, int seed, RunOptions run) {
+      PoseEvalOptions e = eval;
+      e.pose.ransac.seed = seed;
+      std::ostringstream s;
+      s << rows[i].settings << " ransac=" << RobustMethodName(e.pose.ransac.method)
+        << " threshold=" << e.pose.ransac.threshold << " seed=" << seed << " resize=" << resize
+        << " epi=" << e.epipolar_threshold << " root=" << fs::absolute(o.image_root).string();
+      run.settings = s.str();
+      return RunPoseEval(matcher, pairs, o.image_root, resize, e, run);
+    };
+    results.push_back({rows[i].label,
+                       RunSeeds<PosePairResult>(c, *matchers[i], MakeRun(c, rows[i], log.get()),
+                                                run_once)});
   }
 
   EvaluationResult out;
   out.table = PoseTable(results);
   out.pairs = n;
+  NoteSeeds(c, n, out.notes);
   out.all_failed = n > 0 && NoteFailures(results, out.notes);
   out.json = PoseJson(results);
   if (!c.json.empty()) {

@@ -33,6 +33,11 @@ struct EvaluationOptions {
   std::string ransac = "ransac";
   double ransac_threshold = 0.0;
   int seed = 0;
+  // Score each pair's matches with this many seeds (seed, seed + 1, ...),
+  // matching each pair once, and report the figures over all of them: the
+  // accuracies and AUCs are then those of every pair at every seed (on small
+  // benchmarks one seed can move an AUC by several points). >= 1.
+  int seeds = 1;
   // Evaluate only the first N pairs (0: all).
   int max_pairs = 0;
   // Summary JSON file (empty: none).
