@@ -221,7 +221,8 @@ EvaluationOptions MakeEvaluation(const std::vector<std::string>& methods,
                                  std::optional<float> match_threshold, int max_features,
                                  float ratio, const std::string& device, std::optional<int> threads,
                                  const std::string& ransac, std::optional<double> ransac_threshold,
-                                 int seed, int max_pairs, std::optional<std::string> json,
+                                 int seed, int seeds, int max_pairs,
+                                 std::optional<std::string> json,
                                  std::optional<std::string> report,
                                  std::optional<std::string> results, bool resume, bool progress) {
   EvaluationOptions o;
@@ -253,6 +254,8 @@ EvaluationOptions MakeEvaluation(const std::vector<std::string>& methods,
     o.ransac_threshold = *ransac_threshold;
   }
   o.seed = seed;
+  if (seeds < 1) throw py::value_error("seeds must be >= 1");
+  o.seeds = seeds;
   if (max_pairs < 0) throw py::value_error("max_pairs must be >= 0");
   o.max_pairs = max_pairs;
   o.json = json.value_or("");
@@ -558,7 +561,7 @@ PYBIND11_MODULE(_rcm, m) {
          const std::vector<std::string>& weights, std::optional<int> resize, int max_keypoints,
          std::optional<float> match_threshold, int max_features, float ratio,
          const std::string& device, std::optional<int> threads, const std::string& ransac,
-         std::optional<double> ransac_threshold, int seed, int max_pairs,
+         std::optional<double> ransac_threshold, int seed, int seeds, int max_pairs,
          std::optional<std::string> json, std::optional<std::string> report,
          std::optional<std::string> results, bool resume, bool progress) {
         HomographyEvaluationOptions o;
@@ -568,7 +571,7 @@ PYBIND11_MODULE(_rcm, m) {
         o.resize_long_side = resize.value_or(0);
         o.common = MakeEvaluation(methods, weights, max_keypoints, match_threshold, max_features,
                                   ratio, device, threads, ransac, ransac_threshold, seed,
-                                  max_pairs, json, report, results, resume, progress);
+                                  seeds, max_pairs, json, report, results, resume, progress);
         return RunEvaluation([&] { return EvaluateHomography(o); });
       },
       py::arg("dirs"), py::kw_only(), py::arg("methods") = std::vector<std::string>{"rcm"},
@@ -576,7 +579,8 @@ PYBIND11_MODULE(_rcm, m) {
       py::arg("max_keypoints") = 2048, py::arg("match_threshold") = py::none(),
       py::arg("max_features") = 4096, py::arg("ratio") = 0.8f, py::arg("device") = "cpu",
       py::arg("threads") = py::none(), py::arg("ransac") = "ransac",
-      py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("max_pairs") = 0,
+      py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("seeds") = 1,
+      py::arg("max_pairs") = 0,
       py::arg("json") = py::none(), py::arg("report") = py::none(), py::arg("results") = py::none(),
       py::arg("resume") = false, py::arg("progress") = false,
       "`rcm eval homography`: returns the dict its --json writes ({method: summary}).");
@@ -700,7 +704,7 @@ PYBIND11_MODULE(_rcm, m) {
          std::optional<int> resize, std::optional<double> epi_threshold, bool scannet,
          int max_keypoints, std::optional<float> match_threshold, int max_features, float ratio,
          const std::string& device, std::optional<int> threads, const std::string& ransac,
-         std::optional<double> ransac_threshold, int seed, int max_pairs,
+         std::optional<double> ransac_threshold, int seed, int seeds, int max_pairs,
          std::optional<std::string> json, std::optional<std::string> report,
          std::optional<std::string> results, bool resume, bool progress) {
         PoseEvaluationOptions o;
@@ -717,7 +721,7 @@ PYBIND11_MODULE(_rcm, m) {
         o.scannet = scannet;
         o.common = MakeEvaluation(methods, weights, max_keypoints, match_threshold, max_features,
                                   ratio, device, threads, ransac, ransac_threshold, seed,
-                                  max_pairs, json, report, results, resume, progress);
+                                  seeds, max_pairs, json, report, results, resume, progress);
         return RunEvaluation([&] { return EvaluatePose(o); });
       },
       py::arg("pairs"), py::arg("image_root"), py::kw_only(),
@@ -727,7 +731,8 @@ PYBIND11_MODULE(_rcm, m) {
       py::arg("max_keypoints") = 2048, py::arg("match_threshold") = py::none(),
       py::arg("max_features") = 4096, py::arg("ratio") = 0.8f, py::arg("device") = "cpu",
       py::arg("threads") = py::none(), py::arg("ransac") = "ransac",
-      py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("max_pairs") = 0,
+      py::arg("ransac_threshold") = py::none(), py::arg("seed") = 0, py::arg("seeds") = 1,
+      py::arg("max_pairs") = 0,
       py::arg("json") = py::none(), py::arg("report") = py::none(), py::arg("results") = py::none(),
       py::arg("resume") = false, py::arg("progress") = false,
       "`rcm eval pose`: returns the dict its --json writes ({method: summary}).");

@@ -315,6 +315,11 @@ def test_eval_homography_returns_the_cli_json(tmp_path):
             method.pop("seconds_per_pair")
     assert got == cli
     assert list(got) == ["sift", "orb"] and got["sift"]["pairs"] == 1
+    # seeds=3: the pair is counted once per seed, as `rcm eval --seeds 3` counts it.
+    three = rcm.eval_homography([str(seq)], methods=["orb"], seed=4, seeds=3)
+    assert three["orb"]["pairs"] == 3
+    with pytest.raises(ValueError, match="seeds"):
+        rcm.eval_homography([str(seq)], methods=["orb"], seeds=0)
 
 
 def test_eval_errors(tmp_path):
