@@ -100,7 +100,8 @@ int RunPhases(const std::string& weights, const std::string& image0, const std::
 int main(int argc, char** argv) {
   rcm::KeepFreedMemoryForReuse();
   CLI::App app{"Start-up of rcm: whole processes and the phases of a first pair"};
-  std::string rcm_tool, weights, image0, image1, phases_only;
+  std::string rcm_tool, weights, image0, image1;
+  bool phases_only = false;
   int resize = 640, threads = 2, repeats = 5, warm_pairs = 2;
   app.add_option("--rcm", rcm_tool, "the rcm executable")->required();
   app.add_option("--weights", weights, "RCM weights (default: the shipped model)");
@@ -114,8 +115,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
   try {
     if (weights.empty()) weights = rcm::DefaultWeightsPath(rcm::MatcherMethod::kRcm);
-    if (!phases_only.empty())
-      return RunPhases(weights, image0, image1, resize, threads, warm_pairs);
+    if (phases_only) return RunPhases(weights, image0, image1, resize, threads, warm_pairs);
 
     const std::string q = "'", pair = " '" + image0 + "' '" + image1 + "'";
     const std::string threads_flag = " --threads " + std::to_string(threads);

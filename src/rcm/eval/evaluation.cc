@@ -65,19 +65,15 @@ std::vector<Result> RunSeeds(const EvaluationOptions& c, Matcher& matcher, RunOp
                              const RunOnce& run_once) {
   if (c.seeds == 1) return run_once(matcher, c.seed, run);
   RememberingMatcher remembering(matcher);
-  std::vector<Result> pooled;
-  std::vector<Result> first;
-  for (int k = 0; k < c.seeds; ++k) {
+  std::vector<Result> pooled = run_once(remembering, c.seed, run);
+  const size_t pairs = pooled.size();  // the first pass, with its matching times
+  run.picture_pairs = 0;
+  for (int k = 1; k < c.seeds; ++k) {
     std::vector<Result> results = run_once(remembering, c.seed + k, run);
-    if (k == 0) {
-      first = results;
-    } else {
-      for (size_t i = 0; i < results.size() && i < first.size(); ++i) {
-        results[i].seconds = first[i].seconds;
-      }
+    for (size_t i = 0; i < results.size() && i < pairs; ++i) {
+      results[i].seconds = pooled[i].seconds;
     }
     pooled.insert(pooled.end(), results.begin(), results.end());
-    run.picture_pairs = 0;
   }
   return pooled;
 }
@@ -193,6 +189,7 @@ std::string PrepareOutputs(const EvaluationOptions& o) {
   CheckFolderOf(o.results, "--results");
   RCM_CHECK(o.report_pairs >= 0, "--report-pairs must be >= 0, got ", o.report_pairs);
   RCM_CHECK(o.max_pairs >= 0, "--max-pairs must be >= 0, got ", o.max_pairs);
+  RCM_CHECK(o.seeds >= 1, "--seeds must be >= 1, got ", o.seeds);
   if (!o.report.empty()) {
     std::error_code ec;
     fs::create_directories(o.report, ec);
@@ -210,7 +207,6 @@ RansacOptions MakeRansac(const EvaluationOptions& o, RansacOptions defaults) {
   defaults.method = ParseRobustMethod(o.ransac);
   if (o.ransac_threshold != 0.0) defaults.threshold = o.ransac_threshold;
   defaults.seed = o.seed;
-  RCM_CHECK(o.seeds >= 1, "--seeds must be >= 1, got ", o.seeds);
   defaults.Check();
   return defaults;
 }
