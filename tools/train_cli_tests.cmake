@@ -13,6 +13,8 @@ rcm_cli_test(train_corrupt_pack 1 "rcm: error: .*corrupt_pack\\.safetensors"
              COMMAND train --photos ${train_out}/corrupt_pack.safetensors --output ${train_out}/run_b)
 rcm_cli_test(train_bad_variant 1 "rcm: error: .*--variant takes rcm or rcm-lite"
              COMMAND train --variant big --photos x --output ${train_out}/run_c)
+rcm_cli_test(train_negative_loss_weight 1 "rcm: error: .*loss weights must be >= 0"
+             COMMAND train --fine-weight -1 --photos x --output ${train_out}/run_d)
 # (Run-folder safety, resume and --force are tested in src/rcm/train/trainer_test.cc.)
 
 # `rcm import-base`: bad inputs are one clear error line, and nothing is

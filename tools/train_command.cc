@@ -173,6 +173,12 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_flag("--coarse-log-unclamped", t.loss.coarse_log_unclamped,
                 "take the coarse loss's log at p, not at p clamped to 1e-6, so rows below the "
                 "clamp keep their gradient (a sharp start: see docs/training.md)");
+  cmd->add_option("--coarse-weight", t.loss.coarse_weight, "weight of the coarse loss in the total")
+      ->capture_default_str();
+  cmd->add_option("--fine-weight", t.loss.fine_weight, "weight of the fine loss in the total")
+      ->capture_default_str();
+  cmd->add_option("--switch-weight", t.loss.switch_weight, "weight of the switch loss in the total")
+      ->capture_default_str();
   cmd->add_option("--detector-weight", t.loss.detector_weight,
                   "weight of the detector loss against corner labels (needs "
                   "--no-freeze-extractor; 0: the detector does not learn)")
