@@ -61,6 +61,8 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   rcm_cli_test(corrupt_image 1 "rcm: error: .*corrupt\\.png is corrupt"
                COMMAND match --method sift ${out}/corrupt.png ${out}/corrupt.png)
   rcm_cli_test(bad_resize 1 "--resize takes" COMMAND match --method sift --resize big a.png b.png)
+  rcm_cli_test(bad_max_fine_std nonzero "--max-fine-std"
+               COMMAND match --max-fine-std -1 a.png b.png)
 
   set(RCM_SAMPLES /usr/share/doc/opencv-doc/examples/data)
   if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)

@@ -101,6 +101,7 @@ void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* thresho
   cmd->add_option("--max-keypoints", o.matcher.max_keypoints, "RCM: source keypoints kept")
       ->capture_default_str();
   AddMatchThresholdOption(cmd, &o.matcher.match_threshold);
+  AddMaxFineStdOption(cmd, &o.matcher.max_fine_std);
   AddPrecisionOption(cmd, &o.matcher.precision);
   cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();

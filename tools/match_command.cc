@@ -28,6 +28,14 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold) {
       ->check(CLI::Range(0.0f, 1.0f));
 }
 
+void AddMaxFineStdOption(CLI::App* cmd, float* max_fine_std) {
+  cmd->add_option("--max-fine-std", *max_fine_std,
+                  "RCM: drop matches whose fine heatmap std exceeds this, in half-widths of the "
+                  "fine window (0: keep all; 0.75 trades half the matches for pixel accuracy)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+}
+
 void AddPrecisionOption(CLI::App* cmd, Precision* precision) {
   cmd->add_option_function<std::string>(
          "--precision", [precision](const std::string& p) { *precision = ParsePrecision(p); },
@@ -179,6 +187,7 @@ void AddMatchCommand(CLI::App& app) {
   cmd->add_option("--max-keypoints", o->matcher.max_keypoints, "RCM: source keypoints kept")
       ->capture_default_str();
   AddMatchThresholdOption(cmd, &o->matcher.match_threshold);
+  AddMaxFineStdOption(cmd, &o->matcher.max_fine_std);
   AddPrecisionOption(cmd, &o->matcher.precision);
   cmd->add_option("--resize", o->resize,
                   "Resize so the long side has this many pixels, or 'none' (matches are "

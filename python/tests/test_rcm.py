@@ -94,6 +94,24 @@ def test_bf16_matches_equal_the_cli_bf16(tmp_path):
         rcm.Matcher(weights=w, method="rcm-lite", precision="fp16")
 
 
+@needs_samples
+def test_max_fine_std_keeps_the_surer_matches(tmp_path):
+    # The shipped model (models/): the filter keeps a subset of the matches, the
+    # same as the CLI's, and rejects a negative bound.
+    every = rcm.Matcher(resize=320, threads=2).match(GRAF1, GRAF3)
+    surer = rcm.Matcher(resize=320, threads=2, max_fine_std=0.75).match(GRAF1, GRAF3)
+    assert rcm.Matcher().max_fine_std == 0.0
+    assert 0 < surer.points0.shape[0] < every.points0.shape[0]
+    rows = {tuple(r) for r in np.hstack([every.points0, every.points1])}
+    assert all(tuple(r) in rows for r in np.hstack([surer.points0, surer.points1]))
+    cli, _ = cli_matches(tmp_path, GRAF1, GRAF3, "--resize", "320", "--threads", "2",
+                         "--max-fine-std", "0.75")
+    np.testing.assert_array_equal(surer.points0, cli[:, 0:2])
+    np.testing.assert_array_equal(surer.points1, cli[:, 2:4])
+    with pytest.raises(ValueError, match="max_fine_std"):
+        rcm.Matcher(max_fine_std=-1.0)
+
+
 def homography_1_to_3():
     text = (SAMPLES / "H1to3p.xml").read_text()
     data = text.split("<data>")[1].split("</data>")[0]

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -63,6 +64,8 @@ TEST(MatcherTest, CheckNamesTheBadField) {
   EXPECT_NE(error([](auto& o) { o.max_keypoints = 0; }).find("max_keypoints"), std::string::npos);
   EXPECT_NE(error([](auto& o) { o.match_threshold = 1.5f; }).find("match_threshold"),
             std::string::npos);
+  EXPECT_NE(error([](auto& o) { o.max_fine_std = -0.5f; }).find("max_fine_std"), std::string::npos);
+  EXPECT_NE(error([](auto& o) { o.max_fine_std = NAN; }).find("max_fine_std"), std::string::npos);
   EXPECT_NE(error([](auto& o) { o.keypoint_threshold = -1.f; }).find("keypoint_threshold"),
             std::string::npos);
   EXPECT_NE(error([](auto& o) { o.resize_long_side = 8; }).find("resize_long_side"),

@@ -77,14 +77,23 @@ std::vector<Point2f> ToCallerPoints(const torch::Tensor& xy, const NetworkImage&
 
 namespace {
 
-// The network's output for a pair as Matches in the callers' pixels.
-Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkImage& b) {
+// The network's output for a pair as Matches in the callers' pixels, without
+// the matches whose fine std exceeds max_fine_std (> 0).
+Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkImage& b,
+                  float max_fine_std) {
   Matches m;
   m.switched = out.switched;
   m.switch_probability = out.switch_probs[0].item<float>();
-  m.points0 = ToCallerPoints(out.mkpts0_f, a);
-  m.points1 = ToCallerPoints(out.mkpts1_f, b);
-  const auto conf = out.mconf.to(torch::kCPU).contiguous();
+  torch::Tensor points0 = out.mkpts0_f, points1 = out.mkpts1_f, confidence = out.mconf;
+  if (max_fine_std > 0 && out.expec_f.size(0) > 0) {
+    const auto keep = out.expec_f.select(1, 2) <= max_fine_std;
+    points0 = points0.index({keep});
+    points1 = points1.index({keep});
+    confidence = confidence.index({keep});
+  }
+  m.points0 = ToCallerPoints(points0, a);
+  m.points1 = ToCallerPoints(points1, b);
+  const auto conf = confidence.to(torch::kCPU).contiguous();
   m.confidence.assign(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel());
   m.source_keypoints = ToCallerPoints(out.keypoints0, out.switched ? b : a);
   return m;
@@ -133,7 +142,7 @@ class RcmMatcher : public Matcher {
     const auto out = model_->MatchPair(a.tensor, b.tensor, inference_,
                                        {a.valid_height, a.valid_width},
                                        {b.valid_height, b.valid_width});
-    return ToMatches(out, a, b);
+    return ToMatches(out, a, b, options_.max_fine_std);
   }
 
   RcmModel model() const { return model_; }
@@ -166,7 +175,7 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     const auto out = matcher_.model()->MatchExtracted(
         a.features, b.features, matcher_.inference(),
         {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
-    return ToMatches(out, a.image, b.image);
+    return ToMatches(out, a.image, b.image, options_.matcher.max_fine_std);
   }
   std::vector<Point2f> Keypoints(int i) override {
     torch::InferenceMode guard;
