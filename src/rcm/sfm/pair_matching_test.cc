@@ -138,6 +138,9 @@ TEST_F(PairMatchingTest, OtherSettingsAreNotResumedAndOverwriteStartsOver) {
   ASSERT_EQ(Run().matched, 1);
   std::ofstream(Dir("out/notes.md")) << "mine";
   options_.resume = true;
+  options_.matcher.matcher.max_fine_std = 0.5f;
+  testing::ExpectError([&] { Run(); }, "its settings (run.json) differ");
+  options_.matcher.matcher.max_fine_std = 0.f;
   options_.matcher.matcher.max_features = 100;
   testing::ExpectError([&] { Run(); }, "its settings (run.json) differ");
   options_.resume = false;
