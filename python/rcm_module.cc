@@ -150,7 +150,7 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
                            int max_keypoints, std::optional<float> match_threshold,
                            std::optional<int> resize, const std::string& device,
                            std::optional<int> threads, const std::string& precision = "fp32",
-                           float max_fine_std = 0.f) {
+                           std::optional<float> max_fine_std = std::nullopt) {
   MatcherOptions o;
   o.max_fine_std = max_fine_std;
   o.method = AsValueError([&] { return ParseMatcherMethod(method); });
@@ -395,7 +395,11 @@ py::dict MatcherOptionsDict(const MatcherOptions& m, int cache_images) {
   d["ratio"] = m.ratio;
   d["device"] = m.device;
   d["precision"] = PrecisionName(m.precision);
-  d["max_fine_std"] = m.max_fine_std;
+  if (m.max_fine_std) {
+    d["max_fine_std"] = *m.max_fine_std;
+  } else {
+    d["max_fine_std"] = py::none();
+  }
   d["cache_images"] = cache_images;
   return d;
 }
@@ -412,7 +416,9 @@ ImageSetMatcherOptions MatcherOptionsFromDict(const py::dict& d, int threads) {
     o.matcher.max_features = d["max_features"].cast<int>();
     o.matcher.ratio = d["ratio"].cast<float>();
     o.matcher.device = d["device"].cast<std::string>();
-    if (d.contains("max_fine_std")) o.matcher.max_fine_std = d["max_fine_std"].cast<float>();
+    if (d.contains("max_fine_std") && !d["max_fine_std"].is_none()) {
+      o.matcher.max_fine_std = d["max_fine_std"].cast<float>();
+    }
     if (d.contains("precision")) {
       o.matcher.precision =
           AsValueError([&] { return ParsePrecision(d["precision"].cast<std::string>()); });
@@ -525,7 +531,7 @@ PYBIND11_MODULE(_rcm, m) {
                        std::optional<float> match_threshold, std::optional<int> resize,
                        const std::string& device, std::optional<int> threads,
                        const std::string& method, const std::string& precision,
-                       float max_fine_std) {
+                       std::optional<float> max_fine_std) {
              return std::make_unique<PyMatcher>(MakeOptions(method, weights, max_keypoints,
                                                             match_threshold, resize, device,
                                                             threads, precision, max_fine_std));
@@ -533,15 +539,16 @@ PYBIND11_MODULE(_rcm, m) {
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
            py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
            py::arg("device") = "cpu", py::arg("threads") = py::none(), py::arg("method") = "rcm",
-           py::arg("precision") = "fp32", py::arg("max_fine_std") = 0.f)
+           py::arg("precision") = "fp32", py::arg("max_fine_std") = py::none())
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
       .def_property_readonly(
           "method", [](const PyMatcher& p) { return MatcherMethodName(p.options().method); })
       .def_property_readonly("weights", [](const PyMatcher& p) { return p.options().weights; })
-      .def_property_readonly("max_fine_std",
-                             [](const PyMatcher& p) { return p.options().max_fine_std; })
+      .def_property_readonly(
+          "max_fine_std", [](const PyMatcher& p) { return p.options().max_fine_std; },
+          "The bound given, or None: the weights' own calibrated bound, else every match")
       .def_property_readonly("precision",
                              [](const PyMatcher& p) { return PrecisionName(p.options().precision); })
       .def("__repr__", [](const PyMatcher& p) {

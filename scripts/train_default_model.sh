@@ -10,7 +10,9 @@
 #   2. the paper's losses (coarse focal, fine, switch) from that start with
 #      `rcm train`, for a fixed time budget;
 #   3. the result exported as F16 to $RUN/rcm.safetensors (copy it to models/
-#      when it beats the shipped one on the real-data validation).
+#      when it beats the shipped one on the real-data validation), with the
+#      match threshold $RCM_MATCH_THRESHOLD (0.2) and, when set, the fine-stage
+#      bound $RCM_MAX_FINE_STD in its metadata.
 # When models/rcm.safetensors exists, step 1 is skipped and step 2 fine-tunes
 # the shipped model: nothing depends on a run folder surviving a sitting.
 #   RCM_STAGE1_STEPS=1500 RCM_TRAIN_SECONDS=3600 bash scripts/train_default_model.sh
@@ -52,5 +54,6 @@ data="$shared/data"
   --real-pose-images "$data/pose/strecha_entry_p10/images" --real-every 500 \
   --threads "$threads" --workers 1 --max-seconds "${RCM_TRAIN_SECONDS:-3600}" "$@"
 "$rcm" export --weights "$run/pairs/checkpoints/$(cat "$run/pairs/checkpoints/latest")" \
-  --output "$run/rcm.safetensors" --match-threshold "${RCM_MATCH_THRESHOLD:-0.2}" --force
+  --output "$run/rcm.safetensors" --match-threshold "${RCM_MATCH_THRESHOLD:-0.2}" \
+  ${RCM_MAX_FINE_STD:+--max-fine-std "$RCM_MAX_FINE_STD"} --force
 echo "train_default_model: exported $run/rcm.safetensors"

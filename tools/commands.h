@@ -23,9 +23,10 @@ int ParseResize(const std::string& value);
 void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 
 // Adds `--max-fine-std S` to `cmd`, writing *max_fine_std
-// (MatcherOptions::max_fine_std). Shared by `rcm match`, `rcm eval` and
-// `rcm sfm` (defined in tools/match_command.cc).
-void AddMaxFineStdOption(CLI::App* cmd, float* max_fine_std);
+// (MatcherOptions::max_fine_std); left out, it stays unset and RCM uses the
+// weights' own calibrated bound, else keeps every match. Shared by `rcm
+// match`, `rcm eval` and `rcm sfm` (defined in tools/match_command.cc).
+void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std);
 
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
 // MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`

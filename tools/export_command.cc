@@ -3,6 +3,7 @@
 // models/ ships and `rcm match --weights` loads (state dict only, no
 // optimizer state: a fifth of the checkpoint's size).
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -28,11 +29,16 @@ struct ExportOptions {
   // threshold `rcm match` uses with these weights unless told otherwise.
   // Unset: an inference file's own entry is kept; a checkpoint gets none.
   std::optional<float> match_threshold;
+  // Stored as the metadata's max_fine_std (kMaxFineStdKey): the fine-stage
+  // bound `rcm match` applies with these weights unless told otherwise
+  // (MatcherOptions::max_fine_std). Unset: as match_threshold.
+  std::optional<float> max_fine_std;
   bool force = false;
 };
 
 void RunExport(const ExportOptions& o) {
   std::error_code ec;
+  RCM_CHECK(!o.max_fine_std || std::isfinite(*o.max_fine_std), "--max-fine-std must be finite");
   RCM_CHECK(fs::exists(o.weights, ec), "weights file ", o.weights, " does not exist");
   if (fs::exists(o.output, ec)) {
     RCM_CHECK(!fs::equivalent(o.weights, o.output, ec), "refusing to write --output over the input ",
@@ -56,16 +62,20 @@ void RunExport(const ExportOptions& o) {
   metadata["variant"] = VariantName(model->config.variant);
   metadata["step"] = step;
   metadata["exported_from"] = fs::path(o.weights).filename().string();
-  if (o.match_threshold) {
+  auto store = [&](const char* key, std::optional<float> v) {
+    if (!v) return;
     std::ostringstream value;
-    value << *o.match_threshold;  // shortest form that reads back: "0.1"
-    metadata[kMatchThresholdKey] = value.str();
-  }
+    value << *v;  // shortest form that reads back: "0.1"
+    metadata[key] = value.str();
+  };
+  store(kMatchThresholdKey, o.match_threshold);
+  store(kMaxFineStdKey, o.max_fine_std);
   ExportWeights(o.output, *model, metadata);
+  auto named = [&](const char* key, const std::string& what) {
+    return metadata.count(key) ? ", " + what + " " + metadata[key] : std::string();
+  };
   std::cout << "rcm export: " << VariantName(model->config.variant) << " weights (step " << step
-            << (metadata.count(kMatchThresholdKey)
-                    ? ", match threshold " + metadata[kMatchThresholdKey]
-                    : std::string())
+            << named(kMatchThresholdKey, "match threshold") << named(kMaxFineStdKey, "max fine std")
             << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
             << " MB)" << std::endl;
 }
@@ -82,6 +92,12 @@ void AddExportCommand(CLI::App& app) {
          "the coarse match threshold these weights are calibrated for, stored in their "
          "metadata: rcm match, eval and sfm use it unless given --match-threshold")
       ->check(CLI::Range(0.0f, 0.999f));
+  cmd->add_option_function<float>(
+         "--max-fine-std", [o](float s) { o->max_fine_std = s; },
+         "the fine-stage bound these weights are calibrated for (rcm match --max-fine-std), "
+         "stored in their metadata: rcm match, eval and sfm apply it unless given "
+         "--max-fine-std (0 there keeps every match)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--force", o->force, "replace an existing --output");
   cmd->callback([o] { RunExport(*o); });
 }

@@ -28,12 +28,13 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold) {
       ->check(CLI::Range(0.0f, 1.0f));
 }
 
-void AddMaxFineStdOption(CLI::App* cmd, float* max_fine_std) {
-  cmd->add_option("--max-fine-std", *max_fine_std,
-                  "RCM: drop matches whose fine heatmap std exceeds this, in half-widths of the "
-                  "fine window (0: keep all; 0.75 trades half the matches for pixel accuracy)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
+void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std) {
+  cmd->add_option_function<float>(
+         "--max-fine-std", [max_fine_std](float s) { *max_fine_std = s; },
+         "RCM: drop matches whose fine heatmap std exceeds this, in half-widths of the fine "
+         "window (default: the weights' calibrated bound, else 0; 0 keeps every match; 0.75 "
+         "trades half the matches for pixel accuracy)")
+      ->check(CLI::NonNegativeNumber);
 }
 
 void AddPrecisionOption(CLI::App* cmd, Precision* precision) {

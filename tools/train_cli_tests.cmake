@@ -46,10 +46,20 @@ rcm_cli_test(export_corrupt 1 "rcm: error: .*corrupt_base\\.safetensors"
 rcm_cli_test(export_bad_threshold nonzero "--match-threshold"
              COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m3.safetensors
                      --match-threshold 1.5)
+rcm_cli_test(export_bad_max_fine_std nonzero "--max-fine-std"
+             COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m4.safetensors
+                     --max-fine-std -0.5)
 if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
-  # The calibrated threshold travels in the metadata (read back in rcm_matcher_test).
-  rcm_cli_test(export_threshold 0 "rcm export: rcm weights \\(step [0-9?]+, match threshold 0\\.1\\)"
+  # The calibrated threshold and fine bound travel in the metadata (read back
+  # in rcm_matcher_test).
+  rcm_cli_test(export_threshold 0 "rcm export: rcm weights \\(step [0-9?]+, match threshold 0\\.1[,)]"
                FILES ${base_out}/calibrated.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/calibrated.safetensors --match-threshold 0.1 --force)
+  rcm_cli_test(export_max_fine_std 0
+               "rcm export: rcm weights \\(step [0-9?]+, match threshold 0\\.15, max fine std 0\\.7\\)"
+               FILES ${base_out}/calibrated_std.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/calibrated_std.safetensors --match-threshold 0.15
+                       --max-fine-std 0.7 --force)
 endif()

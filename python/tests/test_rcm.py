@@ -97,10 +97,12 @@ def test_bf16_matches_equal_the_cli_bf16(tmp_path):
 @needs_samples
 def test_max_fine_std_keeps_the_surer_matches(tmp_path):
     # The shipped model (models/): the filter keeps a subset of the matches, the
-    # same as the CLI's, and rejects a negative bound.
-    every = rcm.Matcher(resize=320, threads=2).match(GRAF1, GRAF3)
+    # same as the CLI's, and rejects a negative bound. 0 keeps every match, also
+    # with weights that carry a bound of their own (None, the default, uses it).
+    every = rcm.Matcher(resize=320, threads=2, max_fine_std=0.0).match(GRAF1, GRAF3)
     surer = rcm.Matcher(resize=320, threads=2, max_fine_std=0.75).match(GRAF1, GRAF3)
-    assert rcm.Matcher().max_fine_std == 0.0
+    assert rcm.Matcher().max_fine_std is None
+    assert rcm.Matcher(max_fine_std=0.75).max_fine_std == 0.75
     assert 0 < surer.points0.shape[0] < every.points0.shape[0]
     rows = {tuple(r) for r in np.hstack([every.points0, every.points1])}
     assert all(tuple(r) in rows for r in np.hstack([surer.points0, surer.points1]))

@@ -163,7 +163,8 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
       if (row.options.precision != Precision::kFloat32) {
         s << " precision=" << PrecisionName(row.options.precision);
       }
-      if (row.options.max_fine_std > 0) s << " max_fine_std=" << row.options.max_fine_std;
+      // Only when set (unset: the weights' own bound, which the weights name).
+      if (row.options.max_fine_std) s << " max_fine_std=" << *row.options.max_fine_std;
     } else if (IsAlike(row.options.method)) {
       s << " max_features=" << row.options.max_features << " mutual_nn";
     } else {

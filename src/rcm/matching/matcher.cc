@@ -87,8 +87,9 @@ void MatcherOptions::Check() const {
   if (match_threshold && !(*match_threshold >= 0.f && *match_threshold <= 1.f)) {
     RCM_THROW("MatcherOptions.match_threshold must be in [0, 1], got ", *match_threshold);
   }
-  if (!(max_fine_std >= 0.f) || !std::isfinite(max_fine_std)) {
-    RCM_THROW("MatcherOptions.max_fine_std must be >= 0 (0: keep every match), got ", max_fine_std);
+  if (max_fine_std && (!(*max_fine_std >= 0.f) || !std::isfinite(*max_fine_std))) {
+    RCM_THROW("MatcherOptions.max_fine_std must be >= 0 (0: keep every match), got ",
+              *max_fine_std);
   }
   if (!(keypoint_threshold >= 0.f)) {
     RCM_THROW("MatcherOptions.keypoint_threshold must be >= 0, got ", keypoint_threshold);

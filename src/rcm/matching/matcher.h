@@ -65,8 +65,9 @@ struct MatcherOptions {
   // Drop matches whose fine heatmap is wider than this: its std, σx + σy, in
   // half-widths of the fine window (RCM's w = 5 at 1/2 resolution: 1.0 is
   // 4 image pixels). The fine stage is least sure where it is least right, so
-  // this trades matches for pixel accuracy (MODEL_CARD.md). 0 keeps every match.
-  float max_fine_std = 0.f;
+  // this trades matches for pixel accuracy (MODEL_CARD.md). 0 keeps every
+  // match. Unset: the weights' own calibrated bound (their metadata), else 0.
+  std::optional<float> max_fine_std;
   // Detector score threshold (SuperPoint: 0.005).
   float keypoint_threshold = 0.005f;
   // Resize so that the long side is this many pixels (aspect kept; RCM:

@@ -108,20 +108,22 @@ class RcmMatcher : public Matcher {
   RcmMatcher(const MatcherOptions& options, RcmModel model)
       : options_(options), device_(torch::kCPU) {
     if (options.threads > 0) torch::set_num_threads(options.threads);
-    // The threshold: the options', else the weights' calibrated one (a model
-    // in memory has none), else the paper's.
-    std::optional<float> calibrated;
+    // The threshold and the fine bound: the options', else the weights'
+    // calibrated ones (a model in memory has none), else the paper's
+    // threshold and every match.
+    Calibration calibrated;
     if (model) {
       model_ = std::move(model);
       device_ = model_->parameters().front().device();
     } else {
       device_ = ParseDevice(options.device);
       model_ = LoadRcmModel(options.weights, device_);
-      calibrated = ReadCalibratedMatchThreshold(options.weights);
+      calibrated = ReadCalibration(options.weights);
     }
     inference_.max_keypoints = options.max_keypoints;
     inference_.match_threshold =
-        options.match_threshold.value_or(calibrated.value_or(kPaperMatchThreshold));
+        options.match_threshold.value_or(calibrated.match_threshold.value_or(kPaperMatchThreshold));
+    max_fine_std_ = options.max_fine_std.value_or(calibrated.max_fine_std.value_or(0.f));
     inference_.keypoint_threshold = options.keypoint_threshold;
     inference_.SetPrecision(options.precision);
     RCM_CHECK(options.precision == Precision::kFloat32 || device_.is_cpu(),
@@ -142,11 +144,13 @@ class RcmMatcher : public Matcher {
     const auto out = model_->MatchPair(a.tensor, b.tensor, inference_,
                                        {a.valid_height, a.valid_width},
                                        {b.valid_height, b.valid_width});
-    return ToMatches(out, a, b, options_.max_fine_std);
+    return ToMatches(out, a, b, max_fine_std_);
   }
 
   RcmModel model() const { return model_; }
   const InferenceOptions& inference() const { return inference_; }
+  // The bound in use: the options', the weights' or 0.
+  float max_fine_std() const { return max_fine_std_; }
   const torch::Device& device() const { return device_; }
 
  private:
@@ -154,6 +158,7 @@ class RcmMatcher : public Matcher {
   torch::Device device_;
   RcmModel model_{nullptr};
   InferenceOptions inference_;
+  float max_fine_std_ = 0.f;
   std::mutex mutex_;
 };
 
@@ -175,7 +180,7 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     const auto out = matcher_.model()->MatchExtracted(
         a.features, b.features, matcher_.inference(),
         {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
-    return ToMatches(out, a.image, b.image, options_.matcher.max_fine_std);
+    return ToMatches(out, a.image, b.image, matcher_.max_fine_std());
   }
   std::vector<Point2f> Keypoints(int i) override {
     torch::InferenceMode guard;

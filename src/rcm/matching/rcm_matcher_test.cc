@@ -232,6 +232,32 @@ TEST_F(RcmMatcherTest, ThresholdComesFromTheWeightsUnlessGiven) {
   EXPECT_TRUE(testing::SameMatches(paper, run(path, 0.2f)));
 }
 
+// Weights that carry a fine-stage bound (rcm export --max-fine-std) apply it
+// when the options leave it unset; an explicit bound wins, 0 keeping every match.
+TEST_F(RcmMatcherTest, FineBoundComesFromTheWeightsUnlessGiven) {
+  const auto fx = ReadSafetensors(ParityPath("rcm_indoor_320x240")).tensors;
+  const cv::Mat a = ToMat(fx.at("in.image0")), b = ToMat(fx.at("in.image1"));
+  const auto path = (testing::TempDir("calibrated_std") / "w.safetensors").string();
+  // Random weights spread their fine heatmaps almost evenly (std near 1.41,
+  // the uniform window's): this bound keeps about half of their matches.
+  constexpr float kBound = 1.38f;
+  WriteSafetensors(path, ReadSafetensors(ParityPath("rcm_random_weights")).tensors,
+                   {{kMaxFineStdKey, "1.38"}});
+  auto run = [&](const std::string& weights, std::optional<float> bound) {
+    MatcherOptions o;
+    o.weights = weights;
+    o.match_threshold = 0.f;  // every keypoint's best cell, so that the bound has matches to drop
+    o.max_fine_std = bound;
+    return CreateRcmMatcher(o)->Match(a, b);
+  };
+  const Matches all = run(ParityPath("rcm_random_weights"), std::nullopt);
+  const Matches calibrated = run(path, std::nullopt);
+  EXPECT_TRUE(testing::SameMatches(calibrated, run(ParityPath("rcm_random_weights"), kBound)));
+  EXPECT_GT(calibrated.size(), 0u);
+  EXPECT_LT(calibrated.size(), all.size());
+  EXPECT_TRUE(testing::SameMatches(all, run(path, 0.f)));
+}
+
 TEST_F(RcmMatcherTest, BadCalibratedThresholdIsNamed) {
   const auto w = ReadSafetensors(ParityPath("rcm_random_weights")).tensors;
   const auto dir = testing::TempDir("bad_calibrated");

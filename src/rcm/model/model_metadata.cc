@@ -1,5 +1,6 @@
 #include "rcm/model/model_metadata.h"
 
+#include <cmath>
 #include <exception>
 
 #include "rcm/io/safetensors_metadata.h"
@@ -7,24 +8,46 @@
 
 namespace rcm {
 
-std::optional<float> CalibratedMatchThreshold(const std::map<std::string, std::string>& metadata,
-                                              const std::string& source) {
-  const auto it = metadata.find(kMatchThresholdKey);
+namespace {
+
+// metadata[key] as a whole-string number, or nullopt when absent; `ok` says
+// which numbers are allowed, `allowed` names them in the error.
+std::optional<float> MetadataNumber(const std::map<std::string, std::string>& metadata,
+                                    const char* key, bool (*ok)(float), const char* allowed,
+                                    const std::string& source) {
+  const auto it = metadata.find(key);
   if (it == metadata.end()) return std::nullopt;
-  float t = -1.f;
+  float v = NAN;
   std::size_t used = 0;
   try {
-    t = std::stof(it->second, &used);
+    v = std::stof(it->second, &used);
   } catch (const std::exception&) {
     used = 0;
   }
-  RCM_CHECK(used > 0 && used == it->second.size() && t >= 0.f && t < 1.f, source, ": metadata \"",
-            kMatchThresholdKey, "\" must be a number in [0, 1), got \"", it->second, "\"");
-  return t;
+  RCM_CHECK(used > 0 && used == it->second.size() && ok(v), source, ": metadata \"", key,
+            "\" must be ", allowed, ", got \"", it->second, "\"");
+  return v;
 }
 
-std::optional<float> ReadCalibratedMatchThreshold(const std::string& path) {
-  return CalibratedMatchThreshold(ReadSafetensorsMetadata(path), path);
+}  // namespace
+
+std::optional<float> CalibratedMatchThreshold(const std::map<std::string, std::string>& metadata,
+                                              const std::string& source) {
+  return MetadataNumber(
+      metadata, kMatchThresholdKey, [](float t) { return t >= 0.f && t < 1.f; },
+      "a number in [0, 1)", source);
+}
+
+std::optional<float> CalibratedMaxFineStd(const std::map<std::string, std::string>& metadata,
+                                          const std::string& source) {
+  return MetadataNumber(
+      metadata, kMaxFineStdKey, [](float s) { return s >= 0.f && std::isfinite(s); },
+      "a finite number >= 0", source);
+}
+
+Calibration ReadCalibration(const std::string& path) {
+  const auto metadata = ReadSafetensorsMetadata(path);
+  return {CalibratedMatchThreshold(metadata, path), CalibratedMaxFineStd(metadata, path)};
 }
 
 }  // namespace rcm

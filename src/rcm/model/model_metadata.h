@@ -1,8 +1,9 @@
 // What travels with RCM weights besides their tensors: entries of the
-// safetensors "__metadata__" that change how the weights are used. Today one:
-// the coarse match threshold the weights were calibrated for, written by
-// `rcm export --match-threshold` and used by the matchers when their options
-// leave the threshold unset. No LibTorch here.
+// safetensors "__metadata__" that change how the weights are used: the coarse
+// match threshold and the fine-stage bound (MatcherOptions::max_fine_std) the
+// weights were calibrated for, written by `rcm export --match-threshold /
+// --max-fine-std` and used by the matchers when their options leave them
+// unset. No LibTorch here.
 #pragma once
 
 #include <map>
@@ -14,13 +15,27 @@ namespace rcm {
 // The metadata key of the calibrated match threshold.
 inline constexpr char kMatchThresholdKey[] = "match_threshold";
 
+// The metadata key of the calibrated fine-stage bound.
+inline constexpr char kMaxFineStdKey[] = "max_fine_std";
+
+// What a weights file was calibrated for; nullopt where it says nothing.
+struct Calibration {
+  std::optional<float> match_threshold;  // in [0, 1)
+  std::optional<float> max_fine_std;     // >= 0 (0: every match)
+};
+
 // The calibrated threshold in `metadata`, or nullopt when it has none. A
 // value that is not a number in [0, 1) is an rcm::Error naming `source` (the
 // weights file), the key and the value.
 std::optional<float> CalibratedMatchThreshold(const std::map<std::string, std::string>& metadata,
                                               const std::string& source);
 
-// The same from a weights file's header (no tensors are read).
-std::optional<float> ReadCalibratedMatchThreshold(const std::string& path);
+// The calibrated fine-stage bound in `metadata`, or nullopt; a value that is
+// not a finite number >= 0 is an rcm::Error naming `source`, the key and the value.
+std::optional<float> CalibratedMaxFineStd(const std::map<std::string, std::string>& metadata,
+                                          const std::string& source);
+
+// Both from a weights file's header (no tensors are read).
+Calibration ReadCalibration(const std::string& path);
 
 }  // namespace rcm

@@ -23,14 +23,33 @@ TEST(ModelMetadataTest, CalibratedThresholdIsReadAndChecked) {
   }
 }
 
+TEST(ModelMetadataTest, CalibratedMaxFineStdIsReadAndChecked) {
+  EXPECT_FALSE(CalibratedMaxFineStd({{kMatchThresholdKey, "0.2"}}, "w").has_value());
+  EXPECT_FLOAT_EQ(*CalibratedMaxFineStd({{kMaxFineStdKey, "0.75"}}, "w"), 0.75f);
+  EXPECT_FLOAT_EQ(*CalibratedMaxFineStd({{kMaxFineStdKey, "0"}}, "w"), 0.f);
+  EXPECT_FLOAT_EQ(*CalibratedMaxFineStd({{kMaxFineStdKey, "2.5"}}, "w"), 2.5f);
+  for (const std::string bad : {"", "abc", "0.7x", "-0.1", "nan", "inf"}) {
+    const std::string error = testing::ErrorOf([&] {
+      CalibratedMaxFineStd({{kMaxFineStdKey, bad}}, "w.st");
+    });
+    EXPECT_NE(error.find("w.st: metadata \"max_fine_std\" must be a finite number >= 0, got \"" +
+                         bad + "\""),
+              std::string::npos)
+        << error;
+  }
+}
+
 TEST(ModelMetadataTest, ReadFromTheWeightsFile) {
   const auto dir = testing::TempDir("model_metadata");
   const auto path = (dir / "w.safetensors").string();
-  WriteSafetensors(path, {{"a", torch::zeros({2})}}, {{kMatchThresholdKey, "0.15"}});
-  EXPECT_FLOAT_EQ(*ReadCalibratedMatchThreshold(path), 0.15f);
+  WriteSafetensors(path, {{"a", torch::zeros({2})}},
+                   {{kMatchThresholdKey, "0.15"}, {kMaxFineStdKey, "0.7"}});
+  EXPECT_FLOAT_EQ(*ReadCalibration(path).match_threshold, 0.15f);
+  EXPECT_FLOAT_EQ(*ReadCalibration(path).max_fine_std, 0.7f);
   WriteSafetensors(path, {{"a", torch::zeros({2})}});
-  EXPECT_FALSE(ReadCalibratedMatchThreshold(path).has_value());
-  testing::ExpectError([&] { ReadCalibratedMatchThreshold((dir / "no.safetensors").string()); },
+  EXPECT_FALSE(ReadCalibration(path).match_threshold.has_value());
+  EXPECT_FALSE(ReadCalibration(path).max_fine_std.has_value());
+  testing::ExpectError([&] { ReadCalibration((dir / "no.safetensors").string()); },
                        "no.safetensors");
   std::filesystem::remove_all(dir);
 }

@@ -97,7 +97,7 @@ nlohmann::ordered_json MatcherSettingsJson(const MatcherOptions& m) {
   j["ratio"] = m.ratio;
   // Only when set: run folders of float32 runs keep their settings.
   if (m.precision != Precision::kFloat32) j["precision"] = PrecisionName(m.precision);
-  if (m.max_fine_std > 0) j["max_fine_std"] = m.max_fine_std;
+  if (m.max_fine_std) j["max_fine_std"] = *m.max_fine_std;
   return j;
 }
 

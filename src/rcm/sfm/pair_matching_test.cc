@@ -140,7 +140,7 @@ TEST_F(PairMatchingTest, OtherSettingsAreNotResumedAndOverwriteStartsOver) {
   options_.resume = true;
   options_.matcher.matcher.max_fine_std = 0.5f;
   testing::ExpectError([&] { Run(); }, "its settings (run.json) differ");
-  options_.matcher.matcher.max_fine_std = 0.f;
+  options_.matcher.matcher.max_fine_std.reset();
   options_.matcher.matcher.max_features = 100;
   testing::ExpectError([&] { Run(); }, "its settings (run.json) differ");
   options_.resume = false;
