@@ -3,7 +3,6 @@
 // models/ ships and `rcm match --weights` loads (state dict only, no
 // optimizer state: a fifth of the checkpoint's size).
 #include <CLI/CLI.hpp>
-#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -38,7 +37,6 @@ struct ExportOptions {
 
 void RunExport(const ExportOptions& o) {
   std::error_code ec;
-  RCM_CHECK(!o.max_fine_std || std::isfinite(*o.max_fine_std), "--max-fine-std must be finite");
   RCM_CHECK(fs::exists(o.weights, ec), "weights file ", o.weights, " does not exist");
   if (fs::exists(o.output, ec)) {
     RCM_CHECK(!fs::equivalent(o.weights, o.output, ec), "refusing to write --output over the input ",
@@ -70,6 +68,9 @@ void RunExport(const ExportOptions& o) {
   };
   store(kMatchThresholdKey, o.match_threshold);
   store(kMaxFineStdKey, o.max_fine_std);
+  // The calibration the file will carry, including entries kept from an
+  // inference file given as input, checked as the matchers check it on load.
+  ReadCalibration(metadata, o.output);
   ExportWeights(o.output, *model, metadata);
   auto named = [&](const char* key, const std::string& what) {
     return metadata.count(key) ? ", " + what + " " + metadata[key] : std::string();

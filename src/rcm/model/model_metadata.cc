@@ -45,9 +45,13 @@ std::optional<float> CalibratedMaxFineStd(const std::map<std::string, std::strin
       "a finite number >= 0", source);
 }
 
+Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
+                            const std::string& source) {
+  return {CalibratedMatchThreshold(metadata, source), CalibratedMaxFineStd(metadata, source)};
+}
+
 Calibration ReadCalibration(const std::string& path) {
-  const auto metadata = ReadSafetensorsMetadata(path);
-  return {CalibratedMatchThreshold(metadata, path), CalibratedMaxFineStd(metadata, path)};
+  return ReadCalibration(ReadSafetensorsMetadata(path), path);
 }
 
 }  // namespace rcm

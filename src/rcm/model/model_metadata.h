@@ -35,7 +35,10 @@ std::optional<float> CalibratedMatchThreshold(const std::map<std::string, std::s
 std::optional<float> CalibratedMaxFineStd(const std::map<std::string, std::string>& metadata,
                                           const std::string& source);
 
-// Both from a weights file's header (no tensors are read).
+// Both from `metadata` (errors name `source`), or from a weights file's
+// header (no tensors are read).
+Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
+                            const std::string& source);
 Calibration ReadCalibration(const std::string& path);
 
 }  // namespace rcm
