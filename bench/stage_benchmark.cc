@@ -4,6 +4,7 @@
 //
 //   rcm_stage_benchmark --weights W [--size 640x480] [--threads 2] [--repeats 3]
 //                       [--precision fp32|bf16] [--extractor P] [--linears P] [--products P]
+//                       [--image0 A --image1 B]   (built with OpenCV; default: synthetic)
 #include <chrono>
 #include <cstdio>
 #include <map>
@@ -14,10 +15,41 @@
 #include "rcm/util/malloc_tuning.h"
 
 #include "rcm/model/rcm_model.h"
+#ifdef RCM_STAGE_BENCHMARK_IMAGES
+#include <opencv2/imgproc.hpp>
+
+#include "rcm/io/image.h"
+#endif
 
 namespace {
 using Clock = std::chrono::steady_clock;
+
+// The benchmark's pair [2,1,h,w] in [0,1]: the given images resized to the
+// size (as rcm_match_benchmark does), or smooth random texture, which gives
+// plenty of keypoints for any weights.
+torch::Tensor BenchmarkPair(int w, int h, const std::string& image0, const std::string& image1) {
+  if (image0.empty() != image1.empty()) throw std::runtime_error("give both --image0 and --image1");
+  if (image0.empty()) {
+    auto img = torch::rand({2, 1, h / 4, w / 4});
+    return torch::nn::functional::interpolate(img, torch::nn::functional::InterpolateFuncOptions()
+                                                       .size(std::vector<int64_t>{h, w})
+                                                       .mode(torch::kBilinear)
+                                                       .align_corners(false));
+  }
+#ifdef RCM_STAGE_BENCHMARK_IMAGES
+  std::vector<torch::Tensor> images;
+  for (const auto& path : {image0, image1}) {
+    cv::Mat gray;
+    cv::resize(rcm::ReadGrayImage(path), gray, cv::Size(w, h), 0, 0, cv::INTER_AREA);
+    images.push_back(
+        torch::from_blob(gray.data, {1, 1, h, w}, torch::kUInt8).to(torch::kFloat).div_(255.0));
+  }
+  return torch::cat(images, 0);
+#else
+  throw std::runtime_error("this build has no OpenCV: --image0/--image1 are not available");
+#endif
 }
+}  // namespace
 
 int main(int argc, char** argv) {
   rcm::KeepFreedMemoryForReuse();
@@ -30,7 +62,9 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "intra-op threads");
   app.add_option("--repeats", repeats, "runs (the last is reported)");
   app.add_option("--block-elements", block, "attention block size in scores (0: unblocked)");
-  std::string precision = "fp32", extractor, linears, products;
+  std::string precision = "fp32", extractor, linears, products, image0, image1;
+  app.add_option("--image0", image0, "first image, resized to --size (default: synthetic)");
+  app.add_option("--image1", image1, "second image");
   app.add_option("--precision", precision, "fp32 or bf16: every part (InferenceOptions::SetPrecision)");
   app.add_option("--extractor", extractor, "fp32 or bf16: the extractor's (overrides --precision)");
   app.add_option("--linears", linears, "fp32 or bf16: the attention linears'");
@@ -49,13 +83,7 @@ int main(int argc, char** argv) {
     if (!extractor.empty()) options.extractor_precision = rcm::ParsePrecision(extractor);
     if (!linears.empty()) options.attention_linear_precision = rcm::ParsePrecision(linears);
     if (!products.empty()) options.attention_product_precision = rcm::ParsePrecision(products);
-    // Smooth random texture: plenty of keypoints for any weights.
-    auto img = torch::rand({2, 1, h / 4, w / 4});
-    img = torch::nn::functional::interpolate(
-        img, torch::nn::functional::InterpolateFuncOptions()
-                 .size(std::vector<int64_t>{h, w})
-                 .mode(torch::kBilinear)
-                 .align_corners(false));
+    const auto img = BenchmarkPair(w, h, image0, image1);
     std::map<std::string, double> t;
     for (int r = 0; r < repeats; ++r) {
       t.clear();

@@ -3,11 +3,12 @@
 target_sources(rcm_config PRIVATE config.cc)
 target_sources(rcm_core PRIVATE layers.cc extractor.cc attention.cc assignment.cc fine.cc
                                 rcm_model.cc model_metadata.cc extractor_base.cc kernel_cache.cc
-                                alike.cc bfloat16.cc)
+                                alike.cc bfloat16.cc exp_rows.cc)
 target_link_libraries(rcm_core PRIVATE ${CMAKE_DL_LIBS})  # kernel_cache.cc: dlsym
 rcm_add_test(model parity SOURCES parity_test.cc LIBS rcm_core)
 rcm_add_test(model extractor_base SOURCES extractor_base_test.cc LIBS rcm_core)
 rcm_add_test(model layers SOURCES layers_test.cc LIBS rcm_core)
+rcm_add_test(model exp_rows SOURCES exp_rows_test.cc LIBS rcm_core)
 rcm_add_test(model kernel_cache SOURCES kernel_cache_test.cc LIBS rcm_core)
 rcm_add_test(model rcm_model SOURCES rcm_model_test.cc LIBS rcm_core)
 rcm_add_test(model alike SOURCES alike_test.cc LIBS rcm_core)

@@ -19,6 +19,20 @@ torch::Tensor SplitHeads(const torch::Tensor& x) {
 torch::Tensor MergeHeads(const torch::Tensor& x) {
   return x.transpose(1, 2).reshape({x.size(0), x.size(2), kDim});
 }
+// With bf16 linears and products, q, k and v stay in bf16 from their linear
+// to the products (which would round them to bf16 anyway). The messages and
+// feed-forward outputs stay bf16 for the same reason (see below).
+bool KeepsQkvInBFloat16(const AttentionSettings& s) {
+  return s.linear_precision == Precision::kBFloat16 && s.product_precision == Precision::kBFloat16;
+}
+// [x, m] for the feed-forward. A bf16 message m (a kept bf16 linear result)
+// means the feed-forward's first linear runs in bf16 and would round [x, m]
+// to bf16: x is rounded here instead, and the concatenation is half the size.
+// The float32 residual stream x itself is unchanged (x + a bf16 output is
+// computed in float32).
+torch::Tensor ConcatForFeedForward(const torch::Tensor& x, const torch::Tensor& m) {
+  return torch::cat({x.to(m.scalar_type()), m}, -1);
+}
 // Zeroes masked tokens of [B, 4, N, 64] (the authors' masking of keys and values).
 torch::Tensor ApplyMask(const torch::Tensor& x, const torch::Tensor& mask) {
   if (!mask.defined()) return x;
@@ -62,16 +76,19 @@ torch::Tensor SelfBlockImpl::forward(const torch::Tensor& x, const torch::Tensor
   const int64_t b = x.size(0), n = x.size(1);
   const Precision lp = settings.linear_precision;
   BFloat16Cache* cache = workspace != nullptr ? &workspace->weights_bf16 : nullptr;
-  const auto qkv =
-      LinearForward(*Wqkv, x, lp, cache).reshape({b, n, kHeads, kHeadDim, 3}).transpose(1, 2);
+  const auto qkv = LinearForward(*Wqkv, x, lp, cache, KeepsQkvInBFloat16(settings))
+                       .reshape({b, n, kHeads, kHeadDim, 3})
+                       .transpose(1, 2);
   const auto q = qkv.select(-1, 0).contiguous();
   const auto k = ApplyMask(qkv.select(-1, 1), mask).contiguous();
   const auto v = ApplyMask(qkv.select(-1, 2), mask).contiguous();
-  const auto m = LinearForward(*out_proj,
-                               MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, settings.block_elements,
-                                                           workspace, settings.product_precision)),
-                               lp, cache);
-  return x + FeedForwardForward(*ffn, torch::cat({x, m}, -1), lp, cache);
+  const auto m =
+      LinearForward(*out_proj,
+                    MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, settings.block_elements,
+                                                workspace, settings.product_precision)),
+                    lp, cache, /*keep_bfloat16=*/true);
+  return x + FeedForwardForward(*ffn, ConcatForFeedForward(x, m), lp, cache,
+                                /*keep_bfloat16=*/true);
 }
 
 CrossBlockImpl::CrossBlockImpl() {
@@ -87,23 +104,24 @@ std::pair<torch::Tensor, torch::Tensor> CrossBlockImpl::forward(
     AttentionWorkspace* workspace) {
   const Precision lp = settings.linear_precision;
   BFloat16Cache* cache = workspace != nullptr ? &workspace->weights_bf16 : nullptr;
-  auto linear = [&](nn::Linear& l, const torch::Tensor& x) {
-    return LinearForward(*l, x, lp, cache);
+  auto linear = [&](nn::Linear& l, const torch::Tensor& x, bool keep_bfloat16) {
+    return LinearForward(*l, x, lp, cache, keep_bfloat16);
   };
   auto attend = [&](const torch::Tensor& q, const torch::Tensor& k, const torch::Tensor& v) {
     return MergeHeads(BlockedAttention(q, k, v, 1.0 / 8, settings.block_elements, workspace,
                                        settings.product_precision));
   };
-  const auto qk0 = SplitHeads(linear(to_qk, x0));
-  const auto qk1 = SplitHeads(linear(to_qk, x1));
-  const auto v0 = ApplyMask(SplitHeads(linear(to_v, x0)), mask0).contiguous();
-  const auto v1 = ApplyMask(SplitHeads(linear(to_v, x1)), mask1).contiguous();
+  const bool keep = KeepsQkvInBFloat16(settings);
+  const auto qk0 = SplitHeads(linear(to_qk, x0, keep));
+  const auto qk1 = SplitHeads(linear(to_qk, x1, keep));
+  const auto v0 = ApplyMask(SplitHeads(linear(to_v, x0, keep)), mask0).contiguous();
+  const auto v1 = ApplyMask(SplitHeads(linear(to_v, x1, keep)), mask1).contiguous();
   const auto k0 = ApplyMask(qk0, mask0).contiguous(), k1 = ApplyMask(qk1, mask1).contiguous();
   // m0 = softmax_rows(S)·v1 and m1 = softmax_rows(Sᵀ)·v0 with S = qk0·qk1ᵀ/8.
-  const auto m0 = linear(to_out, attend(qk0, k1, v1));
-  const auto m1 = linear(to_out, attend(qk1, k0, v0));
-  return {x0 + FeedForwardForward(*ffn, torch::cat({x0, m0}, -1), lp, cache),
-          x1 + FeedForwardForward(*ffn, torch::cat({x1, m1}, -1), lp, cache)};
+  const auto m0 = linear(to_out, attend(qk0, k1, v1), true);
+  const auto m1 = linear(to_out, attend(qk1, k0, v0), true);
+  return {x0 + FeedForwardForward(*ffn, ConcatForFeedForward(x0, m0), lp, cache, true),
+          x1 + FeedForwardForward(*ffn, ConcatForFeedForward(x1, m1), lp, cache, true)};
 }
 
 AttentionGnnImpl::AttentionGnnImpl() {

@@ -6,13 +6,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <cstring>
-#include <limits>
 #include <vector>
 
-#if defined(__x86_64__)
-#include <immintrin.h>
-#endif
+#include "rcm/model/exp_rows.h"
 
 namespace rcm {
 
@@ -55,18 +51,21 @@ namespace {
 // the CPU, on float32 values, with no gradient wanted.
 bool UseBFloat16(Precision precision, const torch::Tensor& x, const torch::Tensor& weight) {
   return precision == Precision::kBFloat16 && x.device().is_cpu() &&
-         x.scalar_type() == torch::kFloat &&
+         (x.scalar_type() == torch::kFloat || x.scalar_type() == torch::kBFloat16) &&
          !(torch::GradMode::is_enabled() && (x.requires_grad() || weight.requires_grad()));
 }
 }  // namespace
 
-torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x, Precision precision,
-                            BFloat16Cache* cache) {
+torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& input, Precision precision,
+                            BFloat16Cache* cache, bool keep_bfloat16) {
   constexpr int64_t kMinRows = 256;  // below this the convolution's set-up costs more
   const int64_t in = linear.weight.size(1), out = linear.weight.size(0);
-  const bool shaped = x.dim() >= 1 && x.size(-1) == in;
-  const bool bf16 = shaped && UseBFloat16(precision, x, linear.weight);
-  const bool fast = shaped && x.device().is_cpu() && x.scalar_type() == torch::kFloat &&
+  const bool shaped = input.dim() >= 1 && input.size(-1) == in;
+  const bool bf16 = shaped && UseBFloat16(precision, input, linear.weight);
+  // A kept bf16 result given to a product that does not run in bf16.
+  const torch::Tensor x =
+      !bf16 && input.scalar_type() == torch::kBFloat16 ? input.to(torch::kFloat) : input;
+  const bool fast = shaped && x.device().is_cpu() && (x.scalar_type() == torch::kFloat || bf16) &&
                     linear.weight.scalar_type() == torch::kFloat && at::hasMKLDNN() &&
                     x.numel() / std::max<int64_t>(in, 1) >= kMinRows;
   if (!bf16 && !fast) return linear.forward(x);
@@ -85,20 +84,21 @@ torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& x, Prec
   const int64_t n = rows.size(0);
   std::vector<int64_t> shape(x.sizes().begin(), x.sizes().end());
   shape.back() = out;
+  const auto result_type = bf16 && keep_bfloat16 ? torch::kBFloat16 : torch::kFloat;
   // Only bf16 reaches here with few rows (or without oneDNN).
-  if (!fast) return torch::linear(rows, w, b).to(x.scalar_type()).reshape(shape);
+  if (!fast) return torch::linear(rows, w, b).to(result_type).reshape(shape);
   // [n, in] row-major is the channels-last layout of an [1, in, n, 1] image.
   const auto image = rows.view({1, n, 1, in}).permute({0, 3, 1, 2});
   const auto y = torch::conv2d(image, w.view({out, in, 1, 1}), b);
-  return y.permute({0, 2, 3, 1}).to(x.scalar_type()).reshape(shape);
+  return y.permute({0, 2, 3, 1}).to(result_type).reshape(shape);
 }
 
 torch::Tensor FeedForwardForward(nn::SequentialImpl& ffn, const torch::Tensor& x,
-                                 Precision precision, BFloat16Cache* cache) {
+                                 Precision precision, BFloat16Cache* cache, bool keep_bfloat16) {
   auto h = LinearForward(*ffn.ptr<nn::LinearImpl>(0), x, precision, cache);
   h = ffn.ptr<nn::LayerNormImpl>(1)->forward(h);
   h = ffn.ptr<nn::GELUImpl>(2)->forward(h);
-  return LinearForward(*ffn.ptr<nn::LinearImpl>(3), h, precision, cache);
+  return LinearForward(*ffn.ptr<nn::LinearImpl>(3), h, precision, cache, keep_bfloat16);
 }
 
 AttentionSettings AttentionSettingsOf(const InferenceOptions& options) {
@@ -151,115 +151,7 @@ torch::Tensor AttentionWorkspace::Buffer(int thread, int64_t rows, int64_t cols,
 }
 
 namespace {
-
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-// exp(x) for x <= 0, 8 lanes (inputs below −87.3 give ~1e-38): x = n·ln2 + r
-// with |r| <= ln2/2, e^r by Cephes' degree-6 expf polynomial, 2^n from the
-// exponent bits. Relative error about 2e-7, like the library's expf.
-__attribute__((target("avx2,fma"))) inline __m256 ExpNonPositive8(__m256 x) {
-  x = _mm256_max_ps(x, _mm256_set1_ps(-87.33654f));
-  const __m256 n = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
-                                   _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-  __m256 r = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693359375f), x);
-  r = _mm256_fnmadd_ps(n, _mm256_set1_ps(-2.12194440e-4f), r);
-  __m256 p = _mm256_set1_ps(1.9875691500e-4f);
-  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.3981999507e-3f));
-  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.3334519073e-3f));
-  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.1665795894e-2f));
-  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.6666665459e-1f));
-  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(5.0000001201e-1f));
-  p = _mm256_fmadd_ps(p, _mm256_mul_ps(r, r), _mm256_add_ps(r, _mm256_set1_ps(1.0f)));
-  const __m256i e =
-      _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
-  return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
-}
-
-// bfloat16 <-> float32: a bf16 is the top half of a float32; the rounding
-// is to nearest, ties to even (the values here are finite and >= 0).
-inline float ToFloat(float f) { return f; }
-inline float ToFloat(uint16_t b) {
-  const uint32_t bits = static_cast<uint32_t>(b) << 16;
-  float f;
-  std::memcpy(&f, &bits, sizeof f);
-  return f;
-}
-inline void StoreFloat(float* p, float f) { *p = f; }
-inline void StoreFloat(uint16_t* p, float f) {
-  uint32_t bits;
-  std::memcpy(&bits, &f, sizeof bits);
-  bits += 0x7FFFu + ((bits >> 16) & 1u);
-  *p = static_cast<uint16_t>(bits >> 16);
-}
-// 8 values as floats.
-__attribute__((target("avx2,fma"))) inline __m256 Load8(const float* p) {
-  return _mm256_loadu_ps(p);
-}
-__attribute__((target("avx2,fma"))) inline __m256 Load8(const uint16_t* p) {
-  const __m128i h = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p));
-  return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_cvtepu16_epi32(h), 16));
-}
-// Stores 8 floats at p (bf16: rounded) and returns the values stored.
-__attribute__((target("avx2,fma"))) inline __m256 Store8(float* p, __m256 x) {
-  _mm256_storeu_ps(p, x);
-  return x;
-}
-__attribute__((target("avx2,fma"))) inline __m256 Store8(uint16_t* p, __m256 x) {
-  __m256i bits = _mm256_castps_si256(x);
-  const __m256i lsb = _mm256_and_si256(_mm256_srli_epi32(bits, 16), _mm256_set1_epi32(1));
-  bits = _mm256_add_epi32(bits, _mm256_add_epi32(lsb, _mm256_set1_epi32(0x7FFF)));
-  const __m256i hi = _mm256_srli_epi32(bits, 16);
-  const __m128i packed =
-      _mm_packus_epi32(_mm256_castsi256_si128(hi), _mm256_extracti128_si256(hi, 1));
-  _mm_storeu_si128(reinterpret_cast<__m128i*>(p), packed);
-  return _mm256_castsi256_ps(_mm256_slli_epi32(hi, 16));
-}
-
-// Each row of s [rows, cols] (contiguous; float, or bf16 as uint16_t)
-// becomes exp(row − max(row)), computed in float32 and stored in place in
-// s's format, and the sum of the stored values goes to sums[i]: a softmax
-// without the division, which is applied to the (much smaller) product with
-// v instead. Two passes over the row, both in cache, against three for the
-// library's softmax.
-template <typename T>
-__attribute__((target("avx2,fma"))) void ExpRowsAvx2(T* s, int64_t rows, int64_t cols,
-                                                     float* sums) {
-  for (int64_t i = 0; i < rows; ++i) {
-    T* row = s + i * cols;
-    __m256 vmax = _mm256_set1_ps(-std::numeric_limits<float>::infinity());
-    int64_t j = 0;
-    for (; j + 8 <= cols; j += 8) vmax = _mm256_max_ps(vmax, Load8(row + j));
-    alignas(32) float lanes[8];
-    _mm256_store_ps(lanes, vmax);
-    float m = lanes[0];
-    for (int l = 1; l < 8; ++l) m = std::max(m, lanes[l]);
-    for (; j < cols; ++j) m = std::max(m, ToFloat(row[j]));
-    const __m256 vm = _mm256_set1_ps(m);
-    __m256 vsum = _mm256_setzero_ps();
-    for (j = 0; j + 8 <= cols; j += 8) {
-      const __m256 e = ExpNonPositive8(_mm256_sub_ps(Load8(row + j), vm));
-      vsum = _mm256_add_ps(vsum, Store8(row + j, e));
-    }
-    _mm256_store_ps(lanes, vsum);
-    float sum = 0;
-    for (int l = 0; l < 8; ++l) sum += lanes[l];
-    for (; j < cols; ++j) {
-      StoreFloat(row + j, std::exp(ToFloat(row[j]) - m));
-      sum += ToFloat(row[j]);
-    }
-    sums[i] = sum;
-  }
-}
-
-bool HaveAvx2() {
-  static const bool have = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return have;
-}
-#else
-bool HaveAvx2() { return false; }
-template <typename T>
-void ExpRowsAvx2(T*, int64_t, int64_t, float*) {}
-#endif
-
+bool HaveExpRows() { return BestExpRowsKernel() != ExpRowsKernel::kNone; }
 }  // namespace
 
 namespace {
@@ -281,9 +173,9 @@ int64_t BlockRows(int64_t nq, int64_t nk, long block_elements, bool cpu) {
   return std::max<int64_t>(rows, 1);
 }
 
-// Whether score blocks for q can take the AVX2 exp kernel (CPU floats).
+// Whether score blocks for q can take the vector exp kernel (CPU floats).
 bool UseFusedExp(const torch::Tensor& q) {
-  return q.device().is_cpu() && HaveAvx2() && q.scalar_type() == torch::kFloat;
+  return q.device().is_cpu() && HaveExpRows() && q.scalar_type() == torch::kFloat;
 }
 
 // s [n, nk] (contiguous) := softmax of its rows, in place.
@@ -291,7 +183,7 @@ void SoftmaxRowsInPlace(torch::Tensor& s, bool fused_exp) {
   if (fused_exp) {
     const int64_t n = s.size(0);
     std::vector<float> sums(n);
-    ExpRowsAvx2(s.data_ptr<float>(), n, s.size(1), sums.data());
+    ExpRows(s.data_ptr<float>(), n, s.size(1), sums.data());
     s.div_(torch::from_blob(sums.data(), {n, 1}));
   } else {
     // In place: the row softmax reads each element before writing it.
@@ -352,7 +244,8 @@ torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::T
   std::vector<int64_t> out_shape(q.sizes().begin(), q.sizes().end());
   out_shape.back() = dv;
   const auto bf16 = q.options().dtype(torch::kBFloat16);
-  // The scale goes onto q before rounding (exact for a power of two).
+  // The scale goes onto q before rounding (exact for a power of two, and so
+  // on a bf16 q too).
   const auto q3 = (q * scale).reshape({-1, nq, d}).to(torch::kBFloat16).contiguous();
   const auto k3 = k.reshape({-1, nk, d}).to(torch::kBFloat16).contiguous();
   const auto v3 = v.reshape({-1, nk, dv}).to(torch::kBFloat16).contiguous();
@@ -363,12 +256,17 @@ torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::T
                      [&](torch::Tensor& s, int64_t h, int64_t start, int64_t n) {
                        std::vector<float> sums(n);
                        torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
-                       ExpRowsAvx2(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk,
-                                   sums.data());
+                       ExpRows(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk,
+                               sums.data());
                        const auto ob = torch::mm(s, v3[h]);
                        auto o = out[h].narrow(0, start, n);
-                       o.copy_(ob);
-                       o.div_(torch::from_blob(sums.data(), {n, 1}));
+                       const auto row_sums = torch::from_blob(sums.data(), {n, 1});
+                       if (o.scalar_type() == torch::kFloat) {
+                         o.copy_(ob);
+                         o.div_(row_sums);
+                       } else {  // bf16 output: the float32 quotient, rounded
+                         o.copy_(ob.to(torch::kFloat).div_(row_sums));
+                       }
                      });
   return out.view(out_shape);
 }
@@ -399,7 +297,7 @@ torch::Tensor BlockedAttentionForward(const torch::Tensor& q, const torch::Tenso
                        auto o = out[h].narrow(0, start, n);
                        if (fused_exp) {
                          std::vector<float> sums(n);
-                         ExpRowsAvx2(s.data_ptr<float>(), n, nk, sums.data());
+                         ExpRows(s.data_ptr<float>(), n, nk, sums.data());
                          torch::mm_out(o, s, v3[h]);
                          o.div_(torch::from_blob(sums.data(), {n, 1}));
                        } else {
@@ -491,11 +389,14 @@ torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
       (q.requires_grad() || k.requires_grad() || v.requires_grad())) {
     return AttentionFunction::apply(q, k, v, scale, static_cast<int64_t>(block_elements));
   }
-  if (precision == Precision::kBFloat16 && q.device().is_cpu() && HaveAvx2() &&
-      q.scalar_type() == torch::kFloat) {
+  if (precision == Precision::kBFloat16 && q.device().is_cpu() && HaveExpRows() &&
+      (q.scalar_type() == torch::kFloat || q.scalar_type() == torch::kBFloat16)) {
     return BlockedAttentionForwardBf16(q, k, v, scale, block_elements, workspace);
   }
-  return BlockedAttentionForward(q, k, v, scale, block_elements, workspace);
+  auto widen = [](const torch::Tensor& t) {
+    return t.scalar_type() == torch::kBFloat16 ? t.to(torch::kFloat) : t;
+  };
+  return BlockedAttentionForward(widen(q), widen(k), widen(v), scale, block_elements, workspace);
 }
 
 }  // namespace rcm

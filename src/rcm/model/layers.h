@@ -44,15 +44,19 @@ torch::nn::Sequential FeedForward(int64_t in, int64_t out);
 // gradients to float rounding. Otherwise it is linear->forward(x).
 // kBFloat16 (CPU, no gradient wanted): the product runs in bfloat16 on
 // oneDNN (weights from `cache`, converted once, or converted per call
-// without one) and the result comes back as float32.
+// without one) and the result comes back as float32, or stays bf16 with
+// `keep_bfloat16`, for a consumer that would round it to bf16 anyway (the
+// same values, without two conversions). x may be bf16 itself (a kept
+// result): a bf16 product reads it as it is, any other is given it in float32.
 torch::Tensor LinearForward(torch::nn::LinearImpl& linear, const torch::Tensor& x,
                             Precision precision = Precision::kFloat32,
-                            BFloat16Cache* cache = nullptr);
+                            BFloat16Cache* cache = nullptr, bool keep_bfloat16 = false);
 // A FeedForward sequence applied with LinearForward for its two linears (the
-// LayerNorm and GELU between them stay float32).
+// LayerNorm and GELU between them stay float32); `keep_bfloat16` applies to
+// the second.
 torch::Tensor FeedForwardForward(torch::nn::SequentialImpl& ffn, const torch::Tensor& x,
                                  Precision precision = Precision::kFloat32,
-                                 BFloat16Cache* cache = nullptr);
+                                 BFloat16Cache* cache = nullptr, bool keep_bfloat16 = false);
 
 // a·b for a [.., n, k] and b [.., k, m] with the same leading dimensions,
 // like torch::matmul. On the CPU it runs one torch::mm per matrix: LibTorch
@@ -91,6 +95,9 @@ struct AttentionWorkspace {
 // wanted): q·kᵀ and softmax·v run in bfloat16 on oneDNN, and the softmax
 // reads the bf16 scores and writes bf16 probabilities in one float32 pass
 // (its row sums from the rounded probabilities, so each row still sums to 1).
+// q, k and v may be bf16 (LinearForward's kept results); with bf16 products
+// the output then is bf16 too (the float32 output rounded), else the inputs
+// are taken in float32.
 torch::Tensor BlockedAttention(const torch::Tensor& q, const torch::Tensor& k,
                                const torch::Tensor& v, double scale, long block_elements,
                                AttentionWorkspace* workspace = nullptr,

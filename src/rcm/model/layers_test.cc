@@ -233,5 +233,46 @@ TEST(LinearForwardTest, BFloat16IsWithinItsRoundingAndFollowsWeightUpdates) {
   EXPECT_TRUE(xg.grad().defined());
 }
 
+// Kept bf16 results (keep_bfloat16, bf16 inputs) carry the same values as
+// the float32 path rounds to: a linear's kept result is its float32 result
+// in bf16, a bf16 input gives what its float32 widening gives, and bf16 q, k,
+// v give the bf16 attention's float32 output rounded. A product that does not
+// run in bf16 takes a bf16 input in float32 and returns float32.
+TEST(LinearForwardTest, KeptBFloat16ResultsHoldTheRoundedValues) {
+  torch::manual_seed(5);
+  torch::nn::Linear linear(256, 512);
+  BFloat16Cache cache;
+  torch::InferenceMode guard;
+  for (int64_t rows : {100, 3000}) {  // torch::linear and oneDNN paths
+    const auto x = torch::randn({1, rows, 256});
+    const auto f32 = LinearForward(*linear, x, Precision::kBFloat16, &cache);
+    const auto kept = LinearForward(*linear, x, Precision::kBFloat16, &cache, true);
+    EXPECT_EQ(kept.scalar_type(), torch::kBFloat16);
+    EXPECT_TRUE(torch::equal(kept, f32.to(torch::kBFloat16))) << rows;
+    const auto xb = x.to(torch::kBFloat16);
+    EXPECT_TRUE(
+        torch::equal(LinearForward(*linear, xb, Precision::kBFloat16, &cache),
+                     LinearForward(*linear, xb.to(torch::kFloat), Precision::kBFloat16, &cache)))
+        << rows;
+    const auto widened = LinearForward(*linear, xb, Precision::kFloat32, &cache, true);
+    EXPECT_EQ(widened.scalar_type(), torch::kFloat);
+    EXPECT_TRUE(torch::equal(widened, LinearForward(*linear, xb.to(torch::kFloat)))) << rows;
+  }
+  const auto q = torch::randn({1, 4, 300, 64}).to(torch::kBFloat16),
+             k = torch::randn({1, 4, 500, 64}).to(torch::kBFloat16),
+             v = torch::randn({1, 4, 500, 64}).to(torch::kBFloat16);
+  auto widen = [](const torch::Tensor& t) { return t.to(torch::kFloat); };
+  AttentionWorkspace ws;
+  const auto from_f32 =
+      BlockedAttention(widen(q), widen(k), widen(v), 1.0 / 8, 16L << 20, &ws, Precision::kBFloat16);
+  const auto from_bf16 = BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws, Precision::kBFloat16);
+  EXPECT_EQ(from_bf16.scalar_type(), torch::kBFloat16);
+  EXPECT_TRUE(torch::equal(from_bf16, from_f32.to(torch::kBFloat16)));
+  const auto f32 = BlockedAttention(q, k, v, 1.0 / 8, 16L << 20, &ws);
+  EXPECT_EQ(f32.scalar_type(), torch::kFloat);
+  EXPECT_TRUE(
+      torch::equal(f32, BlockedAttention(widen(q), widen(k), widen(v), 1.0 / 8, 16L << 20, &ws)));
+}
+
 }  // namespace
 }  // namespace rcm
