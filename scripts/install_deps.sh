@@ -8,6 +8,7 @@ PACKAGES=(
   build-essential cmake ccache pkg-config
   libtorch-dev            # LibTorch 1.13 (network, training)
   libopenblas0-openmp     # fast BLAS for LibTorch (the reference BLAS is ~30x slower)
+  libdnnl-dev             # oneDNN's headers: attention's CPU products call it directly (model/cpu_matmul.cc)
   libopencv-dev           # images, drawing, geometry
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "rcm/model/cpu_matmul.h"
 #include "rcm/model/exp_rows.h"
 
 namespace rcm {
@@ -255,10 +256,11 @@ torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::T
   RunAttentionBlocks(true, heads, nq, nk, rows, bf16, workspace,
                      [&](torch::Tensor& s, int64_t h, int64_t start, int64_t n) {
                        std::vector<float> sums(n);
-                       torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
+                       MatmulInto(s, q3[h].narrow(0, start, n), k3[h].t());
                        ExpRows(reinterpret_cast<uint16_t*>(s.data_ptr<at::BFloat16>()), n, nk,
                                sums.data());
-                       const auto ob = torch::mm(s, v3[h]);
+                       auto ob = torch::empty({n, dv}, bf16);
+                       MatmulInto(ob, s, v3[h]);
                        auto o = out[h].narrow(0, start, n);
                        const auto row_sums = torch::from_blob(sums.data(), {n, 1});
                        if (o.scalar_type() == torch::kFloat) {
@@ -292,17 +294,17 @@ torch::Tensor BlockedAttentionForward(const torch::Tensor& q, const torch::Tenso
   const bool fused_exp = UseFusedExp(q);
   RunAttentionBlocks(cpu, heads, nq, nk, rows, q.options(), workspace,
                      [&](torch::Tensor& s, int64_t h, int64_t start, int64_t n) {
-                       torch::mm_out(s, q3[h].narrow(0, start, n), k3[h].t());
+                       MatmulInto(s, q3[h].narrow(0, start, n), k3[h].t());
                        if (!scale_q) s.mul_(scale);
                        auto o = out[h].narrow(0, start, n);
                        if (fused_exp) {
                          std::vector<float> sums(n);
                          ExpRows(s.data_ptr<float>(), n, nk, sums.data());
-                         torch::mm_out(o, s, v3[h]);
+                         MatmulInto(o, s, v3[h]);
                          o.div_(torch::from_blob(sums.data(), {n, 1}));
                        } else {
                          SoftmaxRowsInPlace(s, false);
-                         torch::mm_out(o, s, v3[h]);
+                         MatmulInto(o, s, v3[h]);
                        }
                      });
   return out.view(out_shape);
@@ -355,15 +357,15 @@ class AttentionFunction : public torch::autograd::Function<AttentionFunction> {
           const int64_t n = std::min(rows, nq - start);
           const auto qb = q3[h].narrow(0, start, n), dob = do3[h].narrow(0, start, n);
           auto pb = p.narrow(0, 0, n), dsb = ds.narrow(0, 0, n);
-          torch::mm_out(pb, qb, kh.t());
+          MatmulInto(pb, qb, kh.t());
           pb.mul_(scale);
           SoftmaxRowsInPlace(pb, fused_exp);
           dvh.addmm_(pb.t(), dob);
-          torch::mm_out(dsb, dob, vh.t());
+          MatmulInto(dsb, dob, vh.t());
           const auto rowdot = (dob * o3[h].narrow(0, start, n)).sum(1, true);
           dsb.sub_(rowdot).mul_(pb);
           auto dqb = dq[h].narrow(0, start, n);
-          torch::mm_out(dqb, dsb, kh);
+          MatmulInto(dqb, dsb, kh);
           dqb.mul_(scale);
           dkh.addmm_(dsb.t(), qb, 1.0, scale);
         }
