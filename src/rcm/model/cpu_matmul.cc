@@ -39,8 +39,14 @@ dnnl::engine& Engine() {
   return engine;
 }
 
-// One cache and stream per thread: no locks on the tasks' path. A handful of
-// shapes occur per image size (the query block and its tail, per key count).
+// One cache and stream per thread: no locks on the tasks' path. A pair needs
+// about 16 shapes (4 query/key count combinations, a full query block and a
+// tail each, 2 products; training's backward adds its own), and they change
+// with every pair's keypoint count, so the cache is small and emptied when
+// full. It is this file's own: a program that turns oneDNN's kernel cache off
+// (SetKernelCacheCapacity(0), kernel_cache.h) to keep its memory flat must
+// not compile a kernel for each of the thousands of products of a pair.
+constexpr size_t kMaxPrimitives = 64;
 struct ThreadState {
   dnnl::stream stream{Engine()};
   std::unordered_map<Shape, Primitive, ShapeHash> primitives;
@@ -76,7 +82,7 @@ void MatmulInto(torch::Tensor& c, const torch::Tensor& a, const torch::Tensor& b
   ThreadState& state = State();
   auto it = state.primitives.find(shape);
   if (it == state.primitives.end()) {
-    if (state.primitives.size() >= 256) state.primitives.clear();  // many image sizes
+    if (state.primitives.size() >= kMaxPrimitives) state.primitives.clear();
     const auto dt =
         type == torch::kFloat ? dnnl::memory::data_type::f32 : dnnl::memory::data_type::bf16;
     Primitive p;

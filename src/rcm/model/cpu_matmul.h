@@ -22,7 +22,8 @@ bool HaveDirectMatmul();
 // k.t() are read in place), and c [m, n] of the same dtype with unit column
 // stride, written in place. Anything else (other devices or dtypes, other
 // layouts, autograd) goes to torch::mm_out. Primitives are created once per
-// shape and layout, per thread.
+// shape and layout, per thread, and kept in a small cache of this file's own
+// (at most 64 per thread), whatever oneDNN's kernel cache is set to.
 void MatmulInto(torch::Tensor& c, const torch::Tensor& a, const torch::Tensor& b);
 
 }  // namespace rcm
