@@ -22,6 +22,7 @@
 #include "rcm/train/homography_pairs.h"
 #include "rcm/train/photo_pack.h"
 #include "rcm/util/check.h"
+#include "rcm/util/cpus.h"
 #include "tools/commands.h"
 
 namespace rcm {
@@ -154,7 +155,7 @@ nlohmann::ordered_json TotalsJson(const CeilingTotals& t) {
 
 void RunCeiling(CeilingCommandOptions o) {
   const auto start = std::chrono::steady_clock::now();
-  if (o.threads > 0) torch::set_num_threads(o.threads);
+  torch::set_num_threads(o.threads > 0 ? o.threads : CpusAvailable());
   RCM_CHECK(o.variant.empty() || o.variant == "rcm" || o.variant == "rcm-lite",
             "--variant takes rcm or rcm-lite, got '", o.variant, "'");
   RCM_CHECK(o.split == "val" || o.split == "train", "--split takes val or train, got '", o.split,
@@ -317,7 +318,7 @@ void AddCeilingCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--seed", o->seed, "seed of the pairs")->capture_default_str();
   cmd->add_option("--json", o->json, "also write the numbers (and per-pair counts) here");
-  cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: library default)")
+  cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: one per CPU available)")
       ->capture_default_str();
   cmd->add_option("--device", o->device, "cpu, cuda, cuda:N (the model part)")
       ->capture_default_str();

@@ -20,6 +20,7 @@
 
 #include "rcm/eval/evaluation.h"
 #include "rcm/util/check.h"
+#include "rcm/util/cpus.h"
 #include "tools/commands.h"
 
 namespace rcm {
@@ -50,7 +51,8 @@ struct PoseCommandOptions {
 EvaluationOptions Common(const EvalCommonFlags& f) {
   EvaluationOptions o = f.options;
   o.progress = f.quiet ? nullptr : &std::cerr;
-  if (o.matcher.threads > 0) cv::setNumThreads(o.matcher.threads);
+  if (o.matcher.threads == 0) o.matcher.threads = CpusAvailable();
+  cv::setNumThreads(o.matcher.threads);
   return o;
 }
 
@@ -96,7 +98,7 @@ void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* thresho
       ->allow_extra_args(false);
   cmd->add_option("--device", o.matcher.device, "RCM/ALIKE: cpu, cuda or cuda:N")
       ->capture_default_str();
-  cmd->add_option("--threads", o.matcher.threads, "CPU threads (0: library default)")
+  cmd->add_option("--threads", o.matcher.threads, "CPU threads (0: one per CPU available)")
       ->capture_default_str();
   cmd->add_option("--max-keypoints", o.matcher.max_keypoints, "RCM: source keypoints kept")
       ->capture_default_str();

@@ -16,6 +16,7 @@
 #include "rcm/matching/matcher.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
+#include "rcm/util/cpus.h"
 #include "tools/commands.h"
 
 namespace rcm {
@@ -123,6 +124,7 @@ void RunMatchPairs(const MatchCommandOptions& o) {
 void RunMatch(MatchCommandOptions o) {
   o.matcher.method = ParseMatcherMethod(o.method);
   o.matcher.resize_long_side = ParseResize(o.resize);
+  if (o.matcher.threads == 0) o.matcher.threads = CpusAvailable();
   o.matcher.Check();
   if (!o.pairs.empty()) return RunMatchPairs(o);
   RCM_CHECK(!o.image0.empty() && !o.image1.empty(),
@@ -194,7 +196,7 @@ void AddMatchCommand(CLI::App& app) {
                   "Resize so the long side has this many pixels, or 'none' (matches are "
                   "reported in the given images' pixels)")
       ->capture_default_str();
-  cmd->add_option("--threads", o->matcher.threads, "CPU threads (0: library default)")
+  cmd->add_option("--threads", o->matcher.threads, "CPU threads (0: one per CPU available)")
       ->capture_default_str();
   cmd->add_option("--device", o->matcher.device, "RCM/ALIKE: cpu, cuda or cuda:N")
       ->capture_default_str();

@@ -13,6 +13,7 @@
 #include "rcm/sfm/reconstruction.h"
 #include "rcm/sfm/sfm_evaluation.h"
 #include "rcm/util/check.h"
+#include "rcm/util/cpus.h"
 #include "tools/commands.h"
 
 namespace rcm {
@@ -140,7 +141,8 @@ void AddSfmCommand(CLI::App& app) {
   cmd->add_flag("--resume", o.resume, "continue an interrupted run in --output (same settings)");
   cmd->add_flag("--overwrite", o.overwrite, "replace what rcm sfm wrote in --output");
   cmd->callback([c] {
-    c->sfm.matcher.threads = c->sfm.threads;
+    // 0: COLMAP's own default (all CPUs), and one matcher thread per CPU.
+    c->sfm.matcher.threads = c->sfm.threads > 0 ? c->sfm.threads : CpusAvailable();
     RunSfmCommand(*c);
   });
 }

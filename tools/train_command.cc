@@ -18,6 +18,7 @@
 #include "rcm/train/homography_pairs.h"
 #include "rcm/train/trainer.h"
 #include "rcm/util/check.h"
+#include "rcm/util/cpus.h"
 #include "tools/commands.h"
 #include "tools/training_flags.h"
 
@@ -106,7 +107,7 @@ ValidationExtension MakeValidation(const TrainCommandOptions& o) {
 #endif
 
 void RunTrain(TrainCommandOptions o) {
-  if (o.threads > 0) torch::set_num_threads(o.threads);
+  torch::set_num_threads(o.threads > 0 ? o.threads : CpusAvailable());
   TrainerOptions& t = o.trainer;
   t.variant = ParseVariantFlag(o.variant);
   const HomographyPairOptions pairs = o.pairs.Parse();
@@ -192,7 +193,7 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--checkpoint-every", t.checkpoint_every, "checkpoint every N steps")
       ->capture_default_str();
   cmd->add_option("--keep", t.keep_checkpoints, "checkpoints kept")->capture_default_str();
-  cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: library default)")
+  cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: one per CPU available)")
       ->capture_default_str();
   cmd->add_option("--export-f16", o->export_f16, "write the final weights here (F16 safetensors)");
   cmd->add_option("--real-homography", o->real_homography,

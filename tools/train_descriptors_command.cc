@@ -13,6 +13,7 @@
 #include "rcm/train/descriptor_trainer.h"
 #include "rcm/train/homography_pairs.h"
 #include "rcm/util/check.h"
+#include "rcm/util/cpus.h"
 #include "tools/commands.h"
 #include "tools/training_flags.h"
 
@@ -34,7 +35,7 @@ struct TrainDescriptorsCommandOptions {
 };
 
 void RunTrainDescriptors(TrainDescriptorsCommandOptions o) {
-  if (o.threads > 0) torch::set_num_threads(o.threads);
+  torch::set_num_threads(o.threads > 0 ? o.threads : CpusAvailable());
   DescriptorStageOptions& s = o.stage;
   TrainerOptions& t = s.trainer;
   t.variant = ParseVariantFlag(o.variant);
@@ -115,7 +116,7 @@ void AddTrainDescriptorsCommand(CLI::App& app) {
   cmd->add_flag("--train-decoder", s.train_decoder,
                 "train the decoder's 1/4 and 1/2 levels too (3x the step time)");
   AddPairFlags(cmd, o->pairs);
-  cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: library default)")
+  cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: one per CPU available)")
       ->capture_default_str();
   cmd->callback([o] { RunTrainDescriptors(*o); });
 }
