@@ -10,7 +10,7 @@
 #include <sstream>
 #include <string>
 
-#include "rcm/io/safetensors.h"
+#include "rcm/io/safetensors_metadata.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/train/checkpoint.h"
@@ -54,7 +54,7 @@ void RunExport(const ExportOptions& o) {
     metadata = info.metadata;
     metadata.erase("format");
   } catch (const Error&) {
-    metadata = ReadSafetensors(o.weights).metadata;  // already inference weights
+    metadata = ReadSafetensorsMetadata(o.weights);  // already inference weights (header only)
   }
   const RcmModel model = LoadRcmModel(o.weights);
   metadata["variant"] = VariantName(model->config.variant);
