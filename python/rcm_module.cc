@@ -526,7 +526,11 @@ PYBIND11_MODULE(_rcm, m) {
                         "nearest neighbours (method=\"alike-l\"; weights default to "
                         "$RCM_SHARED_DIR/pretrained/alike-l.safetensors), as `rcm match` builds "
                         "them. One "
-                        "matcher may be used from several threads; calls run one at a time.")
+                        "matcher may be used from several threads; calls run one at a time. "
+                        "threads=None leaves LibTorch's thread count as it is: its default is "
+                        "one per physical core as LibTorch counts them, which can be fewer than "
+                        "the CPUs (1 on some 2-core virtual machines); threads=os.cpu_count() "
+                        "uses them all, as the rcm tools do by default.")
       .def(py::init([](std::optional<std::string> weights, int max_keypoints,
                        std::optional<float> match_threshold, std::optional<int> resize,
                        const std::string& device, std::optional<int> threads,

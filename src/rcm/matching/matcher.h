@@ -54,7 +54,9 @@ struct MatcherOptions {
   std::string weights;
   // "cpu" or "cuda" / "cuda:N".
   std::string device = "cpu";
-  // Intra-op threads for LibTorch; 0 leaves LibTorch's setting unchanged.
+  // Intra-op threads for LibTorch; 0 leaves LibTorch's setting unchanged
+  // (its default, one per physical core as its cpuinfo counts them, can be
+  // fewer than the CPUs: the tools pass CpusAvailable(), rcm/util/cpus.h).
   int threads = 0;
   // Source keypoints kept (the authors' test setting).
   int max_keypoints = 2048;
