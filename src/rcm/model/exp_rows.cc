@@ -24,7 +24,8 @@ namespace {
 // |r| <= ln2/2, e^r by Cephes' degree-6 expf polynomial, 2^n from the
 // exponent bits. Relative error about 2e-7, like the library's expf. The
 // scalar version (row tails) and the vector ones do the same operations,
-// fused multiply-adds included, so every lane gives the same value.
+// fused multiply-adds included, so every lane gives the same value (a NaN
+// input gives the smallest value, as the vector max with the bound does).
 constexpr float kMinInput = -87.33654f;
 constexpr float kLog2e = 1.44269504088896341f;
 constexpr float kLn2Hi = 0.693359375f, kLn2Lo = -2.12194440e-4f;
@@ -32,7 +33,7 @@ constexpr float kP0 = 1.9875691500e-4f, kP1 = 1.3981999507e-3f, kP2 = 8.33345190
                 kP3 = 4.1665795894e-2f, kP4 = 1.6666665459e-1f, kP5 = 5.0000001201e-1f;
 
 inline float ExpNonPositive(float x) {
-  x = std::max(x, kMinInput);
+  x = x >= kMinInput ? x : kMinInput;  // NaN too, as the vector max does
   const float n = std::nearbyint(x * kLog2e);
   float r = std::fma(-n, kLn2Hi, x);
   r = std::fma(-n, kLn2Lo, r);
