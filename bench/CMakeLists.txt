@@ -25,7 +25,7 @@ add_executable(rcm_stage_benchmark stage_benchmark.cc)
 target_link_libraries(rcm_stage_benchmark PRIVATE rcm_core CLI11::CLI11)
 target_compile_options(rcm_stage_benchmark PRIVATE ${RCM_WARNINGS})
 if(RCM_WITH_OPENCV)  # --image0/--image1
-  target_link_libraries(rcm_stage_benchmark PRIVATE rcm_cv)
+  target_link_libraries(rcm_stage_benchmark PRIVATE rcm_learned)
   target_compile_definitions(rcm_stage_benchmark PRIVATE RCM_STAGE_BENCHMARK_IMAGES)
 endif()
 

@@ -19,15 +19,18 @@
 #include <opencv2/imgproc.hpp>
 
 #include "rcm/io/image.h"
+#include "rcm/matching/rcm_matcher.h"
 #endif
 
 namespace {
 using Clock = std::chrono::steady_clock;
 
 // The benchmark's pair [2,1,h,w] in [0,1]: the given images resized to the
-// size (as rcm_match_benchmark does), or smooth random texture, which gives
+// size (as rcm_match_benchmark does) and converted as the matcher converts
+// them (PrepareImage; padded to a multiple of `stride`), or smooth random texture, which gives
 // plenty of keypoints for any weights.
-torch::Tensor BenchmarkPair(int w, int h, const std::string& image0, const std::string& image1) {
+torch::Tensor BenchmarkPair(int w, int h, int stride, const std::string& image0,
+                            const std::string& image1) {
   if (image0.empty() != image1.empty()) throw std::runtime_error("give both --image0 and --image1");
   if (image0.empty()) {
     auto img = torch::rand({2, 1, h / 4, w / 4});
@@ -41,11 +44,11 @@ torch::Tensor BenchmarkPair(int w, int h, const std::string& image0, const std::
   for (const auto& path : {image0, image1}) {
     cv::Mat gray;
     cv::resize(rcm::ReadGrayImage(path), gray, cv::Size(w, h), 0, 0, cv::INTER_AREA);
-    images.push_back(
-        torch::from_blob(gray.data, {1, 1, h, w}, torch::kUInt8).to(torch::kFloat).div_(255.0));
+    images.push_back(rcm::PrepareImage(gray, stride, 0, torch::kCPU).tensor);  // as the matcher
   }
   return torch::cat(images, 0);
 #else
+  (void)stride;
   throw std::runtime_error("this build has no OpenCV: --image0/--image1 are not available");
 #endif
 }
@@ -83,7 +86,7 @@ int main(int argc, char** argv) {
     if (!extractor.empty()) options.extractor_precision = rcm::ParsePrecision(extractor);
     if (!linears.empty()) options.attention_linear_precision = rcm::ParsePrecision(linears);
     if (!products.empty()) options.attention_product_precision = rcm::ParsePrecision(products);
-    const auto img = BenchmarkPair(w, h, image0, image1);
+    const auto img = BenchmarkPair(w, h, model->config.size_multiple(), image0, image1);
     std::map<std::string, double> t;
     for (int r = 0; r < repeats; ++r) {
       t.clear();

@@ -155,7 +155,7 @@ nlohmann::ordered_json TotalsJson(const CeilingTotals& t) {
 
 void RunCeiling(CeilingCommandOptions o) {
   const auto start = std::chrono::steady_clock::now();
-  torch::set_num_threads(o.threads > 0 ? o.threads : CpusAvailable());
+  torch::set_num_threads(ThreadsOrAllCpus(o.threads));
   RCM_CHECK(o.variant.empty() || o.variant == "rcm" || o.variant == "rcm-lite",
             "--variant takes rcm or rcm-lite, got '", o.variant, "'");
   RCM_CHECK(o.split == "val" || o.split == "train", "--split takes val or train, got '", o.split,

@@ -51,7 +51,7 @@ struct PoseCommandOptions {
 EvaluationOptions Common(const EvalCommonFlags& f) {
   EvaluationOptions o = f.options;
   o.progress = f.quiet ? nullptr : &std::cerr;
-  if (o.matcher.threads == 0) o.matcher.threads = CpusAvailable();
+  o.matcher.threads = ThreadsOrAllCpus(o.matcher.threads);
   cv::setNumThreads(o.matcher.threads);
   return o;
 }

@@ -124,7 +124,7 @@ void RunMatchPairs(const MatchCommandOptions& o) {
 void RunMatch(MatchCommandOptions o) {
   o.matcher.method = ParseMatcherMethod(o.method);
   o.matcher.resize_long_side = ParseResize(o.resize);
-  if (o.matcher.threads == 0) o.matcher.threads = CpusAvailable();
+  o.matcher.threads = ThreadsOrAllCpus(o.matcher.threads);
   o.matcher.Check();
   if (!o.pairs.empty()) return RunMatchPairs(o);
   RCM_CHECK(!o.image0.empty() && !o.image1.empty(),
@@ -133,7 +133,7 @@ void RunMatch(MatchCommandOptions o) {
             "--images, --output-dir, --resume and --overwrite go with --pairs");
   CheckOutput(o.output, "--output", o);
   CheckOutput(o.viz, "--viz", o);
-  if (o.matcher.threads > 0) cv::setNumThreads(o.matcher.threads);
+  cv::setNumThreads(o.matcher.threads);
 
   const cv::Mat image0 = ReadImageForMethod(o.image0, o.matcher.method);
   const cv::Mat image1 = ReadImageForMethod(o.image1, o.matcher.method);

@@ -142,7 +142,7 @@ void AddSfmCommand(CLI::App& app) {
   cmd->add_flag("--overwrite", o.overwrite, "replace what rcm sfm wrote in --output");
   cmd->callback([c] {
     // 0: COLMAP's own default (all CPUs), and one matcher thread per CPU.
-    c->sfm.matcher.threads = c->sfm.threads > 0 ? c->sfm.threads : CpusAvailable();
+    c->sfm.matcher.threads = ThreadsOrAllCpus(c->sfm.threads);
     RunSfmCommand(*c);
   });
 }

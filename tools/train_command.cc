@@ -107,7 +107,7 @@ ValidationExtension MakeValidation(const TrainCommandOptions& o) {
 #endif
 
 void RunTrain(TrainCommandOptions o) {
-  torch::set_num_threads(o.threads > 0 ? o.threads : CpusAvailable());
+  torch::set_num_threads(ThreadsOrAllCpus(o.threads));
   TrainerOptions& t = o.trainer;
   t.variant = ParseVariantFlag(o.variant);
   const HomographyPairOptions pairs = o.pairs.Parse();

@@ -35,7 +35,7 @@ struct TrainDescriptorsCommandOptions {
 };
 
 void RunTrainDescriptors(TrainDescriptorsCommandOptions o) {
-  torch::set_num_threads(o.threads > 0 ? o.threads : CpusAvailable());
+  torch::set_num_threads(ThreadsOrAllCpus(o.threads));
   DescriptorStageOptions& s = o.stage;
   TrainerOptions& t = s.trainer;
   t.variant = ParseVariantFlag(o.variant);

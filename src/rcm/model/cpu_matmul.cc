@@ -5,7 +5,6 @@
 
 #if defined(RCM_WITH_DNNL)
 #include <array>
-#include <cstring>
 #include <oneapi/dnnl/dnnl.hpp>
 #include <unordered_map>
 #endif

@@ -152,10 +152,8 @@ torch::Tensor AttentionWorkspace::Buffer(int thread, int64_t rows, int64_t cols,
 }
 
 namespace {
-bool HaveExpRows() { return BestExpRowsKernel() != ExpRowsKernel::kNone; }
-}  // namespace
 
-namespace {
+bool HaveExpRows() { return BestExpRowsKernel() != ExpRowsKernel::kNone; }
 
 // Query rows per CPU task: on the 2-core reference machine 128-row tasks with
 // single-threaded products run 25-30 % faster than whole-matrix products
@@ -261,14 +259,10 @@ torch::Tensor BlockedAttentionForwardBf16(const torch::Tensor& q, const torch::T
                                sums.data());
                        auto ob = torch::empty({n, dv}, bf16);
                        MatmulInto(ob, s, v3[h]);
-                       auto o = out[h].narrow(0, start, n);
-                       const auto row_sums = torch::from_blob(sums.data(), {n, 1});
-                       if (o.scalar_type() == torch::kFloat) {
-                         o.copy_(ob);
-                         o.div_(row_sums);
-                       } else {  // bf16 output: the float32 quotient, rounded
-                         o.copy_(ob.to(torch::kFloat).div_(row_sums));
-                       }
+                       // The float32 quotient, rounded where the output is bf16.
+                       out[h]
+                           .narrow(0, start, n)
+                           .copy_(ob.to(torch::kFloat).div_(torch::from_blob(sums.data(), {n, 1})));
                      });
   return out.view(out_shape);
 }

@@ -28,4 +28,7 @@ inline int CpusAvailable() {
   return n > 0 ? static_cast<int>(n) : 1;
 }
 
+// A tool's --threads value: as given, or one per CPU available for 0.
+inline int ThreadsOrAllCpus(int threads) { return threads > 0 ? threads : CpusAvailable(); }
+
 }  // namespace rcm
