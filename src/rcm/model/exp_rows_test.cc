@@ -2,10 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace rcm {
@@ -42,6 +44,36 @@ std::vector<ExpRowsKernel> Kernels() {
   return out;
 }
 
+std::vector<float> Widened(const std::vector<uint16_t>& bf16) {
+  std::vector<float> out(bf16.size());
+  for (size_t i = 0; i < bf16.size(); ++i) out[i] = FromBf16(bf16[i]);
+  return out;
+}
+
+// Each row of `got` (what a kernel stored, as floats) is exp(input − the
+// row's max) within relative error `tolerance`, and `sums` are the sums of
+// the stored values (at least 1: the maximum contributes exp(0)). The
+// reference is the exp of the float difference, which the kernel takes (its
+// rounding is not the kernel's error).
+void ExpectExpMinusMax(const std::vector<float>& input, const std::vector<float>& got,
+                       const std::vector<float>& sums, int64_t cols, double tolerance,
+                       const std::string& what) {
+  for (size_t i = 0; i < sums.size(); ++i) {
+    const float* in = input.data() + i * cols;
+    float m = -INFINITY;
+    for (int64_t j = 0; j < cols; ++j) m = std::max(m, in[j]);
+    double stored = 0;
+    for (int64_t j = 0; j < cols; ++j) {
+      const double want = std::exp(static_cast<double>(in[j] - m));
+      EXPECT_NEAR(got[i * cols + j], want, tolerance * want + 1e-37)
+          << what << " cols " << cols << " (" << i << ", " << j << ")";
+      stored += got[i * cols + j];
+    }
+    EXPECT_NEAR(sums[i], stored, 1e-6 * stored) << what << " cols " << cols;
+    EXPECT_GE(sums[i], 1.f) << what << " cols " << cols;
+  }
+}
+
 // Every kernel's exponentials are within expf's error of exp(s − max) in
 // double precision, and its row sums are the sums of what it stored.
 TEST(ExpRowsTest, FloatRowsAreExpMinusMaxAndTheirSums) {
@@ -53,29 +85,14 @@ TEST(ExpRowsTest, FloatRowsAreExpMinusMaxAndTheirSums) {
       auto s = input;
       std::vector<float> sums(rows);
       ExpRows(kernel, s.data(), rows, cols, sums.data());
-      for (int64_t i = 0; i < rows; ++i) {
-        double m = -INFINITY, stored = 0;
-        for (int64_t j = 0; j < cols; ++j) m = std::max<double>(m, input[i * cols + j]);
-        for (int64_t j = 0; j < cols; ++j) {
-          // exp of the float difference (which the kernel takes; its rounding
-          // is not the kernel's error).
-          const float d = input[i * cols + j] - static_cast<float>(m);
-          const double want = std::exp(static_cast<double>(d));
-          const float got = s[i * cols + j];
-          EXPECT_NEAR(got, want, 4e-7 * want + 1e-37)
-              << ExpRowsKernelName(kernel) << " cols " << cols << " (" << i << ", " << j << ")";
-          stored += got;
-        }
-        EXPECT_NEAR(sums[i], stored, 1e-6 * stored)
-            << ExpRowsKernelName(kernel) << " cols " << cols;
-        EXPECT_GE(sums[i], 1.f);  // the maximum contributes exp(0)
-      }
+      ExpectExpMinusMax(input, s, sums, cols, 4e-7, ExpRowsKernelName(kernel));
     }
   }
 }
 
-// bf16 scores: the exponentials of the bf16 inputs, rounded to bf16; the sums
-// are of the rounded values. The 8- and 16-lane kernels store the same bits.
+// bf16 scores: the exponentials of the bf16 inputs, rounded to bf16 (8
+// significant bits); the sums are of the rounded values. The 8- and 16-lane
+// kernels store the same bits.
 TEST(ExpRowsTest, BFloat16RowsMatchAcrossKernels) {
   if (Kernels().empty()) GTEST_SKIP() << "no vector kernel on this CPU";
   for (const int64_t cols : {3, 16, 23, 1724}) {
@@ -88,19 +105,7 @@ TEST(ExpRowsTest, BFloat16RowsMatchAcrossKernels) {
       auto s = bf16;
       std::vector<float> sums(rows);
       ExpRows(kernel, s.data(), rows, cols, sums.data());
-      for (int64_t i = 0; i < rows; ++i) {
-        double m = -INFINITY, total = 0;
-        for (int64_t j = 0; j < cols; ++j) m = std::max<double>(m, FromBf16(bf16[i * cols + j]));
-        for (int64_t j = 0; j < cols; ++j) {
-          const float d = FromBf16(bf16[i * cols + j]) - static_cast<float>(m);
-          const double want = std::exp(static_cast<double>(d));
-          const float got = FromBf16(s[i * cols + j]);
-          EXPECT_NEAR(got, want, 4.5e-3 * want + 1e-37)  // bf16 keeps 8 significant bits
-              << ExpRowsKernelName(kernel) << " cols " << cols;
-          total += got;
-        }
-        EXPECT_NEAR(sums[i], total, 1e-6 * total);
-      }
+      ExpectExpMinusMax(Widened(bf16), Widened(s), sums, cols, 4.5e-3, ExpRowsKernelName(kernel));
       stored.push_back(s);
     }
     for (size_t k = 1; k < stored.size(); ++k) EXPECT_EQ(stored[k], stored[0]) << "cols " << cols;
