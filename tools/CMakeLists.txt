@@ -14,6 +14,7 @@ if(RCM_WITH_OPENCV)
   set_target_properties(rcm_torch_commands PROPERTIES DEFINE_SYMBOL ""
                         LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   target_link_libraries(rcm_torch_commands PRIVATE rcm_learned CLI11::CLI11)
+  target_link_libraries(rcm_torch_commands PRIVATE rcm_reconstruction)  # rcm pack --colmap-model
   if(NOT (RCM_SANITIZE OR RCM_FUZZ))
     target_link_options(rcm_torch_commands PRIVATE -Wl,--no-undefined)
   endif()

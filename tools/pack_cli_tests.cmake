@@ -30,3 +30,21 @@ if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
   rcm_cli_test(pack_output_is_input 1 "refusing to write the pack over input photo"
                COMMAND pack ${pack_out}/photos --force --output ${pack_out}/photos/a/graf1.png)
 endif()
+
+# rcm pack --colmap-model: errors, and pack → train end to end on a tiny
+# model written by the test (reconstruction_cli_test.cmake).
+file(MAKE_DIRECTORY ${pack_out}/no_model)
+rcm_cli_test(pack_colmap_missing_model 1 "rcm: error: .*no_model has no cameras\\.txt"
+             COMMAND pack --colmap-model ${pack_out}/no_model --images ${pack_out}
+                     --output ${pack_out}/r.safetensors)
+rcm_cli_test(pack_colmap_needs_images 1 "rcm: error: .*--colmap-model needs --images"
+             COMMAND pack --colmap-model ${pack_out}/no_model --output ${pack_out}/r.safetensors)
+rcm_cli_test(pack_colmap_bad_depth 1 "rcm: error: .*depth mode takes sparse or dense"
+             COMMAND pack --colmap-model ${pack_out}/no_model --images ${pack_out} --depth thick
+                     --output ${pack_out}/r.safetensors)
+if(EXISTS ${RCM_SAMPLES}/graf1.png)
+  add_test(NAME tools/rcm_pack_colmap_train_end_to_end
+           COMMAND ${CMAKE_COMMAND} -DRCM=$<TARGET_FILE:rcm> -DWORK=${pack_out}/colmap_e2e
+                   -DPHOTO=${RCM_SAMPLES}/graf1.png
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/reconstruction_cli_test.cmake)
+endif()

@@ -15,7 +15,9 @@
 #include "rcm/eval/training_validation.h"
 #include "rcm/geometry/homography.h"
 #endif
+#include "rcm/train/depth_pairs.h"
 #include "rcm/train/homography_pairs.h"
+#include "rcm/train/mixed_pairs.h"
 #include "rcm/train/trainer.h"
 #include "rcm/util/check.h"
 #include "rcm/util/cpus.h"
@@ -27,6 +29,11 @@ namespace {
 
 struct TrainCommandOptions {
   std::string photos;
+  // Depth + pose pairs mixed into training (rcm pack --colmap-model or
+  // --depth-pairs): each item is a depth pair with probability depth_share.
+  std::string depth_pack;
+  double depth_share = 0.3;
+  int depth_max_side = DepthPairOptions().max_long_side;
   std::string export_f16;
   std::string variant = "rcm";
   PairFlags pairs;
@@ -125,15 +132,30 @@ void RunTrain(TrainCommandOptions o) {
               "cannot write --export-f16 ",
               o.export_f16, ": folder ", dir.string(), " does not exist");
   }
+  RCM_CHECK(o.depth_share >= 0 && o.depth_share <= 1, "--depth-share takes a share in [0, 1], got ",
+            o.depth_share);
+  RCM_CHECK(o.depth_pack.empty() || std::filesystem::exists(o.depth_pack), "--depth-pack ",
+            o.depth_pack, " does not exist");
   const PackPairs data = ReadPackPairs(o.photos, t.init_extractor, pairs);
   if (data.val == nullptr) {
     std::cerr << "rcm train: the pack has no val photos; no validation" << std::endl;
   }
-  std::cerr << "rcm train: " << VariantName(t.variant) << ", " << data.train->Describe() << ", "
+  // Training pairs: the photo pack's homography pairs, mixed with depth pairs
+  // when --depth-pack is given (images of any size: batches are zero-padded to
+  // the largest, rcm/train/data_loader.h). Validation stays on the photos.
+  std::shared_ptr<const PairSource> train = data.train;
+  if (!o.depth_pack.empty()) {
+    auto depth_set = std::make_shared<const DepthPairSet>(ReadDepthPack(o.depth_pack));
+    DepthPairOptions depth_options;
+    depth_options.max_long_side = o.depth_max_side;
+    auto depth = std::make_shared<DepthPairSource>(depth_set, depth_options);
+    train = std::make_shared<MixedPairSource>(data.train, depth, o.depth_share);
+  }
+  std::cerr << "rcm train: " << VariantName(t.variant) << ", " << train->Describe() << ", "
             << data.train_photos << " train / " << data.val_photos << " val photos, "
             << (t.freeze_extractor ? "base frozen" : "all parameters trained")
             << (t.init_extractor.empty() ? "" : ", base " + t.init_extractor) << std::endl;
-  Trainer trainer(t, data.train, data.val, MakeValidation(o));
+  Trainer trainer(t, train, data.val, MakeValidation(o));
   std::cerr << "rcm train: base parts:";
   for (const auto& m : trainer.base_modules()) std::cerr << " " << m;
   std::cerr << (t.freeze_extractor ? " (frozen)" : "") << "; " << trainer.trained_parameters().size()
@@ -158,6 +180,16 @@ void AddTrainCommand(CLI::App& app) {
   cmd->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   cmd->add_option("--photos", o->photos, "photo pack (.safetensors, see docs/training_data.md)")
       ->required();
+  cmd->add_option("--depth-pack", o->depth_pack,
+                  "depth + pose pairs mixed into training (rcm pack --colmap-model / "
+                  "--depth-pairs); validation stays on --photos");
+  cmd->add_option("--depth-share", o->depth_share,
+                  "with --depth-pack: share of training pairs drawn from it")
+      ->capture_default_str();
+  cmd->add_option("--depth-max-side", o->depth_max_side,
+                  "with --depth-pack: depth pairs resized so the long side is at most this "
+                  "(multiples of 16)")
+      ->capture_default_str();
   cmd->add_option("--output", t.output_dir, "run folder (checkpoints, log.csv, loss_curve.svg)")
       ->required();
   cmd->add_option("--variant", o->variant, "rcm or rcm-lite")->capture_default_str();

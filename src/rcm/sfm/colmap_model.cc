@@ -117,7 +117,13 @@ ColmapModel ReadColmapTextModel(const fs::path& dir) {
     RCM_CHECK(f.size() >= 5, cameras.string(), " line ", n, ": too few fields");
     std::vector<double> params;
     for (size_t i = 4; i < f.size(); ++i) params.push_back(Number(f[i], cameras, n));
-    m.camera_params[Integer(f[0], cameras, n)] = params;
+    const int64_t id = Integer(f[0], cameras, n);
+    ColmapModelCamera& camera = m.cameras[id];
+    camera.model = f[1];
+    camera.width = static_cast<int>(Integer(f[2], cameras, n));
+    camera.height = static_cast<int>(Integer(f[3], cameras, n));
+    camera.params = params;
+    m.camera_params[id] = params;
   }
   // images.txt: two lines per image, the second (the 2-D points) may be empty.
   const auto lines = DataLines(images, /*keep_blank=*/true);
@@ -139,7 +145,15 @@ ColmapModel ReadColmapTextModel(const fs::path& dir) {
       const auto obs = Fields(lines[i + 1].second);
       RCM_CHECK(obs.size() % 3 == 0, images.string(), " line ", lines[i + 1].first,
                 ": the points line needs X Y POINT3D_ID triples");
-      for (size_t k = 2; k < obs.size(); k += 3) im.observations += obs[k] != "-1";
+      const int line2 = lines[i + 1].first;
+      for (size_t k = 0; k + 2 < obs.size(); k += 3) {
+        ColmapPoint2D p;
+        p.x = Number(obs[k], images, line2);
+        p.y = Number(obs[k + 1], images, line2);
+        p.point3d_id = Integer(obs[k + 2], images, line2);
+        im.observations += p.point3d_id != -1;
+        im.points2d.push_back(p);
+      }
     }
     m.images.push_back(im);
     i += 2;
@@ -149,6 +163,7 @@ ColmapModel ReadColmapTextModel(const fs::path& dir) {
     RCM_CHECK(f.size() >= 8 && (f.size() - 8) % 2 == 0, points.string(), " line ", n,
               ": expected POINT3D_ID X Y Z R G B ERROR and (IMAGE_ID, POINT2D_IDX) pairs");
     ColmapPoint p;
+    p.id = Integer(f[0], points, n);
     for (int k = 0; k < 3; ++k) p.xyz[k] = Number(f[1 + k], points, n);
     p.error = Number(f[7], points, n);
     p.track = static_cast<int64_t>((f.size() - 8) / 2);

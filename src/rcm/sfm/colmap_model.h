@@ -38,15 +38,32 @@ struct GroundTruthCamera {
 // without 14 fields, a non-number, a zero quaternion, or a repeated name.
 std::vector<GroundTruthCamera> ReadGroundTruthCameras(const std::filesystem::path& path);
 
+// One keypoint of an image in images.txt, in COLMAP's pixel convention (the
+// centre of the top-left pixel at (0.5, 0.5)); point3d_id −1 when the keypoint
+// has no 3-D point.
+struct ColmapPoint2D {
+  double x = 0, y = 0;
+  int64_t point3d_id = -1;
+};
+
 struct ColmapImage {
   int64_t id = 0;
   int64_t camera_id = 0;
   std::string name;
   CameraPose pose;
   int64_t observations = 0;  // 2-D points with a 3-D point
+  std::vector<ColmapPoint2D> points2d;  // every keypoint of the points line, in order
+};
+
+// A camera of cameras.txt: CAMERA_ID MODEL WIDTH HEIGHT PARAMS[].
+struct ColmapModelCamera {
+  std::string model;  // "PINHOLE", "SIMPLE_RADIAL", ...
+  int width = 0, height = 0;
+  std::vector<double> params;  // COLMAP's order for the model (pixel centres at +0.5)
 };
 
 struct ColmapPoint {
+  int64_t id = 0;  // POINT3D_ID
   Vec3 xyz{};
   double error = 0;    // mean reprojection error (px)
   int64_t track = 0;   // observations
@@ -54,6 +71,7 @@ struct ColmapPoint {
 
 struct ColmapModel {
   std::map<int64_t, std::vector<double>> camera_params;  // by camera id
+  std::map<int64_t, ColmapModelCamera> cameras;               // by camera id (same params)
   std::vector<ColmapImage> images;
   std::vector<ColmapPoint> points;
 };

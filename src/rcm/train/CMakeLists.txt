@@ -6,10 +6,11 @@ rcm_add_test(train loss_parity SOURCES loss_parity_test.cc LIBS rcm_core)
 rcm_add_test(train detector_labels SOURCES detector_labels_test.cc LIBS rcm_core)
 
 # --- Training pair sources and the packed training set (issue 4 items 1 and 5) ---
-target_sources(rcm_core PRIVATE photo_pack.cc homography_pairs.cc depth_pairs.cc)
+target_sources(rcm_core PRIVATE photo_pack.cc homography_pairs.cc depth_pairs.cc mixed_pairs.cc)
 rcm_add_test(train photo_pack SOURCES photo_pack_test.cc LIBS rcm_core)
 rcm_add_test(train homography_pairs SOURCES homography_pairs_test.cc LIBS rcm_core)
 rcm_add_test(train depth_pairs SOURCES depth_pairs_test.cc LIBS rcm_core)
+rcm_add_test(train mixed_pairs SOURCES mixed_pairs_test.cc LIBS rcm_core)
 # --- end of pair sources ---
 
 # --- Trainer (issue 4, training engineering): data loader, checkpoints,
