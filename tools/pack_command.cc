@@ -168,6 +168,10 @@ void AddPackCommand(CLI::App& app) {
   cmd->add_option("--max-pairs-per-image", r.max_pairs_per_image,
                   "With --colmap-model: pairs each image takes part in at most")
       ->capture_default_str();
+  cmd->add_option("--max-triangle-edge", r.max_triangle_edge,
+                  "With --colmap-model --depth dense: longest triangle edge filled (px at the "
+                  "model's image size)")
+      ->capture_default_str();
   cmd->add_flag("--allow-distortion", r.allow_distortion,
                 "With --colmap-model: accept cameras with distortion above " +
                     std::to_string(r.max_distortion) + " (it is ignored all the same)");
