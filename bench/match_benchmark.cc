@@ -140,8 +140,9 @@ rcm::Matches ReadMatchesText(const std::string& path) {
 int RunOne(const std::string& weights, int width, int height, int repeats, int max_keypoints,
            const std::string& image0, const std::string& image1, rcm::Precision precision,
            const std::string& matches_out) {
+  const auto model = rcm::LoadRcmModel(weights);
   rcm::MatcherOptions options;
-  options.method = rcm::MatcherMethod::kRcm;
+  options.method = model->config.lite() ? rcm::MatcherMethod::kRcmLite : rcm::MatcherMethod::kRcm;
   options.weights = weights;
   options.max_keypoints = max_keypoints;
   options.precision = precision;
@@ -156,7 +157,6 @@ int RunOne(const std::string& weights, int width, int height, int repeats, int m
   }
   std::sort(times.begin(), times.end());
   const double t = times[times.size() / 2];
-  const auto model = rcm::LoadRcmModel(weights);
   const double flops = ModelFlops(model->config, height, width, m.source_keypoints.size(), m.size());
   const double peak = MatmulPeakGflops();
   if (!matches_out.empty()) WriteMatchesText(m, matches_out);

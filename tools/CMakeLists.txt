@@ -10,7 +10,8 @@ if(RCM_WITH_OPENCV)
   add_executable(rcm rcm.cc match_command.cc eval_command.cc sfm_command.cc)
   target_link_libraries(rcm PRIVATE rcm_sfm CLI11::CLI11 ${CMAKE_DL_LIBS})
 
-  add_library(rcm_torch_commands MODULE ${RCM_TORCH_COMMAND_SOURCES} pack_command.cc)
+  add_library(rcm_torch_commands MODULE ${RCM_TORCH_COMMAND_SOURCES} pack_command.cc
+                                     synth_pairs_command.cc)
   set_target_properties(rcm_torch_commands PROPERTIES DEFINE_SYMBOL ""
                         LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   target_link_libraries(rcm_torch_commands PRIVATE rcm_learned CLI11::CLI11)

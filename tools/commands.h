@@ -42,6 +42,10 @@ struct CommandSummary {
 
 inline constexpr CommandSummary kPackCommand{
     "pack", "Pack training photos (or depth + pose pairs) into one safetensors file"};
+inline constexpr CommandSummary kSynthPairsCommand{
+    "synth-pairs",
+    "Write a seeded validation set of synthetic homography pairs (viewpoint, 2-6x scale, "
+    "illumination) in the HPatches layout"};
 inline constexpr CommandSummary kImportBaseCommand{
     "import-base",
     "Convert a pretrained encoder + detector (MagicPoint, SuperPoint) into RCM's extractor names"};
@@ -59,7 +63,7 @@ inline constexpr CommandSummary kCeilingCommand{
     "GT coarse matches one-to-one vs many-to-one, with and without view switching "
     "(the paper's ceiling claim; docs/ceiling.md)"};
 
-// The commands that run on LibTorch, in the order of `rcm --help` (pack needs
+// The commands that run on LibTorch, in the order of `rcm --help` (pack and synth-pairs need
 // OpenCV too). In the OpenCV build they live in librcm_torch_commands.so
 // beside the executable, which `rcm` loads only when one of them is run: the
 // rest of `rcm` does not link LibTorch, whose libraries take about 0.5 s to
@@ -67,7 +71,7 @@ inline constexpr CommandSummary kCeilingCommand{
 // ALIKE load it through rcm/matching/learned_matchers.h). Without OpenCV they
 // are linked into `rcm`.
 inline constexpr CommandSummary kTorchCommands[] = {
-    kPackCommand,  kImportBaseCommand,       kExportCommand,
+    kPackCommand,  kSynthPairsCommand,       kImportBaseCommand, kExportCommand,
     kTrainCommand, kTrainDescriptorsCommand, kCeilingCommand};
 inline constexpr char kTorchCommandsLibrary[] = "librcm_torch_commands.so";
 // The library's C entry point, which calls AddTorchCommands.
@@ -84,6 +88,8 @@ void AddEvalCommand(CLI::App& app);
 
 // `rcm pack PHOTO_DIR... --output PACK` / `--depth-pairs INDEX` (tools/pack_command.cc).
 void AddPackCommand(CLI::App& app);
+// `rcm synth-pairs --photos PACK --kind K --output DIR` (tools/synth_pairs_command.cc).
+void AddSynthPairsCommand(CLI::App& app);
 
 // `rcm train --photos PACK --output DIR ...` (tools/train_command.cc).
 void AddTrainCommand(CLI::App& app);

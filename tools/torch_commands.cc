@@ -8,6 +8,7 @@ namespace rcm {
 void AddTorchCommands(CLI::App& app) {
 #if RCM_WITH_OPENCV
   AddPackCommand(app);
+  AddSynthPairsCommand(app);
 #endif
   AddImportBaseCommand(app);
   AddExportCommand(app);

@@ -21,6 +21,7 @@ namespace rcm {
 struct PairFlags {
   std::string size = "320x240";
   double max_scale = HomographyPairOptions().max_scale;
+  double min_scale = HomographyPairOptions().min_scale;
   double max_rotation = HomographyPairOptions().max_rotation_deg;
   double max_perspective = HomographyPairOptions().max_perspective;
 
@@ -32,6 +33,7 @@ struct PairFlags {
       RCM_THROW("--size takes WxH, got '", size, "'");
     }
     pairs.max_scale = max_scale;
+    pairs.min_scale = min_scale;
     pairs.max_rotation_deg = max_rotation;
     pairs.max_perspective = max_perspective;
     pairs.Check();
@@ -73,6 +75,9 @@ inline Variant ParseVariantFlag(const std::string& name) {
 inline void AddPairFlags(CLI::App* cmd, PairFlags& p) {
   cmd->add_option("--size", p.size, "training image size WxH")->capture_default_str();
   cmd->add_option("--max-scale", p.max_scale, "largest scale change of the pairs")
+      ->capture_default_str();
+  cmd->add_option("--min-scale", p.min_scale,
+                  "smallest scale change of the pairs (1: log-uniform up to --max-scale)")
       ->capture_default_str();
   cmd->add_option("--max-rotation", p.max_rotation, "in-plane rotation of each view, degrees")
       ->capture_default_str();

@@ -119,6 +119,14 @@ class RcmMatcher : public Matcher {
       device_ = ParseDevice(options.device);
       model_ = LoadRcmModel(options.weights, device_);
       calibrated = ReadCalibration(options.weights);
+      // A file of the other variant would run without a word as that
+      // variant: refuse it, naming both.
+      const Variant asked =
+          options.method == MatcherMethod::kRcmLite ? Variant::kRcmLite : Variant::kRcm;
+      RCM_CHECK(model_->config.variant == asked, "method ", MatcherMethodName(options.method),
+                " was asked for, but ", options.weights, " holds ",
+                VariantName(model_->config.variant), " weights (use method ",
+                VariantName(model_->config.variant), " or ", VariantName(asked), " weights)");
     }
     inference_.max_keypoints = options.max_keypoints;
     inference_.match_threshold =

@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 #include <optional>
 #include <thread>
+#include <tuple>
 
 #include "rcm/io/safetensors.h"
 #include "rcm/matching/match_agreement.h"
@@ -104,9 +105,34 @@ class RcmMatcherTest : public ::testing::Test {
   std::unique_ptr<Matcher> Create(const std::string& weights) {
     MatcherOptions o;
     o.weights = ParityPath(weights);
+    if (weights.find("lite") != std::string::npos) o.method = MatcherMethod::kRcmLite;
     return CreateRcmMatcher(o);
   }
 };
+
+// A file of the other variant is refused, naming the method asked for, the
+// file and the variant it holds, both ways.
+TEST_F(RcmMatcherTest, RefusesWeightsOfTheOtherVariant) {
+  for (const auto& [method, weights, held] :
+       std::vector<std::tuple<MatcherMethod, std::string, std::string>>{
+           {MatcherMethod::kRcmLite, "rcm_random_weights", "holds rcm weights"},
+           {MatcherMethod::kRcm, "rcm_lite_random_weights", "holds rcm-lite weights"}}) {
+    MatcherOptions o;
+    o.method = method;
+    o.weights = ParityPath(weights);
+    try {
+      CreateRcmMatcher(o);
+      ADD_FAILURE() << weights << " was accepted for " << MatcherMethodName(method);
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("method " + MatcherMethodName(method) + " was asked for"),
+                std::string::npos)
+          << what;
+      EXPECT_NE(what.find(weights), std::string::npos) << what;
+      EXPECT_NE(what.find(held), std::string::npos) << what;
+    }
+  }
+}
 
 // The Matcher path (8-bit images → tensors → caller pixels) reproduces the
 // authors' matches on the fixture images, as `rcm match --resize none` does.

@@ -91,6 +91,8 @@ void HomographyPairOptions::Check() const {
             "output size must be positive multiples of 16 (RCM and RCM-Lite strides), got ", width,
             "x", height);
   RCM_CHECK(max_scale >= 1 && max_scale <= 16, "max_scale must be in [1, 16], got ", max_scale);
+  RCM_CHECK(min_scale >= 1 && min_scale <= max_scale, "min_scale must be in [1, max_scale = ",
+            max_scale, "], got ", min_scale);
   RCM_CHECK(max_rotation_deg >= 0 && max_rotation_deg <= 180,
             "max_rotation_deg must be in [0, 180], got ", max_rotation_deg);
   RCM_CHECK(max_perspective >= 0 && max_perspective <= 0.3,
@@ -186,7 +188,13 @@ std::string HomographyPairSource::Describe() const {
   std::ostringstream os;
   os << "homography pairs: " << size() << " photos"
      << (photos_->source.empty() ? "" : " from " + photos_->source) << ", " << options_.width
-     << "x" << options_.height << ", scale up to " << options_.max_scale << "x both ways, rotation ±"
+     << "x" << options_.height << ", scale ";
+  if (options_.min_scale > 1) {
+    os << options_.min_scale << "x to ";
+  } else {
+    os << "up to ";
+  }
+  os << options_.max_scale << "x both ways, rotation ±"
      << options_.max_rotation_deg << " deg, perspective " << options_.max_perspective
      << ", photometric " << (options_.photometric ? "on" : "off");
   return os.str();
@@ -211,7 +219,13 @@ HomographyPair HomographyPairSource::Generate(int64_t index, at::Generator& gene
   const double hw = (w - 1) / 2.0, hh = (h - 1) / 2.0;
 
   Uniforms u(generator, 16);
-  const double scale = u.LogUniform(o.max_scale);  // image-1 zoom relative to image 0
+  double scale = u.LogUniform(o.max_scale);  // image-1 zoom relative to image 0
+  if (o.min_scale > 1) {
+    // |log s| from [0, log max] onto [log min, log max], the direction kept.
+    const double l = std::log(scale), lmax = std::log(o.max_scale), lmin = std::log(o.min_scale);
+    const double magnitude = lmin + std::abs(l) / lmax * (lmax - lmin);
+    scale = std::exp(l >= 0 ? magnitude : -magnitude);
+  }
   const int wide = scale >= 1 ? 0 : 1;              // the view with the larger footprint
   const double zoom = std::max(scale, 1.0 / scale);
   double theta[2], pa[2], pb[2];

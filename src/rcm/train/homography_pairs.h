@@ -47,6 +47,11 @@ struct HomographyPairOptions {
   // Scale change s (image-1 zoom relative to image 0) log-uniform in
   // [1/max_scale, max_scale]: half the pairs have the larger scale in image 1.
   double max_scale = 6.0;
+  // Smallest scale change: |log s| is then uniform in [log min_scale,
+  // log max_scale] (direction still random), so every pair changes scale by
+  // at least min_scale (validation sets of large scale changes); 1 keeps the
+  // log-uniform draw above, draw for draw.
+  double min_scale = 1.0;
   // In-plane rotation of each view, uniform in [−x, x] degrees (relative
   // rotation up to 2x).
   double max_rotation_deg = 15.0;

@@ -128,6 +128,31 @@ TEST(HomographyPairs, ScaleDistributionIsSymmetric) {
   EXPECT_LT(lo, 1 / 5.0);
 }
 
+// min_scale keeps every pair's scale change in [min, max] (both directions,
+// about equally often) and the homographies exact; it is checked.
+TEST(HomographyPairs, MinScaleBoundsTheScaleChangeFromBelow) {
+  HomographyPairOptions o = Exact(6.0);
+  o.min_scale = 2.0;
+  HomographyPairSource source(Pack({SmoothPhoto(768, 1024, 40, 2)}), o);
+  at::Generator g = at::detail::createCPUGenerator(5);
+  int up = 0;
+  const int n = 40;
+  for (int i = 0; i < n; ++i) {
+    const HomographyPair hp = source.Generate(0, g);
+    const double zoom = std::max(hp.info.scale, 1 / hp.info.scale);
+    EXPECT_GE(zoom, 2.0 - 1e-9) << i;
+    EXPECT_LE(zoom, 6.0 + 1e-9) << i;
+    up += hp.info.scale > 1;
+    if (i < 6) EXPECT_LT(WarpError(hp.pair, hp.pair.geometry.H_0to1), 0.02) << zoom;
+  }
+  EXPECT_GT(up, n / 4);
+  EXPECT_LT(up, 3 * n / 4);
+  o.min_scale = 7.0;
+  EXPECT_THROW(o.Check(), Error);
+  o.min_scale = 0.5;
+  EXPECT_THROW(o.Check(), Error);
+}
+
 TEST(HomographyPairs, DeterministicGivenGenerator) {
   HomographyPairSource source(Pack({SmoothPhoto(300, 400, 16, 4), SmoothPhoto(321, 481, 16, 5)}));
   at::Generator a = at::detail::createCPUGenerator(5), b = at::detail::createCPUGenerator(5),
