@@ -65,8 +65,8 @@ void PackDepth(const PackCommandOptions& o) {
   }
   WriteDepthPack(o.output, set);
   std::cout << "packed " << set.size() << " depth pairs from " << o.depth_pairs << " into "
-            << o.output << " (" << Megabytes(static_cast<int64_t>(fs::file_size(o.output)))
-            << ")" << std::endl;
+            << o.output << " (" << Megabytes(static_cast<int64_t>(fs::file_size(o.output))) << ")"
+            << std::endl;
 }
 
 void PackReconstruction(PackCommandOptions o) {
@@ -96,13 +96,15 @@ void PackReconstruction(PackCommandOptions o) {
   for (const auto& p : result.pairs) overlaps.push_back(p.overlap);
   std::sort(overlaps.begin(), overlaps.end());
   char stats[160];
-  std::snprintf(stats, sizeof(stats), "overlap min %.2f median %.2f max %.2f; %.1f%% of pixels with depth",
+  std::snprintf(stats, sizeof(stats),
+                "overlap min %.2f median %.2f max %.2f; %.1f%% of pixels with depth",
                 overlaps.front(), overlaps[overlaps.size() / 2], overlaps.back(),
                 100 * result.mean_valid_depth);
   std::cout << "packed " << result.set.size() << " depth pairs (" << result.images_used << " of "
-            << result.images << " images, " << ReconstructionDepthName(r.depth) << " depth, long side "
-            << r.max_side << "; " << stats << ") from " << o.colmap_model << " into " << o.output
-            << " (" << Megabytes(static_cast<int64_t>(fs::file_size(o.output))) << ")" << std::endl;
+            << result.images << " images, " << ReconstructionDepthName(r.depth)
+            << " depth, long side " << r.max_side << "; " << stats << ") from " << o.colmap_model
+            << " into " << o.output << " ("
+            << Megabytes(static_cast<int64_t>(fs::file_size(o.output))) << ")" << std::endl;
 }
 
 void RunPack(PackCommandOptions o) {
@@ -121,10 +123,10 @@ void RunPack(PackCommandOptions o) {
   RCM_CHECK(!o.folders.empty(), "give at least one photo folder (or --depth-pairs INDEX)");
   if (o.max_side >= 0) o.photos.max_side = o.max_side;
   const PackSummary s = PackPhotoFolders(o.folders, o.output, o.photos, &std::cerr);
-  std::cout << "packed " << s.photos << " photos (" << s.train << " train, " << s.val
-            << " val; " << s.resized << " shrunk to long side " << o.photos.max_side << ") from "
-            << o.folders.size() << " folder(s) into " << o.output << " ("
-            << Megabytes(s.file_bytes) << ")";
+  std::cout << "packed " << s.photos << " photos (" << s.train << " train, " << s.val << " val; "
+            << s.resized << " shrunk to long side " << o.photos.max_side << ") from "
+            << o.folders.size() << " folder(s) into " << o.output << " (" << Megabytes(s.file_bytes)
+            << ")";
   if (s.skipped > 0) std::cout << "; skipped " << s.skipped << " unreadable photo(s)";
   std::cout << std::endl;
 }
