@@ -31,7 +31,8 @@ struct TrainCommandOptions {
   std::string photos;
   // Depth + pose pairs mixed into training (rcm pack --colmap-model or
   // --depth-pairs): each item is a depth pair with probability depth_share.
-  std::string depth_pack;
+  std::vector<std::string> depth_packs;
+  std::string depth_missing = "ignore";
   double depth_share = 0.3;
   int depth_max_side = DepthPairOptions().max_long_side;
   std::string export_f16;
@@ -134,8 +135,11 @@ void RunTrain(TrainCommandOptions o) {
   }
   RCM_CHECK(o.depth_share >= 0 && o.depth_share <= 1, "--depth-share takes a share in [0, 1], got ",
             o.depth_share);
-  RCM_CHECK(o.depth_pack.empty() || std::filesystem::exists(o.depth_pack), "--depth-pack ",
-            o.depth_pack, " does not exist");
+  for (const auto& pack : o.depth_packs) {
+    RCM_CHECK(std::filesystem::exists(pack), "--depth-pack ", pack, " does not exist");
+  }
+  RCM_CHECK(o.depth_missing == "ignore" || o.depth_missing == "dustbin",
+            "--depth-missing takes ignore or dustbin, got '", o.depth_missing, "'");
   const PackPairs data = ReadPackPairs(o.photos, t.init_extractor, pairs);
   if (data.val == nullptr) {
     std::cerr << "rcm train: the pack has no val photos; no validation" << std::endl;
@@ -144,10 +148,18 @@ void RunTrain(TrainCommandOptions o) {
   // when --depth-pack is given (images of any size: batches are zero-padded to
   // the largest, rcm/train/data_loader.h). Validation stays on the photos.
   std::shared_ptr<const PairSource> train = data.train;
-  if (!o.depth_pack.empty()) {
-    auto depth_set = std::make_shared<const DepthPairSet>(ReadDepthPack(o.depth_pack));
+  if (!o.depth_packs.empty()) {
+    // Several packs (one per scene) are read into one set.
+    DepthPairSet all;
+    for (const auto& pack : o.depth_packs) {
+      DepthPairSet one = ReadDepthPack(pack);
+      for (auto& r : one.pairs) all.pairs.push_back(std::move(r));
+      all.source += (all.source.empty() ? "" : " + ") + pack;
+    }
+    auto depth_set = std::make_shared<const DepthPairSet>(std::move(all));
     DepthPairOptions depth_options;
     depth_options.max_long_side = o.depth_max_side;
+    depth_options.sparse_depth = o.depth_missing == "ignore";
     auto depth = std::make_shared<DepthPairSource>(depth_set, depth_options);
     train = std::make_shared<MixedPairSource>(data.train, depth, o.depth_share);
   }
@@ -180,9 +192,15 @@ void AddTrainCommand(CLI::App& app) {
   cmd->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);
   cmd->add_option("--photos", o->photos, "photo pack (.safetensors, see docs/training_data.md)")
       ->required();
-  cmd->add_option("--depth-pack", o->depth_pack,
+  cmd->add_option("--depth-missing", o->depth_missing,
+                  "with --depth-pack: source points without depth are ignored by the coarse "
+                  "loss (ignore: sparse depth from a reconstruction) or sent to the dustbin "
+                  "(dustbin: dense MVS depth, the reference)")
+      ->capture_default_str();
+  cmd->add_option("--depth-pack", o->depth_packs,
                   "depth + pose pairs mixed into training (rcm pack --colmap-model / "
-                  "--depth-pairs); validation stays on --photos");
+                  "--depth-pairs; several packs: one set); validation stays on --photos")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   cmd->add_option("--depth-share", o->depth_share,
                   "with --depth-pack: share of training pairs drawn from it")
       ->capture_default_str();

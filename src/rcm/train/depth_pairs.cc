@@ -213,7 +213,8 @@ std::string DepthPairSource::Describe() const {
   os << "depth pairs: " << size() << " pairs"
      << (pairs_->source.empty() ? "" : " from " + pairs_->source) << ", long side <= "
      << options_.max_long_side << ", random swap " << (options_.random_swap ? "on" : "off")
-     << ", photometric " << (options_.photometric ? "on" : "off");
+     << ", photometric " << (options_.photometric ? "on" : "off")
+     << (options_.sparse_depth ? ", sparse depth (points without depth ignored)" : "");
   return os.str();
 }
 
@@ -239,6 +240,7 @@ TrainingPair DepthPairSource::Get(int64_t index, at::Generator& generator) const
   }
   pair.geometry = PairGeometry::FromDepth(a.depth, b.depth, a.K, b.K, swap ? T_1to0 : r.T_0to1,
                                           swap ? r.T_0to1 : T_1to0);
+  pair.geometry.sparse_depth = options_.sparse_depth;
   pair.name = swap ? r.name + " (swapped)" : r.name;
   return pair;
 }

@@ -90,6 +90,11 @@ struct DepthPairOptions {
   // Photometric changes on each image (off: recorded photos are real).
   bool photometric = false;
   PhotometricOptions photometric_options;
+  // The depth is known only at some pixels (a reconstruction's points, rcm
+  // pack --colmap-model): the pairs' geometry is marked sparse_depth, so
+  // source points without depth are ignored by the coarse loss instead of
+  // sent to the dustbin (PairGeometry::sparse_depth).
+  bool sparse_depth = false;
 
   void Check() const;
 };

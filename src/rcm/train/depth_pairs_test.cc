@@ -224,6 +224,48 @@ TEST(DepthPairs, OccludedAndOutOfViewPointsAreDustbin) {
   EXPECT_LT(err.masked_select(visible).max().item<double>(), 1e-2);
 }
 
+// Sparse depth (a reconstruction's points): a source point without depth,
+// or one landing inside the target where the target has no depth, is
+// unknown (kIgnoreLabel), not the dustbin; points with depth on both sides
+// keep their labels, and out-of-view points stay dustbin.
+TEST(DepthPairs, SparseDepthMakesPointsWithoutDepthUnknown) {
+  const DepthPairRecord r = Scene(false, kPose);
+  auto depth0 = r.depth0.clone(), depth1 = r.depth1.clone();
+  depth0.narrow(1, 0, kW / 2).zero_();      // left half of view 0: no depth
+  depth1.narrow(0, 0, kH / 2).zero_();      // top half of view 1: no depth
+  const auto kp = GridKeypoints(kH, kW, 4);
+  auto dense = PairGeometry::FromDepth(r.depth0, r.depth1, r.K0, r.K1, r.T_0to1);
+  auto holes = PairGeometry::FromDepth(depth0, depth1, r.K0, r.K1, r.T_0to1);
+  auto sparse = holes;
+  sparse.sparse_depth = true;
+  auto supervise = [&](const PairGeometry& g) {
+    return SupervisePair(g, false, kp, {kH, kW}, SupervisionOptions{},
+                         at::detail::createCPUGenerator(0))
+        .coarse.labels;
+  };
+  const auto full = supervise(dense), reference = supervise(holes), l = supervise(sparse);
+  const auto no_source_depth = kp.select(1, 0).round() < kW / 2;
+  const Warp w = WarpPoints(dense, kp, 0);
+  const auto lands_without_depth = w.valid & (w.points.select(1, 1).to(torch::kLong) < kH / 2);
+  const auto unknown = no_source_depth | lands_without_depth;
+  ASSERT_GT(unknown.sum().item<int64_t>(), 50);
+  // The reference's rule sends them all to the dustbin ...
+  EXPECT_TRUE((reference.masked_select(unknown) == -1).all().item<bool>());
+  // ... sparse depth ignores them, and keeps every other label as dense depth gives it.
+  EXPECT_TRUE((l.masked_select(unknown) == kIgnoreLabel).all().item<bool>());
+  EXPECT_TRUE(torch::equal(l.masked_select(~unknown), full.masked_select(~unknown)));
+  EXPECT_GT((l.masked_select(~unknown) == -1).sum().item<int64_t>(), 10);  // out of view
+  EXPECT_GT((l >= 0).sum().item<int64_t>(), 50);
+  // DepthPairSource marks its pairs sparse when asked.
+  DepthPairSet set;
+  set.pairs.push_back(r);
+  DepthPairOptions o;
+  o.sparse_depth = true;
+  DepthPairSource source(std::make_shared<const DepthPairSet>(set), o);
+  auto g = at::detail::createCPUGenerator(1);
+  EXPECT_TRUE(source.Get(0, g).geometry.sparse_depth);
+}
+
 TEST(DepthPairs, PackRoundTripAndSwap) {
   const auto dir = testing::TempDir("depth_pack");
   const std::string path = (dir / "depth.pack.safetensors").string();

@@ -39,7 +39,7 @@ CoarseLoss ComputeCoarseLoss(const std::vector<std::vector<torch::Tensor>>& assi
 
   // Per pair: the column of each row's target (its GT cell or the dustbin)
   // and which rows are GT matches; the same for every layer.
-  std::vector<torch::Tensor> columns, positive;
+  std::vector<torch::Tensor> columns, positive, negative;
   for (size_t b = 0; b < labels.size(); ++b) {
     const auto& P = assignments[0].at(b);
     RCM_CHECK(P.dim() == 2, "assignment of pair ", b, " must be [N, M+1], got ", P.sizes());
@@ -51,12 +51,13 @@ CoarseLoss ComputeCoarseLoss(const std::vector<std::vector<torch::Tensor>>& assi
               b);
     const auto pos = l >= 0;
     positive.push_back(pos);
+    negative.push_back(l == -1);  // kIgnoreLabel rows are in neither
     columns.push_back(torch::where(pos, l, torch::full_like(l, dustbin)).unsqueeze(1));
   }
 
   // Masked means (no host synchronisation): an empty set gives 0.
   const auto pos_mask = torch::cat(positive).to(assignments[0][0].scalar_type());
-  const auto neg_mask = 1 - pos_mask;
+  const auto neg_mask = torch::cat(negative).to(assignments[0][0].scalar_type());
   const auto num_pos = pos_mask.sum().clamp_min(1), num_neg = neg_mask.sum().clamp_min(1);
   std::vector<torch::Tensor> pos_terms, neg_terms;
   for (size_t layer = 0; layer < assignments.size(); ++layer) {

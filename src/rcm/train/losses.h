@@ -58,7 +58,8 @@ struct CoarseLoss {
 };
 
 // `assignments[l][b]` is layer l's assignment matrix P [N_b, M_b + 1] of pair b
-// (dustbin last), `labels[b]` [N_b] the GT grid index or −1 (dustbin). All
+// (dustbin last), `labels[b]` [N_b] the GT grid index, −1 (dustbin) or −2
+// (kIgnoreLabel: unknown, in neither term). All
 // GT entries of a batch are pooled before averaging.
 CoarseLoss ComputeCoarseLoss(const std::vector<std::vector<torch::Tensor>>& assignments,
                              const std::vector<torch::Tensor>& labels, const LossOptions& options);

@@ -107,6 +107,7 @@ Warp WarpByDepth(const torch::Tensor& points, const torch::Tensor& depth_source,
   const auto d1 = depth_target.to(opts).index({ty, tx});
   const auto consistent = ((z1 - d1) / z1).abs() < options.max_relative_depth_error;
   out.valid = has_depth & covisible & consistent;
+  if (options.missing_depth_unknown) out.unknown = ~has_depth | (covisible & ~(d1 > 0));
   return out;
 }
 
@@ -161,16 +162,18 @@ Warp WarpPoints(const PairGeometry& geometry, const torch::Tensor& points, int f
   RCM_CHECK(from == 0 || from == 1, "`from` must be 0 or 1, got ", from);
   geometry.Check();
   if (geometry.has_depth()) {
+    DepthWarpOptions o = depth_options;
+    o.missing_depth_unknown = o.missing_depth_unknown || geometry.sparse_depth;
     if (from == 0) {
       return WarpByDepth(points, geometry.depth0, geometry.depth1, geometry.K0, geometry.K1,
-                         geometry.T_0to1, depth_options);
+                         geometry.T_0to1, o);
     }
     const auto T_1to0 = geometry.T_1to0.defined()
                             ? geometry.T_1to0
                             : torch::inverse(geometry.T_0to1.to(torch::kDouble))
                                   .to(geometry.T_0to1.scalar_type());
     return WarpByDepth(points, geometry.depth1, geometry.depth0, geometry.K1, geometry.K0, T_1to0,
-                       depth_options);
+                       o);
   }
   if (from == 0) return WarpByHomography(points, geometry.H_0to1, geometry.size1);
   return WarpByHomography(points, torch::inverse(geometry.H_0to1.to(torch::kDouble)),
@@ -236,7 +239,12 @@ CoarseTargets ComputeCoarseTargets(const Warp& warp, const TargetGrid& grid,
   }
   CoarseTargets t;
   t.warped = p;
-  t.labels = torch::where(ok, gy * grid.cols + gx, torch::full_like(gx, -1));
+  auto unmatched = torch::full_like(gx, -1);
+  if (warp.unknown.defined()) {
+    unmatched = torch::where(warp.unknown.to(torch::kBool), torch::full_like(gx, kIgnoreLabel),
+                             unmatched);
+  }
+  t.labels = torch::where(ok, gy * grid.cols + gx, unmatched);
   t.i_ids = torch::nonzero(ok).select(1, 0);
   t.j_ids = t.labels.index({t.i_ids});
   return t;

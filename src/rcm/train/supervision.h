@@ -27,6 +27,10 @@ struct Warp {
   torch::Tensor points;  // [N, 2] float (x, y) in target pixels (also where `valid` is false)
   torch::Tensor valid;   // [N] bool: lands inside the target (0 < x < W−1, 0 < y < H−1)
                          // and, for depth warps, has valid and consistent depth
+  // [N] bool, or undefined: points whose fate the depth cannot tell (no depth
+  // at the source point, or none where it lands inside the target). Set only
+  // by depth warps with DepthWarpOptions::missing_depth_unknown.
+  torch::Tensor unknown;
 };
 
 // Warps points [N, 2] (x, y) by the homography H [3, 3] (source pixels →
@@ -39,6 +43,11 @@ struct DepthWarpOptions {
   double max_relative_depth_error = 0.2;
   // Added to z before the perspective division (the reference's guard).
   double projection_epsilon = 1e-4;
+  // Sparse depth (a reconstruction's points, rcm/reconstruction): a missing
+  // depth says nothing about a point, so such points are `unknown` (the
+  // coarse GT gives them kIgnoreLabel and the loss leaves them out) instead
+  // of invalid (the dustbin). The reference's dense MVS depth: false.
+  bool missing_depth_unknown = false;
 
   void Check() const;
 };
@@ -64,6 +73,9 @@ struct PairGeometry {
   torch::Tensor K0, K1;          // [3, 3]
   torch::Tensor T_0to1;          // [4, 4]
   torch::Tensor T_1to0;          // [4, 4]; when undefined, the inverse of T_0to1
+  // Depth known only at some pixels (a reconstruction's points): warps treat
+  // missing depth as unknown (DepthWarpOptions::missing_depth_unknown).
+  bool sparse_depth = false;
 
   static PairGeometry FromHomography(const torch::Tensor& H_0to1, ImageSize size0, ImageSize size1);
   // Sizes from the depth maps.
@@ -120,9 +132,14 @@ struct TargetGrid {
   torch::Tensor Points(const torch::TensorOptions& options) const;  // [rows·cols, 2] (x, y)
 };
 
+// Coarse label of a source point that the ground truth cannot decide
+// (sparse depth): neither a match nor the dustbin; the coarse loss skips it.
+inline constexpr int64_t kIgnoreLabel = -2;
+
 // Coarse ground truth of one pair's source points.
 struct CoarseTargets {
-  torch::Tensor labels;  // [N] int64: GT grid index of each source point, −1 = dustbin
+  torch::Tensor labels;  // [N] int64: GT grid index of each source point, −1 = dustbin,
+                         // kIgnoreLabel = unknown (Warp::unknown and no match)
   torch::Tensor i_ids;   // [G] source points with a GT match, ascending
   torch::Tensor j_ids;   // [G] their grid points (several i may share one j)
   torch::Tensor warped;  // [N, 2] the source points in target pixels (all of them)

@@ -278,6 +278,23 @@ TEST_F(SupervisionTest, BadInputsThrow) {
 
 // ---- Losses ----
 
+// Rows labelled kIgnoreLabel are in neither term: the loss equals that of
+// the other rows alone.
+TEST(LossesTest, IgnoredRowsAreLeftOutOfTheCoarseLoss) {
+  const auto logits = torch::tensor({1.0f, 2.0f, 0.5f, 0.1f, 0.2f, 3.0f, 2.0f, 0.0f, 0.0f, 0.3f,
+                                     0.9f, 0.1f})
+                          .view({4, 3});
+  const auto P = torch::softmax(logits, 1);
+  const auto with_ignored =
+      ComputeCoarseLoss({{P}}, {Longs({1, kIgnoreLabel, -1, kIgnoreLabel})}, LossOptions());
+  const auto kept = torch::tensor({0, 2}, torch::kLong);
+  const auto without =
+      ComputeCoarseLoss({{P.index_select(0, kept)}}, {Longs({1, -1})}, LossOptions());
+  EXPECT_NEAR(with_ignored.pos.item<double>(), without.pos.item<double>(), 1e-7);
+  EXPECT_NEAR(with_ignored.neg.item<double>(), without.neg.item<double>(), 1e-7);
+  EXPECT_NEAR(with_ignored.loss.item<double>(), without.loss.item<double>(), 1e-7);
+}
+
 TEST(LossesTest, CoarseFocalAndNllOnAHandMadeAssignment) {
   // 3 source points, 2 cells + dustbin; labels: cell 1, dustbin, cell 0.
   const auto logits = torch::tensor({1.0f, 2.0f, 0.5f, 0.1f, 0.2f, 3.0f, 2.0f, 0.0f, 0.0f})
