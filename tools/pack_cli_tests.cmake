@@ -29,7 +29,28 @@ if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
                COMMAND pack ${pack_out}/photos --output ${pack_out}/exists.safetensors)
   rcm_cli_test(pack_output_is_input 1 "refusing to write the pack over input photo"
                COMMAND pack ${pack_out}/photos --force --output ${pack_out}/photos/a/graf1.png)
+  # rcm synth-pairs on that pack: a scale set in the HPatches layout, then the
+  # same folder refused without --force.
+  rcm_cli_test(synth_pairs 0 "wrote 2 scale pairs \\(160x128, seed 3\\) from 2 train photos"
+               FILES ${pack_out}/synth/s_synth_001/H_1_2 ${pack_out}/synth/s_synth_001/2.png
+                     ${pack_out}/synth/set.json
+               COMMAND synth-pairs --photos ${pack_out}/photos.safetensors --split train
+                       --kind scale --count 2 --size 160x128 --seed 3 --min-photo-side 0 --force
+                       --output ${pack_out}/synth)
+  set_tests_properties(tools/rcm_synth_pairs PROPERTIES DEPENDS tools/rcm_pack_photos)
+  rcm_cli_test(synth_pairs_exists 1 "already holds a synthetic set; pass --force"
+               COMMAND synth-pairs --photos ${pack_out}/photos.safetensors --split train
+                       --kind scale --count 1 --size 160x128 --min-photo-side 0
+                       --output ${pack_out}/synth)
+  set_tests_properties(tools/rcm_synth_pairs_exists PROPERTIES DEPENDS tools/rcm_synth_pairs)
 endif()
+rcm_cli_test(synth_pairs_missing_pack 1
+             "rcm: error: .*photo pack .*no_such_pack\\.safetensors does not exist"
+             COMMAND synth-pairs --photos ${pack_out}/no_such_pack.safetensors --kind scale
+                     --output ${pack_out}/s)
+rcm_cli_test(synth_pairs_bad_kind 1 "unknown pair kind 'zoom'"
+             COMMAND synth-pairs --photos ${pack_out}/exists.safetensors --kind zoom
+                     --output ${pack_out}/s)
 
 # rcm pack --colmap-model: errors, and pack → train end to end on a tiny
 # model written by the test (reconstruction_cli_test.cmake).
