@@ -24,6 +24,7 @@
 #include "rcm/util/check.h"
 #include "rcm/util/cpus.h"
 #include "tools/commands.h"
+#include "tools/training_flags.h"
 
 namespace rcm {
 namespace {
@@ -163,10 +164,7 @@ void RunCeiling(CeilingCommandOptions o) {
   RCM_CHECK(o.pairs > 0, "--pairs must be positive, got ", o.pairs);
   RCM_CHECK(o.model_pairs >= 0, "--model-pairs must be >= 0, got ", o.model_pairs);
   HomographyPairOptions pair_options;
-  if (std::sscanf(o.size.c_str(), "%dx%d", &pair_options.width, &pair_options.height) != 2 ||
-      pair_options.width <= 0 || pair_options.height <= 0) {
-    RCM_THROW("--size takes WxH, got '", o.size, "'");
-  }
+  ParseSizeFlag(o.size, &pair_options.width, &pair_options.height);
   pair_options.max_scale = o.max_scale;
   pair_options.Check();
   CeilingOptions counting;

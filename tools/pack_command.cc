@@ -42,13 +42,30 @@ std::string Megabytes(int64_t bytes) {
   return s;
 }
 
-void PackDepth(const PackCommandOptions& o) {
+// The depth pack's path (canonical), refused when it exists and --force is off.
+std::filesystem::path DepthPackOutput(const PackCommandOptions& o) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (fs::exists(o.output, ec) && !o.photos.force) {
     RCM_THROW("output ", o.output, " exists; pass --force to replace it");
   }
-  const auto out = fs::weakly_canonical(fs::absolute(o.output));
+  return fs::weakly_canonical(fs::absolute(o.output));
+}
+
+// Never writes over a file a pair was read from, even with --force.
+void CheckNotAnInput(const DepthPairSet& set, const std::filesystem::path& out) {
+  namespace fs = std::filesystem;
+  for (const auto& r : set.pairs) {
+    for (const auto& input : r.files) {
+      RCM_CHECK(fs::weakly_canonical(fs::absolute(input)) != out,
+                "refusing to write the pack over input file ", input);
+    }
+  }
+}
+
+void PackDepth(const PackCommandOptions& o) {
+  namespace fs = std::filesystem;
+  const auto out = DepthPackOutput(o);
   if (out == fs::weakly_canonical(fs::absolute(o.depth_pairs))) {
     RCM_THROW("refusing to write the pack over the index ", o.depth_pairs);
   }
@@ -56,13 +73,7 @@ void PackDepth(const PackCommandOptions& o) {
   index.root = o.depth_root;
   index.max_side = o.max_side < 0 ? 0 : o.max_side;
   const DepthPairSet set = ReadDepthPairsIndex(o.depth_pairs, index);
-  for (const auto& r : set.pairs) {
-    for (const auto& input : r.files) {  // never write over an input, even with --force
-      if (fs::weakly_canonical(fs::absolute(input)) == out) {
-        RCM_THROW("refusing to write the pack over input file ", input);
-      }
-    }
-  }
+  CheckNotAnInput(set, out);
   WriteDepthPack(o.output, set);
   std::cout << "packed " << set.size() << " depth pairs from " << o.depth_pairs << " into "
             << o.output << " (" << Megabytes(static_cast<int64_t>(fs::file_size(o.output))) << ")"
@@ -72,21 +83,12 @@ void PackDepth(const PackCommandOptions& o) {
 void PackReconstruction(PackCommandOptions o) {
   namespace fs = std::filesystem;
   RCM_CHECK(!o.images.empty(), "--colmap-model needs --images (the folder of the model's images)");
-  std::error_code ec;
-  if (fs::exists(o.output, ec) && !o.photos.force) {
-    RCM_THROW("output ", o.output, " exists; pass --force to replace it");
-  }
+  const auto out = DepthPackOutput(o);
   ReconstructionPairOptions& r = o.reconstruction;
   r.depth = ParseReconstructionDepth(o.depth_mode);
   if (o.max_side >= 0) r.max_side = o.max_side;
   const ReconstructionPairsResult result = PairsFromReconstruction(o.colmap_model, o.images, r);
-  const auto out = fs::weakly_canonical(fs::absolute(o.output));
-  for (const auto& p : result.set.pairs) {
-    for (const auto& input : p.files) {  // never write over an input, even with --force
-      RCM_CHECK(fs::weakly_canonical(fs::absolute(input)) != out,
-                "refusing to write the pack over input file ", input);
-    }
-  }
+  CheckNotAnInput(result.set, out);
   for (const char* f : {"cameras.txt", "images.txt", "points3D.txt"}) {
     RCM_CHECK(fs::weakly_canonical(fs::absolute(fs::path(o.colmap_model) / f)) != out,
               "refusing to write the pack over the model's ", f);

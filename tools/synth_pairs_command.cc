@@ -5,7 +5,6 @@
 //                   [--split val] [--count 100] [--size 640x480] [--seed 0]
 //                   [--min-photo-side 480] [--force]
 #include <CLI/CLI.hpp>
-#include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -15,6 +14,7 @@
 #include "rcm/train/photo_pack.h"
 #include "rcm/util/check.h"
 #include "tools/commands.h"
+#include "tools/training_flags.h"
 
 namespace rcm {
 namespace {
@@ -30,9 +30,7 @@ struct SynthPairsCommandOptions {
 
 void RunSynthPairs(SynthPairsCommandOptions o) {
   o.set.kind = ParseSyntheticPairKind(o.kind);
-  if (std::sscanf(o.size.c_str(), "%dx%d", &o.set.width, &o.set.height) != 2) {
-    RCM_THROW("--size takes WxH, got '", o.size, "'");
-  }
+  ParseSizeFlag(o.size, &o.set.width, &o.set.height);
   o.set.Check();
   RCM_CHECK(std::filesystem::exists(o.photos), "photo pack ", o.photos, " does not exist");
   const PhotoPack pack = ReadPhotoPack(o.photos).Split(ParsePhotoSplit(o.split));

@@ -17,6 +17,14 @@
 
 namespace rcm {
 
+// A --size WxH flag: both sides positive; throws rcm::Error naming the flag
+// otherwise. Shared by rcm train, train-descriptors, ceiling and synth-pairs.
+inline void ParseSizeFlag(const std::string& size, int* width, int* height) {
+  if (std::sscanf(size.c_str(), "%dx%d", width, height) != 2 || *width <= 0 || *height <= 0) {
+    RCM_THROW("--size takes WxH, got '", size, "'");
+  }
+}
+
 // The pair flags as given (--size WxH and the view ranges).
 struct PairFlags {
   std::string size = "320x240";
@@ -28,10 +36,7 @@ struct PairFlags {
   // The options they give; throws rcm::Error naming the bad flag.
   HomographyPairOptions Parse() const {
     HomographyPairOptions pairs;
-    if (std::sscanf(size.c_str(), "%dx%d", &pairs.width, &pairs.height) != 2 ||
-        pairs.width <= 0 || pairs.height <= 0) {
-      RCM_THROW("--size takes WxH, got '", size, "'");
-    }
+    ParseSizeFlag(size, &pairs.width, &pairs.height);
     pairs.max_scale = max_scale;
     pairs.min_scale = min_scale;
     pairs.max_rotation_deg = max_rotation;

@@ -16,16 +16,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const char* Prefix(SyntheticPairKind kind) {
-  switch (kind) {
-    case SyntheticPairKind::kViewpoint:
-      return "v_synth_";
-    case SyntheticPairKind::kScale:
-      return "s_synth_";
-    case SyntheticPairKind::kIllumination:
-      return "i_synth_";
-  }
-  RCM_THROW("invalid SyntheticPairKind value ", static_cast<int>(kind));
+// "v_synth_", "s_synth_", "i_synth_": HPatches' subset letter is the kind's initial.
+std::string Prefix(SyntheticPairKind kind) {
+  return SyntheticPairKindName(kind).substr(0, 1) + "_synth_";
 }
 
 // [1, H, W] float in [0, 1] -> 8-bit grey, rounded.
@@ -160,7 +153,7 @@ SyntheticHomographySet WriteSyntheticHomographySet(const PhotoPack& photos, cons
     const int64_t index = i % usable->size();
     const HomographyPair hp = source.Generate(index, g);
     char name[64];
-    std::snprintf(name, sizeof(name), "%s%03d", Prefix(options.kind), i);
+    std::snprintf(name, sizeof(name), "%s%03d", Prefix(options.kind).c_str(), i);
     const fs::path seq = dir / name;
     fs::create_directories(seq);
     WritePng(seq / "1.png", ToGray8(hp.pair.image0));
