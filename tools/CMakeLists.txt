@@ -7,8 +7,8 @@
 set(RCM_TORCH_COMMAND_SOURCES torch_commands.cc train_command.cc train_descriptors_command.cc
                               import_base_command.cc export_command.cc ceiling_command.cc)
 if(RCM_WITH_OPENCV)
-  add_executable(rcm rcm.cc match_command.cc eval_command.cc sfm_command.cc)
-  target_link_libraries(rcm PRIVATE rcm_sfm CLI11::CLI11 ${CMAKE_DL_LIBS})
+  add_executable(rcm rcm.cc match_command.cc eval_command.cc sfm_command.cc localize_command.cc)
+  target_link_libraries(rcm PRIVATE rcm_localization CLI11::CLI11 ${CMAKE_DL_LIBS})
 
   add_library(rcm_torch_commands MODULE ${RCM_TORCH_COMMAND_SOURCES} pack_command.cc
                                      synth_pairs_command.cc)

@@ -100,6 +100,11 @@ void AddTrainDescriptorsCommand(CLI::App& app);
 void AddSfmCommand(CLI::App& app);
 void AddEvalSfmCommand(CLI::App& eval);
 
+// `rcm localize MAP ...` and `rcm eval localize RESULTS GROUND_TRUTH`
+// (tools/localize_command.cc).
+void AddLocalizeCommand(CLI::App& app);
+void AddEvalLocalizeCommand(CLI::App& eval);
+
 // `rcm export --weights CHECKPOINT --output MODEL` (tools/export_command.cc).
 void AddExportCommand(CLI::App& app);
 

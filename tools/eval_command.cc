@@ -181,6 +181,7 @@ void AddEvalCommand(CLI::App& app) {
   pcmd->callback([p] { RunPoseCommand(*p); });
 
   AddEvalSfmCommand(*eval);
+  AddEvalLocalizeCommand(*eval);
 }
 
 }  // namespace rcm

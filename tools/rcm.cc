@@ -65,6 +65,7 @@ int main(int argc, char** argv) {
     rcm::AddMatchCommand(app);
     rcm::AddEvalCommand(app);
     rcm::AddSfmCommand(app);
+    rcm::AddLocalizeCommand(app);
     AddTorchCommandsWhenRun(app, argc, argv);
 #else
     rcm::AddTorchCommands(app);

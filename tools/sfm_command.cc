@@ -65,8 +65,9 @@ void RunSfmCommand(SfmCommandOptions c) {
     }
   }
   std::cout << "verified matches: " << r.verified_matches << "\n"
-            << "registered: " << r.registered << " of " << r.images.size() << " images ("
-            << r.models << " model" << (r.models == 1 ? "" : "s") << ")\n"
+            << (o.poses.empty() ? "registered: " : "known cameras: ") << r.registered << " of "
+            << r.images.size() << " images (" << r.models << " model"
+            << (r.models == 1 ? "" : "s") << ")\n"
             << "model: " << r.model_dir.string() << "\n";
 }
 
@@ -122,7 +123,11 @@ void AddSfmCommand(CLI::App& app) {
   cmd->add_option("--snap-radius", o.tracks.snap_radius, "px")->capture_default_str();
   cmd->add_option("--merge-radius", o.tracks.merge_radius, "px")->capture_default_str();
   cmd->add_option("--camera", o.camera,
-                  "intrinsics in px: f, fx,fy or fx,fy,cx,cy (default: EXIF, else 1.2 x long side)");
+                  "known intrinsics in px, kept fixed: f, fx,fy or fx,fy,cx,cy (default: EXIF, else 1.2 x long side, refined)");
+  cmd->add_option("--poses", o.poses,
+                  "known cameras (a cameras file NAME W H FX FY CX CY QW QX QY QZ TX TY TZ, or a "
+                  "COLMAP text model with pinhole cameras): only the points are triangulated "
+                  "(colmap point_triangulator), in the cameras' frame");
   cmd->add_flag("--camera-per-image", c->camera_per_image, "one camera per image (default: shared)");
   cmd->add_option("--resize", c->resize, "matcher resize of the long side, or none")
       ->capture_default_str();

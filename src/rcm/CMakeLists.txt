@@ -8,6 +8,7 @@
 #   rcm_sfm       sfm/                          rcm_cv + SQLite (+ the colmap CLI at run time)
 #   rcm_learned   matching/ (RCM, ALIKE), eval/training_validation, io/ (training packs)
 #                                               rcm_cv + rcm_core: OpenCV and LibTorch
+#   rcm_localization localization/              rcm localize: rcm_sfm (maps, cameras)
 #   rcm_reconstruction reconstruction/          depth pairs from a COLMAP model: rcm_sfm +
 #                                               rcm_learned
 # They are shared libraries, so that each lives once in a process. LibTorch's
@@ -63,5 +64,6 @@ if(RCM_WITH_OPENCV)
   add_subdirectory(geometry)
   add_subdirectory(eval)
   add_subdirectory(sfm)  # rcm_sfm: above rcm_cv
+  add_subdirectory(localization)  # rcm_localization: above rcm_sfm
   add_subdirectory(reconstruction)  # rcm_reconstruction: rcm_sfm + rcm_learned
 endif()

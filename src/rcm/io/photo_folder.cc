@@ -32,7 +32,11 @@ std::vector<std::string> ListPhotoFiles(const std::string& folder) {
     for (auto it = fs::recursive_directory_iterator(folder); it != fs::recursive_directory_iterator();
          ++it) {
       if (it->is_regular_file() && IsPhotoFile(it->path().string())) {
-        files.push_back(fs::relative(it->path(), folder).generic_string());
+        // Lexically: fs::relative resolves symbolic links, and a linked photo
+        // would be named by its target's path ("../../elsewhere/a.png").
+        fs::path name = it->path().lexically_relative(folder);
+        if (name.empty() || *name.begin() == "..") name = fs::relative(it->path(), folder);
+        files.push_back(name.generic_string());
       }
     }
   } catch (const fs::filesystem_error& e) {

@@ -28,6 +28,28 @@ Mat3 QuaternionToRotation(double w, double x, double y, double z) {
            {2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)}}};
 }
 
+std::array<double, 4> RotationToQuaternion(const Mat3& R) {
+  // Shepperd's method: divide by the largest of the four candidates.
+  const double tr = R[0][0] + R[1][1] + R[2][2];
+  double w, x, y, z;
+  if (tr > 0) {
+    const double s = 2 * std::sqrt(1 + tr);
+    w = s / 4, x = (R[2][1] - R[1][2]) / s, y = (R[0][2] - R[2][0]) / s, z = (R[1][0] - R[0][1]) / s;
+  } else if (R[0][0] > R[1][1] && R[0][0] > R[2][2]) {
+    const double s = 2 * std::sqrt(1 + R[0][0] - R[1][1] - R[2][2]);
+    w = (R[2][1] - R[1][2]) / s, x = s / 4, y = (R[0][1] + R[1][0]) / s, z = (R[0][2] + R[2][0]) / s;
+  } else if (R[1][1] > R[2][2]) {
+    const double s = 2 * std::sqrt(1 + R[1][1] - R[0][0] - R[2][2]);
+    w = (R[0][2] - R[2][0]) / s, x = (R[0][1] + R[1][0]) / s, y = s / 4, z = (R[1][2] + R[2][1]) / s;
+  } else {
+    const double s = 2 * std::sqrt(1 + R[2][2] - R[0][0] - R[1][1]);
+    w = (R[1][0] - R[0][1]) / s, x = (R[0][2] + R[2][0]) / s, y = (R[1][2] + R[2][1]) / s, z = s / 4;
+  }
+  const double n = std::sqrt(w * w + x * x + y * y + z * z);
+  const double sign = w < 0 ? -1.0 : 1.0;
+  return {sign * w / n, sign * x / n, sign * y / n, sign * z / n};
+}
+
 namespace {
 
 // Lines of a text file without comments and blank lines, with their numbers.
@@ -170,6 +192,41 @@ ColmapModel ReadColmapTextModel(const fs::path& dir) {
     m.points.push_back(p);
   }
   return m;
+}
+
+std::vector<GroundTruthCamera> ReadKnownCameras(const fs::path& path) {
+  std::error_code ec;
+  if (!fs::is_directory(path, ec)) return ReadGroundTruthCameras(path);
+  fs::path dir = path;
+  if (!fs::exists(dir / "images.txt", ec) && fs::exists(dir / "sparse" / "images.txt", ec)) {
+    dir = dir / "sparse";
+  }
+  const ColmapModel model = ReadColmapTextModel(dir);
+  std::vector<GroundTruthCamera> cams;
+  for (const ColmapImage& im : model.images) {
+    const auto it = model.cameras.find(im.camera_id);
+    RCM_CHECK(it != model.cameras.end(), (dir / "images.txt").string(), ": image ", im.name,
+              " names camera ", im.camera_id, ", which cameras.txt lacks");
+    const ColmapModelCamera& c = it->second;
+    GroundTruthCamera g;
+    g.name = im.name;
+    g.width = c.width;
+    g.height = c.height;
+    // Intrinsics as the model has them: a map built on them (rcm sfm
+    // --poses) and queries located in it use the same convention.
+    if (c.model == "PINHOLE" && c.params.size() == 4) {
+      g.fx = c.params[0], g.fy = c.params[1], g.cx = c.params[2], g.cy = c.params[3];
+    } else if (c.model == "SIMPLE_PINHOLE" && c.params.size() == 3) {
+      g.fx = g.fy = c.params[0], g.cx = c.params[1], g.cy = c.params[2];
+    } else {
+      RCM_THROW((dir / "cameras.txt").string(), ": image ", im.name, " has a ", c.model,
+                " camera; known cameras must be PINHOLE or SIMPLE_PINHOLE (undistort first: "
+                "colmap image_undistorter)");
+    }
+    g.pose = im.pose;
+    cams.push_back(g);
+  }
+  return cams;
 }
 
 }  // namespace rcm

@@ -26,6 +26,8 @@ struct CameraPose {
 
 // Rotation matrix of a quaternion (qw, qx, qy, qz), normalised first.
 Mat3 QuaternionToRotation(double qw, double qx, double qy, double qz);
+// The unit quaternion (qw, qx, qy, qz), qw >= 0, of a rotation matrix.
+std::array<double, 4> RotationToQuaternion(const Mat3& R);
 
 struct GroundTruthCamera {
   std::string name;
@@ -37,6 +39,12 @@ struct GroundTruthCamera {
 // Throws rcm::Error naming the file and line on a missing file, a line
 // without 14 fields, a non-number, a zero quaternion, or a repeated name.
 std::vector<GroundTruthCamera> ReadGroundTruthCameras(const std::filesystem::path& path);
+
+// Known cameras from either a cameras file (ReadGroundTruthCameras) or a
+// folder holding a COLMAP text model (or an rcm sfm output, its sparse/),
+// whose cameras must be PINHOLE or SIMPLE_PINHOLE (rcm::Error naming the
+// image and model otherwise). Names are the model's image names.
+std::vector<GroundTruthCamera> ReadKnownCameras(const std::filesystem::path& path);
 
 // One keypoint of an image in images.txt, in COLMAP's pixel convention (the
 // centre of the top-left pixel at (0.5, 0.5)); point3d_id −1 when the keypoint

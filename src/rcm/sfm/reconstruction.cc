@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -31,7 +32,7 @@ namespace {
 // What rcm sfm writes into its output folder (and --overwrite removes).
 const char* const kOutputs[] = {"database.db",    "matches",  "keypoints", "mapper", "sparse",
                                 "logs",           "pairs.txt", "image_list.txt", "run.json",
-                                "failed.txt"};
+                                "failed.txt",     "known_poses"};
 
 bool IsColmapSift(const SfmOptions& o) { return o.method == "colmap-sift"; }
 
@@ -65,7 +66,7 @@ void PrepareOutput(const SfmOptions& o, const Json& settings) {
   fs::create_directories(out / kSfmMatchesDir);
   fs::create_directories(out / kSfmKeypointsDir);
   fs::create_directories(out / "logs");
-  for (const char* stale : {"database.db", "mapper", "sparse"}) fs::remove_all(out / stale, ec);
+  for (const char* stale : {"database.db", "mapper", "sparse", "known_poses"}) fs::remove_all(out / stale, ec);
 }
 
 // COLMAP, logging into OUTPUT/logs; throws rcm::Error when it is missing.
@@ -161,6 +162,61 @@ int KeepLargestModel(const ColmapRunner& colmap, const fs::path& mapper, const f
   return best;
 }
 
+// Each planned image's camera in the known cameras at `path`, by its name
+// relative to the image folder or else its file name; throws rcm::Error
+// naming the first image missing (with the count) or of another size.
+std::vector<GroundTruthCamera> KnownCamerasOf(const SfmPlan& plan, const std::string& path) {
+  const std::vector<GroundTruthCamera> all = ReadKnownCameras(path);
+  std::map<std::string, const GroundTruthCamera*> by_name, by_file;
+  for (const auto& c : all) {
+    by_name[c.name] = &c;
+    by_file[fs::path(c.name).filename().string()] = &c;
+  }
+  std::vector<GroundTruthCamera> known;
+  std::vector<std::string> missing;
+  for (size_t i = 0; i < plan.images.size(); ++i) {
+    const std::string& name = plan.images[i];
+    auto it = by_name.find(name);
+    if (it == by_name.end()) it = by_file.find(fs::path(name).filename().string());
+    if (it == by_name.end() || it == by_file.end()) {
+      missing.push_back(name);
+      continue;
+    }
+    const GroundTruthCamera& c = *it->second;
+    RCM_CHECK(c.width == plan.sizes[i].width && c.height == plan.sizes[i].height, "--poses ", path,
+              ": camera ", c.name, " is ", c.width, "x", c.height, " but image ", name, " is ",
+              plan.sizes[i].width, "x", plan.sizes[i].height);
+    known.push_back(c);
+  }
+  RCM_CHECK(missing.empty(), "--poses ", path, " has no camera for ", missing.size(), " of ",
+            plan.images.size(), " images, first ", missing.empty() ? "" : missing[0]);
+  return known;
+}
+
+// A COLMAP text model of the known cameras without points, its ids those of
+// the database (camera i+1 and image ids[i] for image i), for
+// point_triangulator.
+void WriteKnownPoseModel(const fs::path& dir, const SfmPlan& plan,
+                         const std::vector<int64_t>& image_ids,
+                         const std::vector<int64_t>& camera_ids) {
+  fs::create_directories(dir);
+  std::ofstream cameras(dir / "cameras.txt"), images(dir / "images.txt"),
+      points(dir / "points3D.txt");
+  cameras.precision(17);
+  images.precision(17);
+  for (size_t i = 0; i < plan.known_cameras.size(); ++i) {
+    const GroundTruthCamera& c = plan.known_cameras[i];
+    cameras << camera_ids[i] << " PINHOLE " << c.width << " " << c.height << " " << c.fx << " "
+            << c.fy << " " << c.cx << " " << c.cy << "\n";
+    const auto q = RotationToQuaternion(c.pose.R);
+    images << image_ids[i] << " " << q[0] << " " << q[1] << " " << q[2] << " " << q[3] << " "
+           << c.pose.t[0] << " " << c.pose.t[1] << " " << c.pose.t[2] << " " << camera_ids[i]
+           << " " << plan.images[i] << "\n\n";
+  }
+  RCM_CHECK(cameras.good() && images.good() && points.good(), "cannot write the known-pose model in ",
+            dir.string());
+}
+
 }  // namespace
 
 void SfmOptions::Check() const {
@@ -174,6 +230,10 @@ void SfmOptions::Check() const {
   RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
   RCM_CHECK(threads >= 0, "threads must be >= 0, got ", threads);
   tracks.Check();
+  RCM_CHECK(poses.empty() || !IsColmapSift(*this), "--poses works with rcm's matchers (rcm, "
+            "rcm-lite, sift, orb, akaze, alike-n, alike-l), not colmap-sift");
+  RCM_CHECK(poses.empty() || camera.empty(),
+            "--poses gives each image its intrinsics; --camera cannot be given with it");
   if (!IsColmapSift(*this)) {
     MatcherOptions m = matcher;
     m.method = ParseMatcherMethod(method);
@@ -206,6 +266,7 @@ SfmPlan PlanSfm(const SfmOptions& options) {
   }
   RCM_CHECK(plan.images.size() >= 2, "fewer than two readable images in ", o.images, " (",
             plan.images.size(), " readable, ", plan.skipped.size(), " skipped)");
+  if (!o.poses.empty()) plan.known_cameras = KnownCamerasOf(plan, o.poses);
   // 2. Pairs.
   plan.pairs = SelectImagePairs(plan.images, o.pairs);
   if (!IsColmapSift(o)) {
@@ -223,7 +284,7 @@ SfmPlan PlanSfm(const SfmOptions& options) {
     WriteLines(out / "pairs.txt", lines);
     WriteLines(out / "image_list.txt", plan.images);
   }
-  if (o.single_camera) {
+  if (o.single_camera && o.poses.empty()) {
     for (const auto& s : plan.sizes) {
       RCM_CHECK(s == plan.sizes[0], "images of different sizes (", plan.sizes[0].width, "x",
                 plan.sizes[0].height, " and ", s.width, "x", s.height,
@@ -299,6 +360,7 @@ SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
   const ColmapRunner colmap = Colmap(o);
   const std::string db_path = (out / "database.db").string();
   fs::remove(db_path, ec);
+  std::vector<int64_t> ids, camera_ids;  // database ids of the images and, when known, cameras
   if (IsColmapSift(o)) {
     // COLMAP's own pipeline: SIFT extraction and matching on the CPU.
     std::vector<std::string> args = {"--database_path", db_path, "--image_path", o.images,
@@ -381,9 +443,23 @@ SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
     // 5. The database.
     ColmapDatabase db = ColmapDatabase::Create(db_path);
     db.Begin();
-    std::vector<int64_t> ids(paths.size());
+    ids.assign(paths.size(), 0);
     int64_t shared_camera = -1;
     for (size_t i = 0; i < paths.size(); ++i) {
+      if (!plan.known_cameras.empty()) {
+        // Known cameras: each image its own, as given.
+        const GroundTruthCamera& k = plan.known_cameras[i];
+        ColmapCamera c;
+        c.model = ColmapCameraModel::kPinhole;
+        c.width = k.width;
+        c.height = k.height;
+        c.params = {k.fx, k.fy, k.cx, k.cy};
+        c.prior_focal_length = true;
+        camera_ids.push_back(db.AddCamera(c));
+        ids[i] = db.AddImage(r.images[i], camera_ids.back());
+        db.SetKeypoints(ids[i], chosen.keypoints[i]);
+        continue;
+      }
       const auto exif = ExifFocalLengthPixels(paths[i], sizes[i].width, sizes[i].height);
       if (!o.single_camera || shared_camera < 0) {
         const int64_t cam = db.AddCamera(MakeCamera(o, sizes[i], exif));
@@ -408,9 +484,42 @@ SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
     colmap.Run("matches_importer", vargs);
   }
   r.verified_matches = ColmapDatabase::Open(db_path).VerifiedMatches();
+  if (!plan.known_cameras.empty()) {
+    // Known poses: points triangulated with the cameras fixed.
+    const fs::path input = out / "known_poses";
+    WriteKnownPoseModel(input, plan, ids, camera_ids);
+    Say(o, std::to_string(r.verified_matches) +
+               " verified matches; colmap point_triangulator (poses and intrinsics fixed)");
+    fs::create_directories(out / "mapper" / "0");
+    std::vector<std::string> args = {"--database_path", db_path, "--image_path", o.images,
+                                     "--input_path", input.string(), "--output_path",
+                                     (out / "mapper" / "0").string(),
+                                     "--Mapper.ba_refine_focal_length", "0",
+                                     "--Mapper.ba_refine_principal_point", "0",
+                                     "--Mapper.ba_refine_extra_params", "0"};
+    const auto t = ThreadArgs("--Mapper.num_threads", o.threads);
+    args.insert(args.end(), t.begin(), t.end());
+    colmap.Run("point_triangulator", args);
+    r.model_dir = out / "sparse";
+    r.registered = KeepLargestModel(colmap, out / "mapper", r.model_dir, &r.models);
+    const int points = static_cast<int>(ReadColmapTextModel(r.model_dir).points.size());
+    RCM_CHECK(points > 0, "colmap point_triangulator made no points from ", r.verified_matches,
+              " verified matches (see ", (out / "logs" / "point_triangulator.log").string(), ")");
+    Say(o, std::to_string(points) + " points triangulated at the " +
+               std::to_string(r.registered) + " known cameras; model in " +
+               r.model_dir.string());
+    return r;
+  }
   Say(o, std::to_string(r.verified_matches) + " verified matches; colmap mapper");
   std::vector<std::string> args = {"--database_path", db_path, "--image_path", o.images,
                                    "--output_path", (out / "mapper").string()};
+  if (!o.camera.empty()) {
+    // Known intrinsics stay as given: on few views the mapper's refinement
+    // can drift (entry-P10's even views: fy 922 -> 851, rotations 3.4 deg off).
+    args.insert(args.end(), {"--Mapper.ba_refine_focal_length", "0",
+                             "--Mapper.ba_refine_principal_point", "0",
+                             "--Mapper.ba_refine_extra_params", "0"});
+  }
   const auto t = ThreadArgs("--Mapper.num_threads", o.threads);
   args.insert(args.end(), t.begin(), t.end());
   fs::create_directories(out / "mapper");

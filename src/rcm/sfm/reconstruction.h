@@ -9,6 +9,9 @@
 //   5. a COLMAP 3.8 database (DIR/database.db), COLMAP's geometric
 //      verification (matches_importer over the pairs) and `colmap mapper`;
 //   6. the largest model in COLMAP's text format in DIR/sparse/.
+// With known cameras (`--poses CAMERAS`, hloc's path for Aachen), step 5's
+// mapper is replaced by `colmap point_triangulator` with the poses and
+// intrinsics fixed: the model's points are in the cameras' frame and units.
 // Method colmap-sift runs COLMAP's own SIFT extraction and matching (CPU)
 // instead of 3–4, the baseline.
 #pragma once
@@ -21,6 +24,7 @@
 
 #include "rcm/matching/matcher.h"
 #include "rcm/sfm/colmap_database.h"
+#include "rcm/sfm/colmap_model.h"
 #include "rcm/sfm/image_pairs.h"
 #include "rcm/sfm/tracks.h"
 
@@ -41,10 +45,17 @@ struct SfmOptions {
   // One camera shared by all images (they must have one size) or one per image.
   bool single_camera = true;
   // Intrinsics when given: "f", "fx,fy" or "fx,fy,cx,cy" in pixels (PINHOLE,
-  // principal point at the centre unless given). Empty: the EXIF focal length
+  // principal point at the centre unless given), kept fixed by the mapper. Empty: the EXIF focal length
   // when an image has one (SIMPLE_RADIAL, prior trusted), else COLMAP's guess
   // 1.2 · long side (SIMPLE_RADIAL, refined by the mapper).
   std::string camera;
+  // Known cameras: a cameras file (NAME W H FX FY CX CY QW QX QY QZ TX TY TZ,
+  // as ../shared/data/sfm/*/cameras.txt) or a COLMAP text model with pinhole
+  // cameras. Every image must be in it (by its name relative to `images`, or
+  // its file name) at its size; each gets its own PINHOLE camera and its
+  // pose, and only the points are triangulated. Empty: the mapper
+  // reconstructs the cameras. Not with colmap-sift or `camera`.
+  std::string poses;
   // Images whose per-image results the matcher keeps.
   int cache_images = 16;
   // An output folder holding something is refused unless one of these:
@@ -106,6 +117,8 @@ struct SfmPlan {
   std::vector<std::string> paths;
   std::vector<cv::Size> sizes;
   std::vector<std::string> skipped;
+  // With options.poses: each image's known camera, in the order of `images`.
+  std::vector<GroundTruthCamera> known_cameras;
   // Every pair, in the database's order.
   std::vector<ImagePair> pairs;
   // The pairs (indices into `pairs`) with no complete match file in

@@ -148,6 +148,87 @@ RobustSimilarity FitSimilarityRobust(const std::vector<Vec3>& src, const std::ve
   return out;
 }
 
+RobustSimilarity FitSimilarityFromPoses(const std::vector<CameraPose>& src,
+                                        const std::vector<CameraPose>& dst) {
+  RCM_CHECK(src.size() == dst.size(), "FitSimilarityFromPoses: ", src.size(), " and ",
+            dst.size(), " cameras");
+  const int n = static_cast<int>(src.size());
+  RCM_CHECK(n >= 2, "aligning cameras by their poses needs 2, got ", n);
+  // X_dst = s·Ra·X_src + t makes R_src = R_dst·Ra: each camera's Ra.
+  std::vector<cv::Matx33d> ra(n);
+  for (int i = 0; i < n; ++i) ra[i] = ToCv(dst[i].R).t() * ToCv(src[i].R);
+  int best = 0, best_count = -1;
+  for (int i = 0; i < n; ++i) {
+    int count = 0;
+    for (int j = 0; j < n; ++j) count += RotationAngleDeg(ra[i], ra[j]) <= 5.0;
+    if (count > best_count) best = i, best_count = count;
+  }
+  std::vector<bool> in(n, false);
+  cv::Matx33d sum = cv::Matx33d::zeros();
+  for (int j = 0; j < n; ++j) {
+    if (RotationAngleDeg(ra[best], ra[j]) <= 5.0) in[j] = true, sum += ra[j];
+  }
+  // The rotation nearest the sum (chordal L2 mean).
+  cv::Mat w, u, vt;
+  cv::SVD::compute(cv::Mat(sum), w, u, vt);
+  cv::Matx33d R = cv::Matx33d(cv::Mat(u * vt));
+  if (cv::determinant(R) < 0) {
+    cv::Mat d = cv::Mat::eye(3, 3, CV_64F);
+    d.at<double>(2, 2) = -1;
+    R = cv::Matx33d(cv::Mat(u * d * vt));
+  }
+  // Scale and translation on the centres, given R.
+  auto fit = [&](const std::vector<bool>& use, double* s, cv::Vec3d* t) {
+    cv::Vec3d ms(0, 0, 0), md(0, 0, 0);
+    int m = 0;
+    for (int i = 0; i < n; ++i) {
+      if (!use[i]) continue;
+      const Vec3 a = src[i].Centre(), b = dst[i].Centre();
+      ms += R * cv::Vec3d(a[0], a[1], a[2]);
+      md += cv::Vec3d(b[0], b[1], b[2]);
+      ++m;
+    }
+    ms *= 1.0 / m, md *= 1.0 / m;
+    double num = 0, den = 0;
+    for (int i = 0; i < n; ++i) {
+      if (!use[i]) continue;
+      const Vec3 a = src[i].Centre(), b = dst[i].Centre();
+      const cv::Vec3d x = R * cv::Vec3d(a[0], a[1], a[2]) - ms, y = cv::Vec3d(b[0], b[1], b[2]) - md;
+      num += x.dot(y), den += x.dot(x);
+    }
+    *s = den > 0 ? num / den : 1.0;
+    *t = md - *s * ms;
+  };
+  double s = 1;
+  cv::Vec3d t;
+  fit(in, &s, &t);
+  std::vector<double> residual(n);
+  auto residuals = [&] {
+    std::vector<double> used;
+    for (int i = 0; i < n; ++i) {
+      const Vec3 a = src[i].Centre(), b = dst[i].Centre();
+      const cv::Vec3d x = s * (R * cv::Vec3d(a[0], a[1], a[2])) + t;
+      residual[i] = cv::norm(x - cv::Vec3d(b[0], b[1], b[2]));
+      if (in[i]) used.push_back(residual[i]);
+    }
+    return Median(used);
+  };
+  const double bound = std::max(3 * residuals(), 1e-3);
+  std::vector<bool> kept = in;
+  int kept_count = 0;
+  for (int i = 0; i < n; ++i) kept[i] = in[i] && residual[i] <= bound, kept_count += kept[i];
+  if (kept_count >= 2) {
+    fit(kept, &s, &t);
+    in = kept;
+  }
+  RobustSimilarity r;
+  r.transform.s = s;
+  r.transform.R = FromCv(R);
+  r.transform.t = {t[0], t[1], t[2]};
+  r.inliers = in;
+  return r;
+}
+
 SfmEvaluation EvaluateSfm(const fs::path& model_dir_in, const fs::path& ground_truth) {
   fs::path model_dir = model_dir_in;
   std::error_code ec;

@@ -38,6 +38,17 @@ struct RobustSimilarity {
 // then FitSimilarity on them. Degenerate sets are skipped.
 RobustSimilarity FitSimilarityRobust(const std::vector<Vec3>& src, const std::vector<Vec3>& dst);
 
+// Aligns cameras by their whole poses (src in the model's frame, dst in the
+// ground truth's, both world to camera): the rotation from the orientations
+// (the chordal mean of R_dstᵢᵀ·R_srcᵢ over the cameras within 5° of the one
+// most agree with), then scale and translation by least squares on those
+// cameras' centres, refitted once without centres off by more than 3× the
+// median residual (and 1 mm). Centres alone leave the rotation about their
+// line free when the cameras lie near one line (a walk past a facade).
+// Throws rcm::Error on fewer than 2 cameras or lists of different lengths.
+RobustSimilarity FitSimilarityFromPoses(const std::vector<CameraPose>& src,
+                                        const std::vector<CameraPose>& dst);
+
 struct SfmEvaluation {
   int images = 0;      // ground-truth cameras
   int registered = 0;  // of those, in the reconstruction

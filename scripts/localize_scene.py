@@ -1,0 +1,150 @@
+#!/usr/bin/env python3
+"""Visual localisation on a scene with ground-truth cameras (issue 32).
+
+    python3 scripts/localize_scene.py IMAGES CAMERAS --work DIR \
+        [--split loo|alternate] [--method sift --method rcm ...] \
+        [--maps known,reconstructed] [--resize 640] [--rcm build/tools/rcm]
+
+For each fold of the split (loo: each view once the query, the others the
+map; alternate: even views the map, odd ones the queries) and each method and
+map kind, it runs
+    rcm sfm MAP_VIEWS --method M (--poses CAMERAS | --camera fx,fy,cx,cy)
+    rcm localize SFM --map-images MAP_VIEWS --queries LIST --query-images Q
+    rcm eval localize RESULTS CAMERAS [--map SFM] --json
+and prints one table, the queries of all folds pooled: recall at
+(0.25 m, 2°) / (0.5 m, 5°) / (1 m, 10°) / (1 cm, 1°) / (5 cm, 2°) / (10 cm, 5°),
+median errors (a failed query counts as infinitely wrong) and the time per
+query. Folders under --work are kept (a rerun reuses finished steps).
+"""
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+THRESHOLDS = [(0.25, 2), (0.5, 5), (1, 10), (0.01, 1), (0.05, 2), (0.1, 5)]
+
+
+def read_cameras(path):
+    cams = []
+    for line in open(path):
+        line = line.split("#")[0].split()
+        if not line:
+            continue
+        if len(line) != 14:
+            sys.exit(f"{path}: expected 14 fields, got {len(line)}")
+        cams.append({"name": line[0], "w": int(line[1]), "h": int(line[2]),
+                     "k": [float(v) for v in line[3:7]]})
+    return cams
+
+
+def folds(cams, split):
+    names = [c["name"] for c in cams]
+    if split == "alternate":
+        return [("alternate", names[0::2], names[1::2])]
+    return [(f"loo_{i:02d}", names[:i] + names[i + 1:], [names[i]]) for i in range(len(names))]
+
+
+def run(cmd, log):
+    with open(log, "w") as out:
+        rc = subprocess.call(cmd, stdout=out, stderr=subprocess.STDOUT)
+    if rc != 0:
+        sys.exit(f"failed ({rc}): {' '.join(cmd)}\n  see {log}")
+
+
+def link_views(images, names, folder):
+    os.makedirs(folder, exist_ok=True)
+    for n in names:
+        dst = os.path.join(folder, n)
+        if not os.path.exists(dst):
+            os.symlink(os.path.abspath(os.path.join(images, n)), dst)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("images")
+    p.add_argument("cameras")
+    p.add_argument("--work", required=True)
+    p.add_argument("--split", choices=["loo", "alternate"], default="loo")
+    p.add_argument("--method", action="append")
+    p.add_argument("--maps", default="known,reconstructed")
+    p.add_argument("--resize", default="640")
+    p.add_argument("--rcm", default="build/tools/rcm")
+    p.add_argument("--threads", default="2")
+    a = p.parse_args()
+    methods = a.method or ["sift"]
+    kinds = a.maps.split(",")
+    for k in kinds:
+        if k not in ("known", "reconstructed"):
+            sys.exit(f"--maps: unknown map kind {k} (known, reconstructed)")
+    cams = read_cameras(a.cameras)
+    by_name = {c["name"]: c for c in cams}
+    ks = {tuple(c["k"]) for c in cams}
+    rows = []
+    for method in methods:
+        for kind in kinds:
+            errors, seconds, sfm_seconds = [], [], 0.0
+            for fold, map_names, query_names in folds(cams, a.split):
+                d = os.path.join(a.work, method, kind, fold)
+                views, queries = os.path.join(d, "map_views"), os.path.join(d, "query_views")
+                link_views(a.images, map_names, views)
+                link_views(a.images, query_names, queries)
+                qlist = os.path.join(d, "queries.txt")
+                with open(qlist, "w") as f:
+                    for n in query_names:
+                        c = by_name[n]
+                        f.write(f"{n} PINHOLE {c['w']} {c['h']} " + " ".join(map(str, c["k"])) + "\n")
+                sfm = os.path.join(d, "sfm")
+                if not os.path.exists(os.path.join(sfm, "sparse", "points3D.txt")):
+                    cmd = [a.rcm, "sfm", views, "--output", sfm, "--method", method,
+                           "--resize", a.resize, "--threads", a.threads, "--overwrite"]
+                    if kind == "known":
+                        cmd += ["--poses", a.cameras]
+                    elif len(ks) == 1:
+                        cmd += ["--camera", ",".join(map(str, cams[0]["k"]))]
+                    else:
+                        cmd += ["--camera-per-image"]
+                    start = time.time()
+                    run(cmd, os.path.join(d, "sfm.log"))
+                    sfm_seconds += time.time() - start
+                results = os.path.join(d, "results.txt")
+                if not os.path.exists(results):
+                    run([a.rcm, "localize", sfm, "--map-images", views, "--queries", qlist,
+                         "--query-images", queries, "--output", results, "--method", method,
+                         "--resize", a.resize, "--threads", a.threads, "--overwrite"],
+                        os.path.join(d, "localize.log"))
+                ev = os.path.join(d, "eval.json")
+                cmd = [a.rcm, "eval", "localize", results, a.cameras, "--json", ev]
+                if kind == "reconstructed":
+                    cmd += ["--map", sfm]
+                run(cmd, os.path.join(d, "eval.log"))
+                for q in json.load(open(ev))["queries_detail"]:
+                    pe, re = q["position_error_m"], q["rotation_error_deg"]
+                    errors.append((math.inf if pe is None else pe, math.inf if re is None else re))
+                for line in open(results + ".log.jsonl"):
+                    try:
+                        seconds.append(json.loads(line)["seconds"])
+                    except (ValueError, KeyError):
+                        pass
+            rows.append((method, kind, errors, seconds, sfm_seconds))
+    print(f"| method | map | localised | " + " | ".join(
+        (f"{m * 100:g} cm" if m < 1 else f"{m:g} m") + f", {d}°" for m, d in THRESHOLDS) +
+          " | median position | median rotation | s / query |")
+    print("|---" * (6 + len(THRESHOLDS)) + "|")
+    for method, kind, errors, seconds, _ in rows:
+        n = len(errors)
+        ok = sum(1 for e in errors if math.isfinite(e[0]))
+        rec = [100.0 * sum(1 for pe, re in errors if pe <= m and re <= d) / n for m, d in THRESHOLDS]
+        pos = sorted(e[0] for e in errors)
+        rot = sorted(e[1] for e in errors)
+        med = lambda v: v[len(v) // 2] if len(v) % 2 else (v[len(v) // 2 - 1] + v[len(v) // 2]) / 2
+        mp, mr = med(pos), med(rot)
+        sq = sum(seconds) / len(seconds) if seconds else float("nan")
+        print(f"| {method} | {kind} | {ok} / {n} | " + " | ".join(f"{r:.1f}" for r in rec) +
+              (f" | {mp:.3f} m | {mr:.2f}° |" if math.isfinite(mp) else " | - | - |") + f" {sq:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,48 @@
+// The map `rcm localize` puts queries into: a COLMAP text model (an rcm sfm
+// output's sparse/, or any model folder) with its photos, and for each map
+// image the keypoints that have a 3-D point, indexed so that a match landing
+// near one takes its point.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "rcm/matching/matches.h"
+#include "rcm/sfm/colmap_model.h"
+
+namespace rcm {
+
+struct LocalizationMapImage {
+  std::string name;  // the model's image name
+  std::string path;  // the photo
+  // Its keypoints that have a 3-D point, in rcm's pixels (centre of the
+  // top-left pixel at (0, 0)), and those points.
+  std::vector<Point2f> keypoints;
+  std::vector<Vec3> points;
+  // keypoints in cells of `cell` px: cell_start[c]..cell_start[c+1] index
+  // into `order`, for NearestPoint.
+  float cell = 1;
+  int cols = 0, rows = 0;
+  std::vector<int> cell_start, order;
+};
+
+struct LocalizationMap {
+  std::filesystem::path model_dir;
+  std::vector<LocalizationMapImage> images;  // the model's registered images
+  int64_t points = 0;                        // 3-D points of the model
+};
+
+// Reads the model in `map` (its sparse/ when it is an rcm sfm output) and
+// finds each image under `images`. `snap_radius` (px) sets the index's cells.
+// Throws rcm::Error naming the folder or file: no model there, a model with
+// no 3-D points, an image of the model missing from `images`.
+LocalizationMap LoadLocalizationMap(const std::filesystem::path& map,
+                                    const std::filesystem::path& images, double snap_radius);
+
+// The index of the keypoint of `image` nearest to `p` within `radius` px, or
+// -1 when none is.
+int NearestPoint(const LocalizationMapImage& image, const Point2f& p, double radius);
+
+}  // namespace rcm

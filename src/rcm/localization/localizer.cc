@@ -1,0 +1,388 @@
+#include "rcm/localization/localizer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "rcm/eval/runner.h"
+#include "rcm/io/image.h"
+#include "rcm/io/photo_folder.h"
+#include "rcm/localization/localization_map.h"
+#include "rcm/localization/query_list.h"
+#include "rcm/localization/retrieval.h"
+#include "rcm/matching/image_set_matcher.h"
+#include "rcm/sfm/exif.h"
+#include "rcm/sfm/image_pairs.h"
+#include "rcm/sfm/pair_matching.h"
+#include "rcm/util/check.h"
+
+namespace rcm {
+
+namespace fs = std::filesystem;
+using Json = nlohmann::json;
+
+void LocalizeOptions::Check() const {
+  RCM_CHECK(!map.empty(), "no map given");
+  RCM_CHECK(!map_images.empty(), "no map image folder given (--map-images)");
+  RCM_CHECK(!queries.empty(), "no queries given (--queries)");
+  RCM_CHECK(!output.empty(), "no output file given (--output)");
+  RCM_CHECK(retrieval >= 0, "retrieval must be >= 0 (0: every map image), got ", retrieval);
+  RCM_CHECK(snap_radius > 0 && std::isfinite(snap_radius), "snap radius must be > 0, got ",
+            snap_radius);
+  RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+  RCM_CHECK(!(resume && overwrite), "--resume and --overwrite exclude each other");
+  MatcherOptions m = matcher;
+  m.method = ParseMatcherMethod(method);
+  m.Check();
+  pose.Check();
+}
+
+namespace {
+
+struct Query {
+  std::string name, path;
+  bool has_camera = false;
+  ColmapModelCamera camera;
+};
+
+std::vector<Query> ListQueries(const LocalizeOptions& o) {
+  std::error_code ec;
+  std::vector<Query> queries;
+  if (fs::is_directory(o.queries, ec)) {
+    RCM_CHECK(o.query_images.empty() || fs::equivalent(o.queries, o.query_images, ec),
+              "--query-images is for a query list; --queries ", o.queries, " is a folder");
+    for (const std::string& name : ListPhotoFiles(o.queries)) {
+      queries.push_back({name, (fs::path(o.queries) / name).string(), false, {}});
+    }
+    RCM_CHECK(!queries.empty(), "query folder ", o.queries, " holds no photos");
+    return queries;
+  }
+  RCM_CHECK(fs::is_regular_file(o.queries, ec), "queries ", o.queries,
+            " is neither a folder of photos nor a query list");
+  RCM_CHECK(!o.query_images.empty(), "a query list (", o.queries,
+            ") needs --query-images, the folder its names are relative to");
+  RCM_CHECK(fs::is_directory(o.query_images, ec), "query image folder ", o.query_images,
+            " does not exist");
+  for (QueryCamera& q : ReadQueryList(o.queries)) {
+    const std::string path = (fs::path(o.query_images) / q.name).string();
+    queries.push_back({q.name, path, true, std::move(q.camera)});
+  }
+  return queries;
+}
+
+// Map images paired with each query by the pairs file; throws naming the
+// file and line on a malformed line, a query not among the queries, or a map
+// image the map lacks.
+std::map<std::string, std::vector<int>> ReadLocalizationPairs(const std::string& path,
+                                                              const std::vector<Query>& queries,
+                                                              const LocalizationMap& map) {
+  const PairsFile file = ReadPairsFile(path);
+  RCM_CHECK(file.errors.empty(), file.errors.front());
+  std::set<std::string> names;
+  for (const Query& q : queries) names.insert(q.name);
+  std::map<std::string, int> images;
+  for (int i = 0; i < static_cast<int>(map.images.size()); ++i) images[map.images[i].name] = i;
+  std::map<std::string, std::vector<int>> pairs;
+  for (const PairLine& p : file.pairs) {
+    RCM_CHECK(names.count(p.name0), "pairs file ", path, " line ", p.line, ": query ", p.name0,
+              " is not among the queries");
+    const auto it = images.find(p.name1);
+    RCM_CHECK(it != images.end(), "pairs file ", path, " line ", p.line, ": map image ", p.name1,
+              " is not in the map");
+    auto& list = pairs[p.name0];
+    if (std::find(list.begin(), list.end(), it->second) == list.end()) list.push_back(it->second);
+  }
+  return pairs;
+}
+
+Json PoseJson(const CameraPose& pose) {
+  const auto q = RotationToQuaternion(pose.R);
+  return {{"qvec", {q[0], q[1], q[2], q[3]}}, {"tvec", {pose.t[0], pose.t[1], pose.t[2]}}};
+}
+
+CameraPose PoseFromJson(const Json& j) {
+  CameraPose p;
+  const auto& q = j.at("qvec");
+  p.R = QuaternionToRotation(q.at(0), q.at(1), q.at(2), q.at(3));
+  for (int i = 0; i < 3; ++i) p.t[i] = j.at("tvec").at(i);
+  return p;
+}
+
+Json ToJson(const QueryLocalization& r) {
+  Json j = {{"localized", r.localized},
+            {"retrieved", r.retrieved},
+            {"matches", r.matches},
+            {"correspondences", r.correspondences},
+            {"inliers", r.inliers},
+            {"seconds", r.seconds}};
+  if (r.localized) {
+    j.update(PoseJson(r.pose));
+  } else {
+    j["failure"] = r.failure;
+  }
+  return j;
+}
+
+QueryLocalization FromJson(const std::string& name, const Json& j) {
+  QueryLocalization r;
+  r.name = name;
+  r.localized = j.at("localized");
+  r.retrieved = j.at("retrieved").get<std::vector<std::string>>();
+  r.matches = j.at("matches");
+  r.correspondences = j.at("correspondences");
+  r.inliers = j.at("inliers");
+  r.seconds = j.at("seconds");
+  if (r.localized) {
+    r.pose = PoseFromJson(j);
+  } else {
+    r.failure = j.value("failure", std::string());
+  }
+  r.resumed = true;
+  return r;
+}
+
+void WriteResults(const fs::path& path, const std::vector<QueryLocalization>& queries) {
+  const fs::path tmp = path.string() + ".part";
+  {
+    std::ofstream out(tmp);
+    RCM_CHECK(out.good(), "cannot write ", tmp.string());
+    out.precision(17);
+    for (const auto& q : queries) {
+      if (!q.localized) continue;
+      const auto r = RotationToQuaternion(q.pose.R);
+      out << q.name << " " << r[0] << " " << r[1] << " " << r[2] << " " << r[3] << " "
+          << q.pose.t[0] << " " << q.pose.t[1] << " " << q.pose.t[2] << "\n";
+    }
+    RCM_CHECK(out.good(), "cannot write ", tmp.string());
+  }
+  fs::rename(tmp, path);
+}
+
+class QueryLocalizer {
+ public:
+  QueryLocalizer(const LocalizeOptions& o, const LocalizationMap& map,
+                 const std::vector<Query>& queries)
+      : o_(o), map_(map), queries_(queries) {
+    std::vector<std::string> paths;
+    for (const auto& im : map.images) paths.push_back(im.path);
+    for (const auto& q : queries) paths.push_back(q.path);
+    ImageSetMatcherOptions so;
+    so.matcher = o.matcher;
+    so.cache_images = o.cache_images;
+    matcher_ = CreateImageSetMatcher(paths, so);
+  }
+
+  // The map images to match query q with, by retrieval.
+  std::vector<int> Retrieve(int q) {
+    const int n = static_cast<int>(map_.images.size());
+    if (o_.retrieval == 0 || o_.retrieval >= n) {
+      std::vector<int> all(n);
+      for (int i = 0; i < n; ++i) all[i] = i;
+      return all;
+    }
+    if (map_descriptors_.empty()) {
+      for (const auto& im : map_.images) {
+        map_descriptors_.push_back(TinyImageDescriptor(ReadGrayImage(im.path)));
+      }
+    }
+    return RetrieveNearest(TinyImageDescriptor(ReadGrayImage(queries_[q].path)), map_descriptors_,
+                           o_.retrieval);
+  }
+
+  void Localize(int q, const std::vector<int>& retrieved, QueryLocalization* r) {
+    const Query& query = queries_[q];
+    const int qi = static_cast<int>(map_.images.size()) + q;
+    // The query's camera: the list's, --camera, or EXIF.
+    ColmapModelCamera camera = query.camera;
+    if (!query.has_camera) {
+      const cv::Size size = ReadImageSize(query.path);
+      if (!o_.camera.empty()) {
+        camera = PinholeCameraFromSpec(o_.camera, size);
+      } else {
+        const auto f = ExifFocalLengthPixels(query.path, size.width, size.height);
+        RCM_CHECK(f.has_value(), "no intrinsics: the photo has no EXIF focal length; pass "
+                  "--camera or a query list");
+        camera = PinholeCameraFromSpec(std::to_string(*f), size);
+      }
+    } else {
+      const cv::Size size = ReadImageSize(query.path);
+      RCM_CHECK(size.width == camera.width && size.height == camera.height, "the photo is ",
+                size.width, "x", size.height, " but the query list says ", camera.width, "x",
+                camera.height);
+    }
+    std::vector<Point2f> image_points;
+    std::vector<cv::Point3d> world_points;
+    for (const int m : retrieved) {
+      r->retrieved.push_back(map_.images[m].name);
+      const Matches matches = matcher_->Match(m, qi);
+      r->matches += static_cast<int64_t>(matches.size());
+      for (size_t k = 0; k < matches.size(); ++k) {
+        const int p = NearestPoint(map_.images[m], matches.points0[k], o_.snap_radius);
+        if (p < 0) continue;
+        image_points.push_back(matches.points1[k]);
+        const Vec3& X = map_.images[m].points[p];
+        world_points.emplace_back(X[0], X[1], X[2]);
+      }
+    }
+    r->correspondences = static_cast<int64_t>(image_points.size());
+    PinholeIntrinsics k;
+    const std::vector<cv::Point2d> pinhole = UndistortToPinhole(camera, image_points, &k);
+    const AbsolutePoseResult pose = EstimateAbsolutePose(pinhole, world_points, k, o_.pose);
+    r->inliers = pose.num_inliers;
+    if (!pose.success) {
+      r->failure = pose.failure;
+      return;
+    }
+    r->localized = true;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) r->pose.R[i][j] = pose.R(i, j);
+      r->pose.t[i] = pose.t[i];
+    }
+  }
+
+ private:
+  const LocalizeOptions& o_;
+  const LocalizationMap& map_;
+  const std::vector<Query>& queries_;
+  std::unique_ptr<ImageSetMatcher> matcher_;
+  std::vector<std::vector<float>> map_descriptors_;
+};
+
+}  // namespace
+
+LocalizeResult Localize(const LocalizeOptions& options) {
+  LocalizeOptions o = options;
+  o.Check();
+  o.matcher.method = ParseMatcherMethod(o.method);
+  if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
+    o.matcher.weights = DefaultWeightsPath(o.matcher.method);
+  }
+  // Everything is read and checked before a file is written.
+  const LocalizationMap map = LoadLocalizationMap(o.map, o.map_images, o.snap_radius);
+  const std::vector<Query> queries = ListQueries(o);
+  std::map<std::string, std::vector<int>> pairs;
+  if (!o.pairs.empty()) pairs = ReadLocalizationPairs(o.pairs, queries, map);
+  const fs::path out(o.output), log_path(o.output + ".log.jsonl");
+  std::error_code ec;
+  RCM_CHECK(!fs::is_directory(out, ec), "--output ", o.output,
+            " is a folder; it names the results file");
+  RCM_CHECK(out.parent_path().empty() || fs::is_directory(out.parent_path(), ec),
+            "cannot write --output ", o.output, ": folder ", out.parent_path().string(),
+            " does not exist");
+  const bool exists = fs::exists(out, ec) || fs::exists(log_path, ec);
+  RCM_CHECK(!exists || o.resume || o.overwrite, "--output ", o.output, " (or its log ",
+            log_path.string(), ") exists: pass --resume to continue that run or --overwrite "
+            "to replace it");
+  if (o.overwrite) fs::remove(out, ec), fs::remove(log_path, ec);
+
+  Json settings = MatcherSettingsJson(o.matcher);
+  settings["map"] = fs::weakly_canonical(map.model_dir).string();
+  settings["pairs"] = o.pairs;
+  settings["retrieval"] = o.retrieval;
+  settings["snap_radius"] = o.snap_radius;
+  settings["camera"] = o.camera;
+  settings["pose"] = {{"max_reprojection_error", o.pose.max_reprojection_error},
+                      {"min_inliers", o.pose.min_inliers},
+                      {"max_iterations", o.pose.max_iterations},
+                      {"seed", o.pose.seed}};
+  const std::string settings_key = settings.dump();
+  ResultsLog log(log_path, o.resume);
+
+  LocalizeResult result;
+  result.map_images = static_cast<int>(map.images.size());
+  result.map_points = map.points;
+  result.log = log_path;
+  std::unique_ptr<QueryLocalizer> localizer;
+  Progress progress("localize " + o.method, static_cast<int>(queries.size()), o.progress);
+  for (int q = 0; q < static_cast<int>(queries.size()); ++q) {
+    const Query& query = queries[q];
+    if (const Json* j = log.Find("localize", o.method, settings_key, query.name)) {
+      result.queries.push_back(FromJson(query.name, *j));
+      progress.Step(!result.queries.back().localized, true);
+      continue;
+    }
+    QueryLocalization r;
+    r.name = query.name;
+    const auto start = std::chrono::steady_clock::now();
+    try {
+      if (!localizer) localizer = std::make_unique<QueryLocalizer>(o, map, queries);
+      std::vector<int> retrieved;
+      if (!o.pairs.empty()) {
+        const auto it = pairs.find(query.name);
+        RCM_CHECK(it != pairs.end(), "no map image paired with it in ", o.pairs);
+        retrieved = it->second;
+      } else {
+        retrieved = localizer->Retrieve(q);
+      }
+      localizer->Localize(q, retrieved, &r);
+    } catch (const Error& e) {
+      r.localized = false;
+      r.failure = e.what();
+    } catch (const cv::Exception& e) {
+      r.localized = false;
+      r.failure = std::string("OpenCV: ") + e.what();
+    }
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!r.localized) progress.Warn(query.name + ": not localised: " + r.failure);
+    Json record = ToJson(r);
+    record["benchmark"] = "localize";
+    record["method"] = o.method;
+    record["settings"] = settings_key;
+    record["pair"] = query.name;
+    log.Append(record);
+    progress.Step(!r.localized);
+    result.queries.push_back(std::move(r));
+  }
+  progress.Finish();
+  for (const auto& r : result.queries) result.localized += r.localized;
+  WriteResults(out, result.queries);
+  return result;
+}
+
+std::vector<LocalizedQuery> ReadLocalizationResults(const fs::path& path) {
+  std::error_code ec;
+  RCM_CHECK(fs::is_regular_file(path, ec), "results file ", path.string(), " does not exist");
+  std::ifstream in(path);
+  std::vector<LocalizedQuery> results;
+  std::set<std::string> names;
+  int number = 0;
+  for (std::string line; std::getline(in, line);) {
+    ++number;
+    const auto hash = line.find('#');
+    if (hash != std::string::npos) line.resize(hash);
+    std::istringstream words(line);
+    std::vector<std::string> f;
+    for (std::string w; words >> w;) f.push_back(w);
+    if (f.empty()) continue;
+    RCM_CHECK(f.size() == 8, "results file ", path.string(), " line ", number,
+              ": expected NAME QW QX QY QZ TX TY TZ, got ", f.size(), " fields");
+    double v[7];
+    for (int i = 0; i < 7; ++i) {
+      char* end = nullptr;
+      v[i] = std::strtod(f[i + 1].c_str(), &end);
+      RCM_CHECK(end != f[i + 1].c_str() && *end == 0 && std::isfinite(v[i]), "results file ",
+                path.string(), " line ", number, ": '", f[i + 1], "' is not a finite number");
+    }
+    LocalizedQuery q;
+    q.name = f[0];
+    try {
+      q.pose.R = QuaternionToRotation(v[0], v[1], v[2], v[3]);
+    } catch (const Error&) {
+      RCM_THROW("results file ", path.string(), " line ", number, ": zero quaternion");
+    }
+    q.pose.t = {v[4], v[5], v[6]};
+    RCM_CHECK(names.insert(q.name).second, "results file ", path.string(), " line ", number,
+              ": query ", q.name, " is listed twice");
+    results.push_back(std::move(q));
+  }
+  return results;
+}
+
+}  // namespace rcm

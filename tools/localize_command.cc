@@ -1,0 +1,160 @@
+// `rcm localize MAP --map-images DIR --queries Q --output RESULTS`: photos
+// located in a map (rcm/localization/localizer.h), and `rcm eval localize
+// RESULTS GROUND_TRUTH` (rcm/localization/localization_evaluation.h).
+#include <CLI/CLI.hpp>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <string>
+
+#include "rcm/eval/report.h"
+#include "rcm/localization/localization_evaluation.h"
+#include "rcm/localization/localizer.h"
+#include "rcm/util/check.h"
+#include "rcm/util/cpus.h"
+#include "tools/commands.h"
+
+namespace rcm {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct LocalizeCommandOptions {
+  LocalizeOptions localize;
+  std::string resize = "none";
+  int threads = 0;
+};
+
+void RunLocalizeCommand(LocalizeCommandOptions c) {
+  LocalizeOptions& o = c.localize;
+  o.matcher.resize_long_side = ParseResize(c.resize);
+  o.matcher.threads = ThreadsOrAllCpus(c.threads);
+  o.progress = &std::cerr;
+  const LocalizeResult r = Localize(o);
+  int resumed = 0;
+  double seconds = 0;
+  int timed = 0;
+  for (const auto& q : r.queries) {
+    resumed += q.resumed;
+    if (!q.resumed) seconds += q.seconds, ++timed;
+  }
+  std::cout << "map: " << r.map_images << " images, " << r.map_points << " points\n"
+            << "localised: " << r.localized << " of " << r.queries.size() << " queries";
+  if (resumed) std::cout << " (" << resumed << " from an earlier run)";
+  if (timed) std::cout << ", " << std::fixed << std::setprecision(2) << seconds / timed << " s per query";
+  std::cout << "\n";
+  for (const auto& q : r.queries) {
+    if (!q.localized) std::cout << "  not localised: " << q.name << ": " << q.failure << "\n";
+  }
+  std::cout << "results: " << o.output << "\nlog: " << r.log.string() << "\n";
+  RCM_CHECK(r.localized > 0, "no query was localised (reasons above and in ", r.log.string(), ")");
+}
+
+struct EvalLocalizeOptions {
+  std::string results, ground_truth, map, json, label = "results";
+};
+
+void RunEvalLocalize(const EvalLocalizeOptions& c) {
+  const auto dir = fs::path(c.json).parent_path();
+  RCM_CHECK(c.json.empty() || dir.empty() || fs::is_directory(dir), "cannot write --json ",
+            c.json, ": folder ", dir.string(), " does not exist");
+  LocalizationEvaluationOptions o;
+  o.map = c.map;
+  const LocalizationEvaluation e = EvaluateLocalization(c.results, c.ground_truth, o);
+  std::cout << LocalizationTable({{c.label, e}});
+  if (e.aligned) {
+    std::cout << "aligned by " << e.alignment_inliers << " of " << e.alignment_cameras
+              << " map cameras\n";
+  }
+  for (const auto& q : e.per_query) {
+    std::cout << "  " << q.name << ": ";
+    if (!q.localized) {
+      std::cout << "not localised\n";
+    } else {
+      std::cout << std::fixed << std::setprecision(4) << q.position_error_m << " m, "
+                << std::setprecision(3) << q.rotation_error_deg << " deg\n";
+    }
+  }
+  if (!c.json.empty()) {
+    WriteJsonFile(c.json, ToJson(e));
+    std::cout << "wrote " << c.json << "\n";
+  }
+}
+
+}  // namespace
+
+void AddLocalizeCommand(CLI::App& app) {
+  auto c = std::make_shared<LocalizeCommandOptions>();
+  LocalizeOptions& o = c->localize;
+  CLI::App* cmd = app.add_subcommand(
+      "localize", "Locate query photos in a map (an rcm sfm output): match them with the map's "
+                  "images, 2D-3D correspondences through its points, P3P LO-RANSAC; hloc's "
+                  "results file");
+  cmd->add_option("map", o.map, "rcm sfm output folder, or a folder with a COLMAP text model")
+      ->required();
+  cmd->add_option("--map-images", o.map_images, "folder the map's image names are relative to")
+      ->required();
+  cmd->add_option("--queries", o.queries,
+                  "folder of query photos, or hloc's query list (NAME MODEL W H PARAMS...)")
+      ->required();
+  cmd->add_option("--query-images", o.query_images, "with a query list: its photos' folder");
+  cmd->add_option("--camera", o.camera,
+                  "query intrinsics in px without a list: f, fx,fy or fx,fy,cx,cy (default: EXIF)");
+  cmd->add_option("--output", o.output,
+                  "results file (NAME QW QX QY QZ TX TY TZ); its log beside it, .log.jsonl")
+      ->required();
+  cmd->add_option("--pairs", o.pairs, "hloc pairs file: query map-image per line");
+  cmd->add_option("--retrieval", o.retrieval,
+                  "without --pairs: the K map images most like the query (tiny images; 0: all)")
+      ->capture_default_str();
+  cmd->add_option("--method", o.method, "rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l")
+      ->capture_default_str();
+  cmd->add_option("--weights", o.matcher.weights,
+                  "RCM or ALIKE weights (default: the shipped model; ALIKE: "
+                  "$RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors)");
+  cmd->add_option("--snap-radius", o.snap_radius,
+                  "px: a match takes the 3-D point of the map keypoint this near")
+      ->capture_default_str();
+  cmd->add_option("--max-error", o.pose.max_reprojection_error, "PnP inlier threshold, px")
+      ->capture_default_str();
+  cmd->add_option("--min-inliers", o.pose.min_inliers, "inliers a pose needs")
+      ->capture_default_str();
+  cmd->add_option("--seed", o.pose.seed, "RANSAC seed")->capture_default_str();
+  cmd->add_option("--resize", c->resize, "matcher resize of the long side, or none")
+      ->capture_default_str();
+  cmd->add_option("--max-keypoints", o.matcher.max_keypoints, "RCM: source keypoints")
+      ->capture_default_str();
+  AddMatchThresholdOption(cmd, &o.matcher.match_threshold);
+  AddMaxFineStdOption(cmd, &o.matcher.max_fine_std);
+  AddPrecisionOption(cmd, &o.matcher.precision);
+  cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
+      ->capture_default_str();
+  cmd->add_option("--cache-images", o.cache_images, "images whose matcher results are kept")
+      ->capture_default_str();
+  cmd->add_option("--threads", c->threads, "matcher threads (0: one per CPU)")
+      ->capture_default_str();
+  cmd->add_flag("--resume", o.resume, "continue a run from its log (same settings)");
+  cmd->add_flag("--overwrite", o.overwrite, "replace the results file and its log");
+  cmd->callback([c] { RunLocalizeCommand(*c); });
+}
+
+void AddEvalLocalizeCommand(CLI::App& eval) {
+  auto o = std::make_shared<EvalLocalizeOptions>();
+  CLI::App* cmd = eval.add_subcommand(
+      "localize", "Localised queries (rcm localize's results) against ground-truth cameras: "
+                  "recall at (0.25 m, 2 deg) / (0.5 m, 5 deg) / (1 m, 10 deg) and (1 cm, 1 deg) "
+                  "/ (5 cm, 2 deg) / (10 cm, 5 deg), median errors");
+  cmd->add_option("results", o->results, "results file (NAME QW QX QY QZ TX TY TZ)")->required();
+  cmd->add_option("ground_truth", o->ground_truth,
+                  "ground-truth cameras file (NAME W H FX FY CX CY QW QX QY QZ TX TY TZ) or a "
+                  "COLMAP text model")
+      ->required();
+  cmd->add_option("--map", o->map,
+                  "a reconstructed map (rcm sfm output): align its cameras to the ground truth "
+                  "first; leave out for a map built from the known poses");
+  cmd->add_option("--json", o->json, "write the figures as JSON");
+  cmd->add_option("--label", o->label, "row name in the table")->capture_default_str();
+  cmd->callback([o] { RunEvalLocalize(*o); });
+}
+
+}  // namespace rcm
