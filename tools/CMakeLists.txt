@@ -106,6 +106,7 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   include(pack_cli_tests.cmake)  # rcm pack
   include(train_cli_tests.cmake)  # rcm train
   include(sfm_cli_tests.cmake)  # rcm sfm, rcm eval sfm
+  include(localize_cli_tests.cmake)  # rcm localize, rcm eval localize
   # rcm ceiling: a missing pack is one clear error line.
   rcm_cli_test(ceiling_missing_pack 1
                "rcm: error: .*photo pack .*no_such_pack\\.safetensors does not exist"
