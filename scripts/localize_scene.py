@@ -3,7 +3,7 @@
 
     python3 scripts/localize_scene.py IMAGES CAMERAS --work DIR \
         [--split loo|alternate] [--method sift --method rcm ...] \
-        [--maps known,reconstructed] [--resize 640] [--rcm build/tools/rcm]
+        [--maps known,reconstructed] [--resize 640] [--retrieval K] [--rcm build/tools/rcm]
 
 For each fold of the split (loo: each view once the query, the others the
 map; alternate: even views the map, odd ones the queries) and each method and
@@ -73,6 +73,7 @@ def main():
     p.add_argument("--resize", default="640")
     p.add_argument("--rcm", default="build/tools/rcm")
     p.add_argument("--threads", default="2")
+    p.add_argument("--retrieval", default="20", help="rcm localize --retrieval (0: every map image)")
     a = p.parse_args()
     methods = a.method or ["sift"]
     kinds = a.maps.split(",")
@@ -109,17 +110,17 @@ def main():
                     start = time.time()
                     run(cmd, os.path.join(d, "sfm.log"))
                     sfm_seconds += time.time() - start
-                results = os.path.join(d, "results.txt")
+                results = os.path.join(d, f"results_k{a.retrieval}.txt")
                 if not os.path.exists(results):
                     run([a.rcm, "localize", sfm, "--map-images", views, "--queries", qlist,
                          "--query-images", queries, "--output", results, "--method", method,
-                         "--resize", a.resize, "--threads", a.threads, "--overwrite"],
-                        os.path.join(d, "localize.log"))
-                ev = os.path.join(d, "eval.json")
+                         "--resize", a.resize, "--threads", a.threads, "--retrieval", a.retrieval,
+                         "--overwrite"], results + ".stdout")
+                ev = results + ".eval.json"
                 cmd = [a.rcm, "eval", "localize", results, a.cameras, "--json", ev]
                 if kind == "reconstructed":
                     cmd += ["--map", sfm]
-                run(cmd, os.path.join(d, "eval.log"))
+                run(cmd, results + ".eval.log")
                 for q in json.load(open(ev))["queries_detail"]:
                     pe, re = q["position_error_m"], q["rotation_error_deg"]
                     errors.append((math.inf if pe is None else pe, math.inf if re is None else re))

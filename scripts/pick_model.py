@@ -7,6 +7,11 @@ of scripts/validate_model.sh:
 Prints one table (every model on every set), each candidate's admissibility
 (no set worse than the shipped model by more than the set's tolerance), the
 ranks, and the pick. Baselines are shown, not ranked. Standard library only.
+
+A first model of a variant (RCM-Lite) has no predecessor: pass - as
+SHIPPED_DIR. Every candidate is then admissible, the lowest mean rank among
+them is picked, and it ships only if its synthetic viewpoint acc@3 beats
+ORB's (rule 4; needs --baseline orb=DIR).
 """
 import argparse
 import json
@@ -43,14 +48,54 @@ def figures(folder):
     return out
 
 
+def print_table(rows):
+    print("| model | " + " | ".join(f"{label} {fig}" for _, label, fig, _ in SETS) + " |")
+    print("|---" * (len(SETS) + 1) + "|")
+    for name, f in rows:
+        print(f"| {name} | " + " | ".join(
+            f"{v:.3f}" if k == "acc" else f"{v:.1f}" for (v, _), (_, _, _, k) in zip(f, SETS)) + " |")
+
+
+def rank(ranked):
+    """Prints each model's ranks (1 = best per set); returns the lowest mean
+    rank, ties to the better scale-set figure."""
+    mean_rank = {}
+    for name, f in ranked:
+        ranks = []
+        for i in range(len(SETS)):
+            ranks.append(1 + sum(1 for _, g in ranked if g[i][0] > f[i][0]))
+        mean_rank[name] = sum(ranks) / len(ranks)
+        print(f"ranks {name}: {ranks} mean {mean_rank[name]:.2f}")
+    return min(ranked, key=lambda r: (mean_rank[r[0]], -r[1][SCALE_SET][0]))
+
+
+def first_model(cands, baselines):
+    """Rule 4: no predecessor; the pick ships if it beats ORB on synthetic viewpoint."""
+    print_table(cands + [("baseline " + name, f) for name, f in baselines])
+    orb = dict(baselines).get("orb")
+    if orb is None:
+        sys.exit("a first model needs --baseline orb=DIR (rule 4: it must beat ORB on synthetic viewpoint)")
+    best = rank(cands)
+    v, o = best[1][0][0], orb[0][0]
+    print(f"pick: {best[0]}; synthetic viewpoint acc@3 {v:.3f} against ORB's {o:.3f}: " +
+          ("ships" if v > o else "does not ship"))
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("shipped")
     p.add_argument("candidates", nargs="+")
     p.add_argument("--baseline", action="append", default=[], metavar="NAME=DIR")
     a = p.parse_args()
-    shipped = figures(a.shipped)
     cands = [(c, figures(c)) for c in a.candidates]
+    baselines = []
+    for b in a.baseline:
+        name, _, folder = b.partition("=")
+        baselines.append((name, figures(folder)))
+    if a.shipped == "-":
+        first_model(cands, baselines)
+        return
+    shipped = figures(a.shipped)
     tol = []
     for (value, n), (_, _, _, kind) in zip(shipped, SETS):
         if kind == "acc":
@@ -58,14 +103,8 @@ def main():
         else:
             tol.append(AUC_TOLERANCE)
     rows = [("shipped: " + a.shipped, shipped)] + cands
-    for b in a.baseline:
-        name, _, folder = b.partition("=")
-        rows.append(("baseline " + name, figures(folder)))
-    print("| model | " + " | ".join(f"{label} {fig}" for _, label, fig, _ in SETS) + " |")
-    print("|---" * (len(SETS) + 1) + "|")
-    for name, f in rows:
-        print(f"| {name} | " + " | ".join(
-            f"{v:.3f}" if k == "acc" else f"{v:.1f}" for (v, _), (_, _, _, k) in zip(f, SETS)) + " |")
+    rows += [("baseline " + name, f) for name, f in baselines]
+    print_table(rows)
     print("| tolerance | " + " | ".join(
         f"{t:.3f}" if k == "acc" else f"{t:.1f}" for t, (_, _, _, k) in zip(tol, SETS)) + " |")
     admissible = []
@@ -76,14 +115,7 @@ def main():
         if not worse:
             admissible.append((name, f))
     ranked = [("shipped", shipped)] + admissible
-    mean_rank = {}
-    for name, f in ranked:
-        ranks = []
-        for i in range(len(SETS)):
-            ranks.append(1 + sum(1 for _, g in ranked if g[i][0] > f[i][0]))
-        mean_rank[name] = sum(ranks) / len(ranks)
-        print(f"ranks {name}: {ranks} mean {mean_rank[name]:.2f}")
-    best = min(ranked, key=lambda r: (mean_rank[r[0]], -r[1][SCALE_SET][0]))
+    best = rank(ranked)
     if best[0] == "shipped":
         print("pick: the shipped model stays")
     else:

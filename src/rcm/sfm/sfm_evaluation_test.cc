@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iomanip>
@@ -160,6 +161,46 @@ TEST(SfmEvaluation, FitSimilarityRefusesDegenerateSets) {
   testing::ExpectError(
       [] { FitSimilarity({{0, 0, 0}, {1, 0, 0}, {2, 0, 0}}, {{0, 0, 0}, {1, 0, 0}, {2, 0, 0}}); },
       "not all on a line");
+}
+
+// Cameras along one line, each turned differently: their centres alone fix
+// no rotation about the line, their orientations do.
+TEST(SfmEvaluation, PosesAlignCamerasOnALine) {
+  std::vector<CameraPose> gt, model;
+  const Mat3 Ra = QuaternionToRotation(0.9, 0.2, -0.3, 0.1);  // model -> truth
+  const double s = 0.5;
+  const Vec3 shift = {1, -2, 3};
+  for (int i = 0; i < 5; ++i) {
+    CameraPose g;
+    g.R = QuaternionToRotation(1, 0.1 * i, -0.05 * i, 0.02);
+    const Vec3 c = {2.0 * i, 0.0, 0.0};
+    for (int r = 0; r < 3; ++r) {
+      g.t[r] = 0;
+      for (int k = 0; k < 3; ++k) g.t[r] -= g.R[r][k] * c[k];
+    }
+    gt.push_back(g);
+    // The same camera in the model's frame: X_truth = s·Ra·X_model + shift.
+    CameraPose m;
+    m.R = Multiply(g.R, Ra);
+    const Mat3 RaT = Transpose(Ra);
+    Vec3 cm{};
+    for (int r = 0; r < 3; ++r) {
+      for (int k = 0; k < 3; ++k) cm[r] += RaT[r][k] * (c[k] - shift[k]) / s;
+    }
+    for (int r = 0; r < 3; ++r) {
+      m.t[r] = 0;
+      for (int k = 0; k < 3; ++k) m.t[r] -= m.R[r][k] * cm[k];
+    }
+    model.push_back(m);
+  }
+  const RobustSimilarity r = FitSimilarityFromPoses(model, gt);
+  EXPECT_NEAR(r.transform.s, s, 1e-9);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(r.transform.t[i], shift[i], 1e-9);
+    for (int j = 0; j < 3; ++j) EXPECT_NEAR(r.transform.R[i][j], Ra[i][j], 1e-9);
+  }
+  EXPECT_EQ(std::count(r.inliers.begin(), r.inliers.end(), true), 5);
+  testing::ExpectError([&] { FitSimilarityFromPoses({model[0]}, {gt[0]}); }, "needs 2, got 1");
 }
 
 }  // namespace
