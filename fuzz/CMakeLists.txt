@@ -8,7 +8,8 @@ set(RCM_FUZZ_TARGETS
   pose_pairs:rcm_cv
   homography_file:rcm_cv
   match_file:rcm_cv
-  cameras_txt:rcm_sfm)
+  cameras_txt:rcm_sfm
+  query_list:rcm_localization)
 foreach(entry IN LISTS RCM_FUZZ_TARGETS)
   string(REPLACE ":" ";" parts ${entry})
   list(GET parts 0 name)

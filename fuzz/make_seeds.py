@@ -68,6 +68,12 @@ def main(out, shared):
     write(out, "cameras_txt", "colmap_points", "# 3D points\n1 0 0 0 255 255 255 0.5 1 0 2 0\n")
     write(out, "cameras_txt", "colmap_cameras", "1 PINHOLE 640 480 500 500 320 240\n")
     write(out, "cameras_txt", "pairs", "a.png b.png\n# c\nb.png c.png\n")
+    write(out, "query_list", "queries",
+          "# hloc query list\nq0.jpg SIMPLE_RADIAL 1600 1200 1469.2 800 600 -0.0353\n"
+          "q1.jpg PINHOLE 1024 683 919.8 921.8 506.9 335.8\n"
+          "q2.jpg OPENCV 640 480 500 500 320 240 0.1 -0.01 0.001 0.002\n")
+    write(out, "query_list", "results",
+          "q0.jpg 0.617 -0.754 -0.171 -0.145 4.65 -0.287 -0.117\n")
 
 
 if __name__ == "__main__":

@@ -3,11 +3,12 @@
 # tools/ does. Built when pybind11 and Python's headers are found.
 # The package rcm/ (build/python/rcm): the extension rcm._rcm and the Python
 # files beside it (the Dask driver rcm.distributed, `python3 -m rcm`).
-pybind11_add_module(rcm_python MODULE rcm_module.cc)
+pybind11_add_module(rcm_python MODULE rcm_module.cc localize_binding.cc)
 set_target_properties(rcm_python PROPERTIES OUTPUT_NAME _rcm
                       LIBRARY_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/rcm")
-target_link_libraries(rcm_python PRIVATE rcm_sfm rcm_core)  # rcm_core: the kernel-cache setting
+target_link_libraries(rcm_python PRIVATE rcm_localization rcm_core)  # rcm_core: the kernel-cache setting
 add_dependencies(rcm_python rcm_learned)  # opened by rcm_cv for RCM and ALIKE
+target_include_directories(rcm_python PRIVATE ${PROJECT_SOURCE_DIR})  # python/binding_util.h
 target_compile_definitions(rcm_python PRIVATE RCM_VERSION="${PROJECT_VERSION}")
 target_compile_options(rcm_python PRIVATE ${RCM_WARNINGS})
 set(RCM_PYTHON_FILES __init__.py __main__.py distributed.py)

@@ -32,6 +32,7 @@
 #include "rcm/model/kernel_cache.h"
 #include "rcm/util/check.h"
 #include "rcm/util/malloc_tuning.h"
+#include "python/binding_util.h"
 
 namespace py = pybind11;
 
@@ -40,25 +41,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-[[noreturn]] void ThrowFileNotFound(const std::string& what) {
-  PyErr_SetString(PyExc_FileNotFoundError, what.c_str());
-  throw py::error_already_set();
-}
-
-// Runs `fn`, turning rcm::Error into ValueError (for option checks).
-template <typename Fn>
-auto AsValueError(Fn fn) {
-  try {
-    return fn();
-  } catch (const Error& e) {
-    throw py::value_error(e.what());
-  }
-}
-
-void CheckFileExists(const std::string& path, const char* what) {
-  std::error_code ec;
-  if (!fs::exists(path, ec)) ThrowFileNotFound(std::string(what) + " " + path + " does not exist");
-}
 
 // A str or os.PathLike as a path, or nullopt.
 std::optional<std::string> AsPath(const py::handle& h) {
@@ -212,10 +194,6 @@ class PyMatcher {
   std::unique_ptr<Matcher> matcher_;
   std::mutex mutex_;
 };
-
-py::object JsonToPython(const nlohmann::ordered_json& j) {
-  return py::module_::import("json").attr("loads")(j.dump());
-}
 
 // The shared keyword arguments of eval_homography and eval_pose.
 EvaluationOptions MakeEvaluation(const std::vector<std::string>& methods,
@@ -714,6 +692,8 @@ PYBIND11_MODULE(_rcm, m) {
       },
       py::arg("model"), py::arg("cameras"),
       "`rcm eval sfm`: returns the dict its --json writes.");
+
+  DefLocalizeFunctions(m);
 
   m.def(
       "eval_pose",

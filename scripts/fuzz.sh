@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.."
 seconds="${1:-30}"
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(safetensors checkpoint pose_pairs homography_file match_file cameras_txt)
+[ ${#targets[@]} -gt 0 ] || targets=(safetensors checkpoint pose_pairs homography_file match_file cameras_txt query_list)
 shared="${RCM_SHARED_DIR:-../shared}"
 build=build-asan
 bash scripts/build_asan.sh $(printf 'fuzz_%s ' "${targets[@]}")

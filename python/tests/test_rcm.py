@@ -402,3 +402,45 @@ def test_sfm_and_eval_sfm_match_the_cli(tmp_path):
         rcm.sfm(str(scene / "images"), str(tmp_path / "o2"), method="sift", tracks="all")
     with pytest.raises(FileNotFoundError):
         rcm.eval_sfm(str(tmp_path / "none"), str(scene / "cameras.txt"))
+
+
+@needs_shared
+def test_localize_and_eval_localize_match_the_cli(tmp_path):
+    import shutil
+    scene = pathlib.Path(SHARED) / "data" / "sfm" / "entry-P10"
+    if shutil.which("colmap") is None:
+        pytest.skip("colmap is not installed")
+    cams = [l.split() for l in (scene / "cameras.txt").read_text().splitlines()
+            if l.strip() and not l.startswith("#")]
+    views, queries = tmp_path / "views", tmp_path / "queries"
+    views.mkdir()
+    queries.mkdir()
+    for c in cams[:4]:
+        (views / c[0]).symlink_to(scene / "images" / c[0])
+    (queries / cams[4][0]).symlink_to(scene / "images" / cams[4][0])
+    qlist = tmp_path / "queries.txt"
+    qlist.write_text(" ".join([cams[4][0], "PINHOLE"] + cams[4][1:7]) + "\n")
+    subprocess.run([CLI, "sfm", str(views), "--output", str(tmp_path / "map"), "--method", "sift",
+                    "--resize", "640", "--poses", str(scene / "cameras.txt")], check=True,
+                   capture_output=True)
+    r = rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
+                     query_images=str(queries), output=str(tmp_path / "py.txt"), method="sift",
+                     resize=640)
+    assert r["localized"] == 1 and r["queries"][0]["name"] == cams[4][0]
+    assert r["queries"][0]["inliers"] >= 50
+    subprocess.run([CLI, "localize", str(tmp_path / "map"), "--map-images", str(views),
+                    "--queries", str(qlist), "--query-images", str(queries), "--output",
+                    str(tmp_path / "cli.txt"), "--method", "sift", "--resize", "640"],
+                   check=True, capture_output=True)
+    assert (tmp_path / "py.txt").read_text() == (tmp_path / "cli.txt").read_text()
+    got = rcm.eval_localize(str(tmp_path / "py.txt"), str(scene / "cameras.txt"))
+    assert got["localized"] == 1 and got["recall"][0]["recall"] == 1.0
+    with pytest.raises(RuntimeError, match="exists: pass --resume"):
+        rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
+                     query_images=str(queries), output=str(tmp_path / "py.txt"), method="sift")
+    with pytest.raises(ValueError, match="retrieval must be >= 0"):
+        rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
+                     query_images=str(queries), output=str(tmp_path / "x.txt"), retrieval=-1)
+    with pytest.raises(FileNotFoundError):
+        rcm.localize(str(tmp_path / "nomap"), map_images=str(views), queries=str(qlist),
+                     output=str(tmp_path / "y.txt"))

@@ -87,6 +87,21 @@ TEST(PhotoFolder, PacksFoldersRecursivelySortedGreyAndShrunk) {
   fs::remove_all(dir);
 }
 
+TEST(PhotoFolder, LinkedPhotosKeepTheirNamesInTheFolder) {
+  // A folder of symbolic links (how one picks a subset of a scene's views):
+  // the names are the links', not their targets' paths.
+  const auto dir = testing::TempDir("photo_folder_links");
+  WritePhoto(dir / "elsewhere" / "deep" / "x.png", 32, 24, CV_8UC1);
+  fs::create_directories(dir / "views" / "sub");
+  fs::create_symlink(dir / "elsewhere" / "deep" / "x.png", dir / "views" / "a.png");
+  fs::create_symlink(dir / "elsewhere" / "deep" / "x.png", dir / "views" / "sub" / "b.png");
+  EXPECT_EQ(ListPhotoFiles((dir / "views").string()),
+            (std::vector<std::string>{"a.png", "sub/b.png"}));
+  EXPECT_EQ(ListPhotoFiles((dir / "views/").string()),
+            (std::vector<std::string>{"a.png", "sub/b.png"}));
+  fs::remove_all(dir);
+}
+
 TEST(PhotoFolder, FolderErrors) {
   const auto dir = testing::TempDir("photo_folder_errors");
   const std::string out = (dir / "out.safetensors").string();

@@ -1,0 +1,125 @@
+// rcm.localize and rcm.eval_localize: `rcm localize` and `rcm eval localize`
+// in this process (rcm/localization/).
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <iostream>
+#include <optional>
+#include <string>
+
+#include "python/binding_util.h"
+#include "rcm/localization/localization_evaluation.h"
+#include "rcm/localization/localizer.h"
+
+namespace py = pybind11;
+
+namespace rcm {
+
+namespace {
+
+py::dict QueryDict(const QueryLocalization& q) {
+  py::dict d;
+  d["name"] = q.name;
+  d["localized"] = q.localized;
+  if (q.localized) {
+    const auto r = RotationToQuaternion(q.pose.R);
+    d["qvec"] = py::make_tuple(r[0], r[1], r[2], r[3]);
+    d["tvec"] = py::make_tuple(q.pose.t[0], q.pose.t[1], q.pose.t[2]);
+  } else {
+    d["failure"] = q.failure;
+  }
+  d["retrieved"] = q.retrieved;
+  d["matches"] = q.matches;
+  d["correspondences"] = q.correspondences;
+  d["inliers"] = q.inliers;
+  d["seconds"] = q.seconds;
+  return d;
+}
+
+}  // namespace
+
+void DefLocalizeFunctions(py::module_& m) {
+  m.def(
+      "localize",
+      [](const std::string& map, const std::string& map_images, const std::string& queries,
+         const std::string& output, std::optional<std::string> query_images,
+         std::optional<std::string> camera, std::optional<std::string> pairs, int retrieval,
+         const std::string& method, std::optional<std::string> weights, std::optional<int> resize,
+         double snap_radius, double max_error, int min_inliers, uint64_t seed, int threads,
+         bool resume, bool overwrite, bool progress) {
+        LocalizeOptions o;
+        CheckFileExists(map, "map folder");
+        CheckFileExists(queries, "queries");
+        o.map = map;
+        o.map_images = map_images;
+        o.queries = queries;
+        o.output = output;
+        o.query_images = query_images.value_or("");
+        o.camera = camera.value_or("");
+        o.pairs = pairs.value_or("");
+        o.retrieval = retrieval;
+        o.method = method;
+        if (weights) {
+          CheckFileExists(*weights, "weights file");
+          o.matcher.weights = *weights;
+        }
+        if (resize && *resize <= 0) throw py::value_error("resize must be > 0, or None");
+        o.matcher.resize_long_side = resize.value_or(0);
+        o.snap_radius = snap_radius;
+        o.pose.max_reprojection_error = max_error;
+        o.pose.min_inliers = min_inliers;
+        o.pose.seed = seed;
+        o.matcher.threads = threads;
+        o.resume = resume;
+        o.overwrite = overwrite;
+        o.progress = progress ? &std::cerr : nullptr;
+        AsValueError([&] {
+          o.Check();
+          return 0;
+        });
+        LocalizeResult r;
+        {
+          py::gil_scoped_release release;
+          r = Localize(o);
+        }
+        py::list list;
+        for (const auto& q : r.queries) list.append(QueryDict(q));
+        py::dict d;
+        d["localized"] = r.localized;
+        d["queries"] = list;
+        d["map_images"] = r.map_images;
+        d["map_points"] = r.map_points;
+        d["results"] = output;
+        d["log"] = r.log.string();
+        return d;
+      },
+      py::arg("map"), py::kw_only(), py::arg("map_images"), py::arg("queries"), py::arg("output"),
+      py::arg("query_images") = py::none(), py::arg("camera") = py::none(),
+      py::arg("pairs") = py::none(), py::arg("retrieval") = 20, py::arg("method") = "rcm",
+      py::arg("weights") = py::none(), py::arg("resize") = py::none(),
+      py::arg("snap_radius") = 3.0, py::arg("max_error") = 12.0, py::arg("min_inliers") = 12,
+      py::arg("seed") = 0, py::arg("threads") = 0, py::arg("resume") = false,
+      py::arg("overwrite") = false, py::arg("progress") = false,
+      "`rcm localize`: locates query photos in a map (an rcm sfm output); writes hloc's results "
+      "file OUTPUT and its log, and returns a dict with one entry per query.");
+
+  m.def(
+      "eval_localize",
+      [](const std::string& results, const std::string& ground_truth,
+         std::optional<std::string> map) {
+        CheckFileExists(results, "results file");
+        CheckFileExists(ground_truth, "ground-truth cameras");
+        LocalizationEvaluationOptions o;
+        o.map = map.value_or("");
+        LocalizationEvaluation e;
+        {
+          py::gil_scoped_release release;
+          e = EvaluateLocalization(results, ground_truth, o);
+        }
+        return JsonToPython(ToJson(e));
+      },
+      py::arg("results"), py::arg("ground_truth"), py::kw_only(), py::arg("map") = py::none(),
+      "`rcm eval localize`: returns the dict its --json writes (recall per threshold, medians).");
+}
+
+}  // namespace rcm
