@@ -97,7 +97,7 @@ void DefLocalizeFunctions(py::module_& m) {
       py::arg("query_images") = py::none(), py::arg("camera") = py::none(),
       py::arg("pairs") = py::none(), py::arg("retrieval") = 20, py::arg("method") = "rcm",
       py::arg("weights") = py::none(), py::arg("resize") = py::none(),
-      py::arg("snap_radius") = 3.0, py::arg("max_error") = 12.0, py::arg("min_inliers") = 12,
+      py::arg("snap_radius") = 3.0, py::arg("max_error") = 4.0, py::arg("min_inliers") = 12,
       py::arg("seed") = 0, py::arg("threads") = 0, py::arg("resume") = false,
       py::arg("overwrite") = false, py::arg("progress") = false,
       "`rcm localize`: locates query photos in a map (an rcm sfm output); writes hloc's results "

@@ -3,7 +3,7 @@
 
     python3 scripts/localize_scene.py IMAGES CAMERAS --work DIR \
         [--split loo|alternate] [--method sift --method rcm ...] \
-        [--maps known,reconstructed] [--resize 640] [--retrieval K] [--rcm build/tools/rcm]
+        [--maps known,reconstructed] [--resize 640] [--retrieval K] [--max-error PX] [--rcm build/tools/rcm]
 
 For each fold of the split (loo: each view once the query, the others the
 map; alternate: even views the map, odd ones the queries) and each method and
@@ -74,6 +74,7 @@ def main():
     p.add_argument("--rcm", default="build/tools/rcm")
     p.add_argument("--threads", default="2")
     p.add_argument("--retrieval", default="20", help="rcm localize --retrieval (0: every map image)")
+    p.add_argument("--max-error", default=None, help="rcm localize --max-error (px; default: its own)")
     a = p.parse_args()
     methods = a.method or ["sift"]
     kinds = a.maps.split(",")
@@ -110,12 +111,14 @@ def main():
                     start = time.time()
                     run(cmd, os.path.join(d, "sfm.log"))
                     sfm_seconds += time.time() - start
-                results = os.path.join(d, f"results_k{a.retrieval}.txt")
+                tag = f"k{a.retrieval}" + (f"_e{a.max_error}" if a.max_error else "")
+                results = os.path.join(d, f"results_{tag}.txt")
                 if not os.path.exists(results):
                     run([a.rcm, "localize", sfm, "--map-images", views, "--queries", qlist,
                          "--query-images", queries, "--output", results, "--method", method,
                          "--resize", a.resize, "--threads", a.threads, "--retrieval", a.retrieval,
-                         "--overwrite"], results + ".stdout")
+                         "--overwrite"] + (["--max-error", a.max_error] if a.max_error else []),
+                        results + ".stdout")
                 ev = results + ".eval.json"
                 cmd = [a.rcm, "eval", "localize", results, a.cameras, "--json", ev]
                 if kind == "reconstructed":

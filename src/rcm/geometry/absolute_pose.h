@@ -21,8 +21,11 @@ struct PinholeIntrinsics {
 };
 
 struct AbsolutePoseOptions {
-  // Inlier threshold: reprojection error in pixels.
-  double max_reprojection_error = 12.0;
+  // Inlier threshold: reprojection error in pixels. 4 px, not hloc's and
+  // COLMAP's 12: on entry-P10 (1024 px) leave-one-out, 12 px let imprecise
+  // matches into the refinement (RCM 4.6 cm median at 4 px against 7.6 at
+  // 12 on the folds tried, SIFT 1.1 against 1.2; docs/localization.md).
+  double max_reprojection_error = 4.0;
   // Iterations: at least min, at most max, stopping once a clean sample has
   // been drawn with `confidence`.
   int min_iterations = 100;
