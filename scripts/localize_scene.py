@@ -47,11 +47,12 @@ def folds(cams, split):
     return [(f"loo_{i:02d}", names[:i] + names[i + 1:], [names[i]]) for i in range(len(names))]
 
 
-def run(cmd, log):
+def run(cmd, log, fatal=True):
     with open(log, "w") as out:
         rc = subprocess.call(cmd, stdout=out, stderr=subprocess.STDOUT)
-    if rc != 0:
+    if rc != 0 and fatal:
         sys.exit(f"failed ({rc}): {' '.join(cmd)}\n  see {log}")
+    return rc == 0
 
 
 def link_views(images, names, folder):
@@ -109,8 +110,14 @@ def main():
                     else:
                         cmd += ["--camera-per-image"]
                     start = time.time()
-                    run(cmd, os.path.join(d, "sfm.log"))
+                    ok = run(cmd, os.path.join(d, "sfm.log"), fatal=False)
                     sfm_seconds += time.time() - start
+                    if not ok:
+                        # No map (e.g. COLMAP's mapper found no model): the fold's queries fail.
+                        print(f"{method} {kind} {fold}: rcm sfm failed (see {d}/sfm.log); "
+                              f"its {len(query_names)} queries count as not localised", file=sys.stderr)
+                        errors += [(math.inf, math.inf)] * len(query_names)
+                        continue
                 tag = f"k{a.retrieval}" + (f"_e{a.max_error}" if a.max_error else "")
                 results = os.path.join(d, f"results_{tag}.txt")
                 if not os.path.exists(results):
