@@ -525,12 +525,25 @@ SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
   fs::create_directories(out / "mapper");
   try {
     colmap.Run("mapper", args);
-  } catch (const Error& e) {
-    // COLMAP's mapper exits 1 when it finds no initial pair: say what that means.
-    RCM_CHECK(!fs::is_empty(out / "mapper", ec), "colmap mapper registered no images: no "
-              "image pair had enough verified matches to start a model (", r.verified_matches,
-              " verified matches over ", r.pairs, " pairs). ", e.what());
-    throw;
+  } catch (const Error&) {
+    // COLMAP 3.8 looking for several models can discard the one it made and
+    // then fail for want of a second initial pair (entry-P10 without view 8,
+    // RCM at 640 px: 8 of 9 views registered, then "No good initial image
+    // pair found" and no model). One model is what rcm sfm keeps: ask for one.
+    fs::remove_all(out / "mapper", ec);
+    fs::create_directories(out / "mapper");
+    std::vector<std::string> single = args;
+    single.insert(single.end(), {"--Mapper.multiple_models", "0"});
+    Say(o, "colmap mapper made no model; again with --Mapper.multiple_models 0");
+    try {
+      colmap.Run("mapper", single);
+    } catch (const Error& e) {
+      // COLMAP's mapper exits 1 when it finds no initial pair: say what that means.
+      RCM_CHECK(!fs::is_empty(out / "mapper", ec), "colmap mapper registered no images: no "
+                "image pair had enough verified matches to start a model (", r.verified_matches,
+                " verified matches over ", r.pairs, " pairs). ", e.what());
+      throw;
+    }
   }
   r.model_dir = out / "sparse";
   r.registered = KeepLargestModel(colmap, out / "mapper", r.model_dir, &r.models);
