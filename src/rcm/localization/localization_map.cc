@@ -42,10 +42,7 @@ LocalizationMap LoadLocalizationMap(const fs::path& map, const fs::path& images,
             snap_radius);
   std::error_code ec;
   RCM_CHECK(fs::is_directory(map, ec), "map ", map.string(), " is not a folder");
-  fs::path dir = map;
-  if (!fs::exists(dir / "images.txt", ec) && fs::exists(dir / "sparse" / "images.txt", ec)) {
-    dir = dir / "sparse";
-  }
+  const fs::path dir = ColmapModelFolder(map);
   RCM_CHECK(fs::exists(dir / "images.txt", ec), "map ", map.string(),
             " holds no COLMAP text model (cameras.txt, images.txt, points3D.txt, there or in "
             "sparse/): pass an rcm sfm output folder");

@@ -349,14 +349,9 @@ LocalizeResult Localize(const LocalizeOptions& options) {
 std::vector<LocalizedQuery> ReadLocalizationResults(const fs::path& path) {
   std::error_code ec;
   RCM_CHECK(fs::is_regular_file(path, ec), "results file ", path.string(), " does not exist");
-  std::ifstream in(path);
   std::vector<LocalizedQuery> results;
   std::set<std::string> names;
-  int number = 0;
-  for (std::string line; std::getline(in, line);) {
-    ++number;
-    const auto hash = line.find('#');
-    if (hash != std::string::npos) line.resize(hash);
+  for (const auto& [number, line] : ReadDataLines(path, /*inline_comments=*/true)) {
     std::istringstream words(line);
     std::vector<std::string> f;
     for (std::string w; words >> w;) f.push_back(w);

@@ -109,16 +109,9 @@ QueryCamera ParseQueryCamera(const std::string& line) {
 std::vector<QueryCamera> ReadQueryList(const fs::path& path) {
   std::error_code ec;
   RCM_CHECK(fs::is_regular_file(path, ec), "query list ", path.string(), " does not exist");
-  std::ifstream in(path);
-  RCM_CHECK(in.good(), "cannot read query list ", path.string());
   std::vector<QueryCamera> queries;
   std::set<std::string> names;
-  int number = 0;
-  for (std::string line; std::getline(in, line);) {
-    ++number;
-    const auto hash = line.find('#');
-    if (hash != std::string::npos) line.resize(hash);
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+  for (const auto& [number, line] : ReadDataLines(path, /*inline_comments=*/true)) {
     QueryCamera q;
     try {
       q = ParseQueryCamera(line);

@@ -53,7 +53,8 @@ std::array<double, 4> RotationToQuaternion(const Mat3& R) {
 namespace {
 
 // Lines of a text file without comments and blank lines, with their numbers.
-std::vector<std::pair<int, std::string>> DataLines(const fs::path& path, bool keep_blank = false) {
+std::vector<std::pair<int, std::string>> DataLines(const fs::path& path, bool keep_blank = false,
+                                                   bool inline_comments = false) {
   std::error_code ec;
   RCM_CHECK(fs::is_regular_file(path, ec), path.string(), " does not exist");
   std::ifstream in(path);
@@ -63,6 +64,7 @@ std::vector<std::pair<int, std::string>> DataLines(const fs::path& path, bool ke
   for (int n = 1; std::getline(in, line); ++n) {
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (!line.empty() && line[0] == '#') continue;
+    if (inline_comments) line = line.substr(0, line.find('#'));
     if (!keep_blank && line.find_first_not_of(" \t") == std::string::npos) continue;
     lines.emplace_back(n, line);
   }
@@ -194,13 +196,22 @@ ColmapModel ReadColmapTextModel(const fs::path& dir) {
   return m;
 }
 
+fs::path ColmapModelFolder(const fs::path& dir) {
+  std::error_code ec;
+  if (!fs::exists(dir / "images.txt", ec) && fs::exists(dir / "sparse" / "images.txt", ec)) {
+    return dir / "sparse";
+  }
+  return dir;
+}
+
+std::vector<std::pair<int, std::string>> ReadDataLines(const fs::path& path, bool inline_comments) {
+  return DataLines(path, /*keep_blank=*/false, inline_comments);
+}
+
 std::vector<GroundTruthCamera> ReadKnownCameras(const fs::path& path) {
   std::error_code ec;
   if (!fs::is_directory(path, ec)) return ReadGroundTruthCameras(path);
-  fs::path dir = path;
-  if (!fs::exists(dir / "images.txt", ec) && fs::exists(dir / "sparse" / "images.txt", ec)) {
-    dir = dir / "sparse";
-  }
+  const fs::path dir = ColmapModelFolder(path);
   const ColmapModel model = ReadColmapTextModel(dir);
   std::vector<GroundTruthCamera> cams;
   for (const ColmapImage& im : model.images) {

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace rcm {
@@ -39,6 +40,17 @@ struct GroundTruthCamera {
 // Throws rcm::Error naming the file and line on a missing file, a line
 // without 14 fields, a non-number, a zero quaternion, or a repeated name.
 std::vector<GroundTruthCamera> ReadGroundTruthCameras(const std::filesystem::path& path);
+
+// The folder holding a COLMAP text model given `dir`: dir itself, or
+// dir/sparse when only it has images.txt (an rcm sfm output folder).
+std::filesystem::path ColmapModelFolder(const std::filesystem::path& dir);
+
+// The lines of a text file of these formats with their numbers (from 1),
+// without '#' comments (whole lines; with inline_comments also the rest of a
+// line after '#') and blank lines. Throws rcm::Error naming the file when it
+// is missing or unreadable.
+std::vector<std::pair<int, std::string>> ReadDataLines(const std::filesystem::path& path,
+                                                       bool inline_comments = false);
 
 // Known cameras from either a cameras file (ReadGroundTruthCameras) or a
 // folder holding a COLMAP text model (or an rcm sfm output, its sparse/),

@@ -176,13 +176,17 @@ std::vector<GroundTruthCamera> KnownCamerasOf(const SfmPlan& plan, const std::st
   std::vector<std::string> missing;
   for (size_t i = 0; i < plan.images.size(); ++i) {
     const std::string& name = plan.images[i];
-    auto it = by_name.find(name);
-    if (it == by_name.end()) it = by_file.find(fs::path(name).filename().string());
-    if (it == by_name.end() || it == by_file.end()) {
+    const GroundTruthCamera* found = nullptr;
+    if (const auto it = by_name.find(name); it != by_name.end()) {
+      found = it->second;
+    } else if (const auto f = by_file.find(fs::path(name).filename().string()); f != by_file.end()) {
+      found = f->second;
+    }
+    if (found == nullptr) {
       missing.push_back(name);
       continue;
     }
-    const GroundTruthCamera& c = *it->second;
+    const GroundTruthCamera& c = *found;
     RCM_CHECK(c.width == plan.sizes[i].width && c.height == plan.sizes[i].height, "--poses ", path,
               ": camera ", c.name, " is ", c.width, "x", c.height, " but image ", name, " is ",
               plan.sizes[i].width, "x", plan.sizes[i].height);

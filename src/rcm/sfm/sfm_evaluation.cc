@@ -230,11 +230,7 @@ RobustSimilarity FitSimilarityFromPoses(const std::vector<CameraPose>& src,
 }
 
 SfmEvaluation EvaluateSfm(const fs::path& model_dir_in, const fs::path& ground_truth) {
-  fs::path model_dir = model_dir_in;
-  std::error_code ec;
-  if (!fs::exists(model_dir / "images.txt", ec) && fs::exists(model_dir / "sparse" / "images.txt", ec)) {
-    model_dir = model_dir / "sparse";
-  }
+  const fs::path model_dir = ColmapModelFolder(model_dir_in);
   const auto gt = ReadGroundTruthCameras(ground_truth);
   const ColmapModel model = ReadColmapTextModel(model_dir);
   std::map<std::string, const ColmapImage*> by_name;
