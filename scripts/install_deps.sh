@@ -18,6 +18,8 @@ PACKAGES=(
   colmap libsqlite3-dev   # rcm sfm: COLMAP 3.8's verification and mapper, its database
   python3-distributed     # rcm sfm on a Dask cluster (python/rcm/distributed.py) and its tests
   clang libclang-rt-14-dev   # fuzzing and sanitizer builds (scripts/fuzz.sh, build-asan)
+  libcpp-httplib-dev      # rcm serve's HTTP server (src/rcm/serve/)
+  chromium                # rcm serve's page in a real browser (tests/browser/; node and npm are the machine's own)
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
@@ -26,4 +28,10 @@ done
 if [ ${#missing[@]} -gt 0 ]; then
   $SUDO apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+# playwright-core (npm) for the browser test of rcm serve's page: it drives
+# Debian's Chromium and downloads no browser of its own. Without npm the test
+# is skipped with a message.
+if command -v npm >/dev/null; then
+  (cd "$(dirname "$0")/../tests/browser" && npm ci --no-audit --no-fund --loglevel=error)
 fi

@@ -7,8 +7,9 @@
 set(RCM_TORCH_COMMAND_SOURCES torch_commands.cc train_command.cc train_descriptors_command.cc
                               import_base_command.cc export_command.cc ceiling_command.cc)
 if(RCM_WITH_OPENCV)
-  add_executable(rcm rcm.cc match_command.cc eval_command.cc sfm_command.cc localize_command.cc)
-  target_link_libraries(rcm PRIVATE rcm_localization CLI11::CLI11 ${CMAKE_DL_LIBS})
+  add_executable(rcm rcm.cc match_command.cc eval_command.cc sfm_command.cc localize_command.cc
+                     serve_command.cc)
+  target_link_libraries(rcm PRIVATE rcm_localization rcm_serve CLI11::CLI11 ${CMAKE_DL_LIBS})
 
   add_library(rcm_torch_commands MODULE ${RCM_TORCH_COMMAND_SOURCES} pack_command.cc
                                      synth_pairs_command.cc)
@@ -107,6 +108,7 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   include(train_cli_tests.cmake)  # rcm train
   include(sfm_cli_tests.cmake)  # rcm sfm, rcm eval sfm
   include(localize_cli_tests.cmake)  # rcm localize, rcm eval localize
+  include(serve_cli_tests.cmake)  # rcm serve: flags, the page in Chromium, load
   # rcm ceiling: a missing pack is one clear error line.
   rcm_cli_test(ceiling_missing_pack 1
                "rcm: error: .*photo pack .*no_such_pack\\.safetensors does not exist"

@@ -105,6 +105,9 @@ void AddEvalSfmCommand(CLI::App& eval);
 void AddLocalizeCommand(CLI::App& app);
 void AddEvalLocalizeCommand(CLI::App& eval);
 
+// `rcm serve` (tools/serve_command.cc).
+void AddServeCommand(CLI::App& app);
+
 // `rcm export --weights CHECKPOINT --output MODEL` (tools/export_command.cc).
 void AddExportCommand(CLI::App& app);
 

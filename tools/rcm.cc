@@ -66,6 +66,7 @@ int main(int argc, char** argv) {
     rcm::AddEvalCommand(app);
     rcm::AddSfmCommand(app);
     rcm::AddLocalizeCommand(app);
+    rcm::AddServeCommand(app);
     AddTorchCommandsWhenRun(app, argc, argv);
 #else
     rcm::AddTorchCommands(app);

@@ -92,12 +92,13 @@ bool JpegIsComplete(const std::vector<std::uint8_t>& b) {
   return false;
 }
 
-void CheckComplete(const std::vector<std::uint8_t>& b, const std::string& path) {
+// `what` names the image in messages ("image file PATH", "image0 (upload)").
+void CheckComplete(const std::vector<std::uint8_t>& b, const std::string& what) {
   static const std::uint8_t kPng[8] = {0x89, 'P', 'N', 'G', 0x0D, 0x0A, 0x1A, 0x0A};
   if (b.size() >= 8 && std::equal(kPng, kPng + 8, b.begin())) {
-    if (!PngIsComplete(b)) RCM_THROW("image file ", path, " is a truncated PNG (no IEND chunk)");
+    if (!PngIsComplete(b)) RCM_THROW(what, " is a truncated PNG (no IEND chunk)");
   } else if (b.size() >= 3 && b[0] == 0xFF && b[1] == 0xD8 && b[2] == 0xFF) {
-    if (!JpegIsComplete(b)) RCM_THROW("image file ", path, " is a truncated JPEG (no EOI marker)");
+    if (!JpegIsComplete(b)) RCM_THROW(what, " is a truncated JPEG (no EOI marker)");
   }
 }
 
@@ -197,30 +198,35 @@ cv::Size HeaderSize(const std::vector<std::uint8_t>& b) {
   return {};
 }
 
-void CheckPixels(const cv::Size& s, long long max_pixels, const std::string& path) {
+void CheckPixels(const cv::Size& s, long long max_pixels, const std::string& what,
+                 const char* how_to_raise) {
   const long long pixels = static_cast<long long>(s.width) * s.height;
   if (max_pixels > 0 && pixels > max_pixels) {
-    RCM_THROW("image file ", path, " is ", s.width, "x", s.height, " (", pixels,
+    RCM_THROW(what, " is ", s.width, "x", s.height, " (", pixels,
               " pixels), more than the limit of ", max_pixels,
-              " pixels; refusing to decode it (set RCM_MAX_IMAGE_PIXELS to raise the limit)");
+              " pixels; refusing to decode it (", how_to_raise, ")");
   }
 }
 
-cv::Mat Decode(const std::string& path, int flags, long long max_pixels) {
-  const std::vector<std::uint8_t> bytes = ReadBytes(path);
-  CheckPixels(HeaderSize(bytes), max_pixels, path);
-  CheckComplete(bytes, path);
+cv::Mat DecodeBytes(const std::vector<std::uint8_t>& bytes, int flags, long long max_pixels,
+                    const std::string& what, const char* how_to_raise) {
+  CheckPixels(HeaderSize(bytes), max_pixels, what, how_to_raise);
+  CheckComplete(bytes, what);
   cv::Mat image;
   try {
     image = cv::imdecode(bytes, flags);
   } catch (const cv::Exception& e) {
-    RCM_THROW("cannot decode image file ", path, ": ", e.what());
+    RCM_THROW("cannot decode ", what, ": ", e.what());
   }
-  if (image.empty()) {
-    RCM_THROW("image file ", path, " is corrupt or not in a format OpenCV reads");
-  }
-  CheckPixels(image.size(), max_pixels, path);
+  if (image.empty()) RCM_THROW(what, " is corrupt or not in a format OpenCV reads");
+  CheckPixels(image.size(), max_pixels, what, how_to_raise);
   return image;
+}
+
+constexpr const char* kRaiseFileLimit = "set RCM_MAX_IMAGE_PIXELS to raise the limit";
+
+cv::Mat Decode(const std::string& path, int flags, long long max_pixels) {
+  return DecodeBytes(ReadBytes(path), flags, max_pixels, "image file " + path, kRaiseFileLimit);
 }
 
 // 8-bit copy of a 1/3/4-channel 8- or 16-bit image, channels unchanged.
@@ -252,6 +258,16 @@ long long MaxImagePixels() {
 }
 
 cv::Size ReadImageSize(const std::string& path) { return HeaderSize(ReadBytes(path)); }
+
+cv::Size ImageSizeFromHeader(const std::vector<std::uint8_t>& bytes) { return HeaderSize(bytes); }
+
+cv::Mat DecodeImage(const std::vector<std::uint8_t>& bytes, bool color, long long max_pixels,
+                    const std::string& name) {
+  RCM_CHECK(!bytes.empty(), name, " is empty (0 bytes)");
+  const cv::Mat image = DecodeBytes(bytes, color ? cv::IMREAD_COLOR : cv::IMREAD_GRAYSCALE,
+                                    max_pixels, name, "the limit is the caller's");
+  return color ? ToBgr(image) : ToGray(image);
+}
 
 cv::Mat ReadGrayImage(const std::string& path, long long max_pixels) {
   return ToGray(Decode(path, cv::IMREAD_GRAYSCALE, max_pixels));

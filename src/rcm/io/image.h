@@ -4,7 +4,9 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <cstdint>
 #include <string>
+#include <vector>
 
 namespace rcm {
 
@@ -26,6 +28,17 @@ cv::Mat ReadGrayImage(const std::string& path, long long max_pixels = MaxImagePi
 // The image's size from its header, without decoding; {0, 0} for a format
 // not parsed here. Throws rcm::Error naming the path for a missing file.
 cv::Size ReadImageSize(const std::string& path);
+
+// The size an encoded image's header gives (PNG, JPEG, BMP, PNM, WebP, TIFF),
+// without decoding; {0, 0} for another format or a header too short.
+cv::Size ImageSizeFromHeader(const std::vector<std::uint8_t>& bytes);
+
+// Decodes an image held in memory (an upload) with ReadGrayImage's checks:
+// empty, truncated PNG/JPEG, corrupt, more than `max_pixels` by the header
+// (before decoding) or after. 8-bit BGR when `color`, else 8-bit grey.
+// `name` names it in messages ("image0"); throws rcm::Error.
+cv::Mat DecodeImage(const std::vector<std::uint8_t>& bytes, bool color, long long max_pixels,
+                    const std::string& name);
 
 // Reads `path` as an 8-bit 3-channel BGR image (CV_8UC3); grey files are
 // replicated into three channels. Same checks and errors as ReadGrayImage.
