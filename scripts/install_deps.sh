@@ -19,6 +19,7 @@ PACKAGES=(
   python3-distributed     # rcm sfm on a Dask cluster (python/rcm/distributed.py) and its tests
   clang libclang-rt-14-dev   # fuzzing and sanitizer builds (scripts/fuzz.sh, build-asan)
   libcpp-httplib-dev      # rcm serve's HTTP server (src/rcm/serve/)
+  libhdf5-dev python3-h5py   # hloc's features.h5 / matches.h5 (rcm match --pairs --hloc) and its test
   chromium                # rcm serve's page in a real browser (tests/browser/; node and npm are the machine's own)
 )
 missing=()

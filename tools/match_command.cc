@@ -14,6 +14,7 @@
 #include "rcm/io/image.h"
 #include "rcm/io/match_io.h"
 #include "rcm/matching/matcher.h"
+#include "rcm/sfm/hloc_export.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
 #include "rcm/util/cpus.h"
@@ -73,6 +74,7 @@ struct MatchCommandOptions {
   std::string format = "txt";
   bool resume = false;
   bool overwrite = false;
+  bool hloc = false;
   int cache_images = 16;
   std::string method = "rcm";
   std::string resize = "none";
@@ -116,6 +118,19 @@ void RunMatchPairs(const MatchCommandOptions& o) {
                 r.pairs, r.matched, r.matched > 0 ? r.seconds / r.matched : 0.0, r.resumed,
                 r.failed);
   std::cout << summary << "; match files in " << o.output_dir << std::endl;
+  if (o.hloc) {
+    HlocExportOptions h;
+    h.pairs_file = o.pairs;
+    h.match_dir = o.output_dir;
+    h.features_path = (std::filesystem::path(o.output_dir) / "features.h5").string();
+    h.matches_path = (std::filesystem::path(o.output_dir) / "matches.h5").string();
+    const HlocExportResult e = ExportHloc(h);
+    std::cout << "hloc: " << h.features_path << " (" << e.images << " images, " << e.keypoints
+              << " keypoints), " << h.matches_path << " (" << e.pairs << " pairs, " << e.matches
+              << " of " << e.raw_matches << " matches one-to-one per pair)";
+    if (e.missing > 0) std::cout << "; " << e.missing << " failed pairs left out";
+    std::cout << std::endl;
+  }
   RCM_CHECK(r.failed == 0, r.failed, " line(s) of ", o.pairs, " failed, listed in ",
             (std::filesystem::path(o.output_dir) / "failed.txt").string(),
             "; the other pairs were matched");
@@ -129,8 +144,8 @@ void RunMatch(MatchCommandOptions o) {
   if (!o.pairs.empty()) return RunMatchPairs(o);
   RCM_CHECK(!o.image0.empty() && !o.image1.empty(),
             "give two images (rcm match IMAGE0 IMAGE1) or a pairs list (--pairs FILE)");
-  RCM_CHECK(o.images.empty() && o.output_dir.empty() && !o.resume && !o.overwrite,
-            "--images, --output-dir, --resume and --overwrite go with --pairs");
+  RCM_CHECK(o.images.empty() && o.output_dir.empty() && !o.resume && !o.overwrite && !o.hloc,
+            "--images, --output-dir, --resume, --overwrite and --hloc go with --pairs");
   CheckOutput(o.output, "--output", o);
   CheckOutput(o.viz, "--viz", o);
   cv::setNumThreads(o.matcher.threads);
@@ -222,6 +237,9 @@ void AddMatchCommand(CLI::App& app) {
                 "--pairs: continue the run in --output-dir, keeping its finished files");
   cmd->add_flag("--overwrite", o->overwrite,
                 "--pairs: replace the match files of the run in --output-dir");
+  cmd->add_flag("--hloc", o->hloc,
+                "--pairs: also write hloc's features.h5 and matches.h5 into --output-dir "
+                "(per-image keypoints merged across pairs within 1.5 px; rcm/sfm/hloc_export.h)");
   cmd->add_option("--cache-images", o->cache_images,
                   "--pairs: images whose per-image results are kept in memory")
       ->capture_default_str();

@@ -26,3 +26,10 @@ if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
 endif()
 rcm_cli_test(eval_sfm_missing 1 "rcm: error: .*no_such_gt\\.txt does not exist"
              COMMAND eval sfm ${sfm_out} ${sfm_out}/no_such_gt.txt)
+
+# hloc's features.h5 / matches.h5 from `rcm match --pairs --hloc`, read back
+# with h5py the way hloc reads them (names with '/', pair keys, one-to-one).
+add_test(NAME tools/rcm_match_pairs_hloc
+         COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/hloc/read_hloc_files.py
+                 --rcm $<TARGET_FILE:rcm> --work ${out}/hloc --method sift)
+set_tests_properties(tools/rcm_match_pairs_hloc PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)

@@ -158,16 +158,24 @@ TrackGraph BuildTracks(const std::vector<std::vector<Point2f>>& detected,
     std::stable_sort(order.begin(), order.end(),
                      [&](size_t x, size_t y) { return m.confidence[x] > m.confidence[y]; });
     std::unordered_map<uint32_t, bool> used0, used1;
-    std::vector<std::array<uint32_t, 2>> kept;
+    std::vector<size_t> kept_raw;
     for (size_t k : order) {
       if (used0.count(resolved[k][0]) || used1.count(resolved[k][1])) continue;
       used0[resolved[k][0]] = true;
       used1[resolved[k][1]] = true;
-      kept.push_back(resolved[k]);
+      kept_raw.push_back(k);
     }
-    std::sort(kept.begin(), kept.end());
+    std::sort(kept_raw.begin(), kept_raw.end(),
+              [&](size_t x, size_t y) { return resolved[x] < resolved[y]; });
+    std::vector<std::array<uint32_t, 2>> kept;
+    std::vector<float> kept_confidence;
+    for (size_t k : kept_raw) {
+      kept.push_back(resolved[k]);
+      kept_confidence.push_back(m.confidence[k]);
+    }
     g.kept_matches += static_cast<int64_t>(kept.size());
     g.matches.push_back(std::move(kept));
+    g.confidence.push_back(std::move(kept_confidence));
   }
   for (auto& im : images) g.keypoints.push_back(std::move(im.points()));
 

@@ -55,6 +55,8 @@ struct TrackGraph {
   // within the pair (of several matches on one keypoint the most confident is
   // kept, as COLMAP's two-view geometry expects).
   std::vector<std::vector<std::array<uint32_t, 2>>> matches;
+  // Per pair, the confidence of each kept match (aligned with `matches`).
+  std::vector<std::vector<float>> confidence;
   int64_t raw_matches = 0;   // matches given
   int64_t kept_matches = 0;  // matches left after the one-to-one rule
   // Tracks: connected components of the match graph over (image, keypoint)
