@@ -37,6 +37,13 @@ rcm_cli_test(localize_pairs_unknown_image 1
 rcm_cli_test(localize_missing_map_images 1 "rcm: error: .*map image folder .*no_photos does not exist"
              COMMAND localize ${loc}/map --map-images ${loc}/no_photos --queries ${loc}/queries.txt
                      --output ${loc}/r5.txt)
+rcm_cli_test(localize_keypoints_need_rcm 1
+             "rcm: error: .*correspondences 'keypoints' \\(given source keypoints\\) needs method rcm or rcm-lite, not sift"
+             COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
+                     --correspondences keypoints --output ${loc}/r6.txt)
+rcm_cli_test(localize_bad_correspondences nonzero "--correspondences"
+             COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
+                     --correspondences nearest --output ${loc}/r7.txt)
 rcm_cli_test(eval_localize_missing 1 "rcm: error: .*results file .*no_results\\.txt does not exist"
              COMMAND eval localize ${loc}/no_results.txt ${loc}/queries.txt)
 rcm_cli_test(eval_localize_bad_line 1

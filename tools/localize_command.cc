@@ -112,8 +112,13 @@ void AddLocalizeCommand(CLI::App& app) {
   cmd->add_option("--weights", o.matcher.weights,
                   "RCM or ALIKE weights (default: the shipped model; ALIKE: "
                   "$RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors)");
+  cmd->add_option("--correspondences", o.correspondences,
+                  "2D-3D correspondences: snap (match as usual, then --snap-radius) or keypoints "
+                  "(RCM only: the map image is the source with its triangulated keypoints)")
+      ->check(CLI::IsMember({"keypoints", "snap"}))
+      ->capture_default_str();
   cmd->add_option("--snap-radius", o.snap_radius,
-                  "px: a match takes the 3-D point of the map keypoint this near")
+                  "px: with snap, a match takes the 3-D point of the map keypoint this near")
       ->capture_default_str();
   cmd->add_option("--max-error", o.pose.max_reprojection_error, "PnP inlier threshold, px")
       ->capture_default_str();

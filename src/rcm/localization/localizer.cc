@@ -37,6 +37,11 @@ void LocalizeOptions::Check() const {
   RCM_CHECK(snap_radius > 0 && std::isfinite(snap_radius), "snap radius must be > 0, got ",
             snap_radius);
   RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+  RCM_CHECK(correspondences == "keypoints" || correspondences == "snap",
+            "correspondences must be keypoints or snap, got '", correspondences, "'");
+  RCM_CHECK(correspondences != "keypoints" || IsRcm(ParseMatcherMethod(method)),
+            "correspondences 'keypoints' (given source keypoints) needs method rcm or rcm-lite, "
+            "not ", method);
   RCM_CHECK(!(resume && overwrite), "--resume and --overwrite exclude each other");
   MatcherOptions m = matcher;
   m.method = ParseMatcherMethod(method);
@@ -177,6 +182,7 @@ class QueryLocalizer {
     so.matcher = o.matcher;
     so.cache_images = o.cache_images;
     matcher_ = CreateImageSetMatcher(paths, so);
+    given_keypoints_ = o.correspondences == "keypoints";
   }
 
   // The map images to match query q with, by retrieval.
@@ -221,10 +227,15 @@ class QueryLocalizer {
     std::vector<cv::Point3d> world_points;
     for (const int m : retrieved) {
       r->retrieved.push_back(map_.images[m].name);
-      const Matches matches = matcher_->Match(m, qi);
+      // Given keypoints: each match's map point is one of them (up to the
+      // pixel conversions' rounding), found within a hundredth of a pixel.
+      const Matches matches = given_keypoints_
+                                  ? matcher_->MatchWithSourceKeypoints(m, qi, map_.images[m].keypoints)
+                                  : matcher_->Match(m, qi);
+      const double radius = given_keypoints_ ? 0.01 : o_.snap_radius;
       r->matches += static_cast<int64_t>(matches.size());
       for (size_t k = 0; k < matches.size(); ++k) {
-        const int p = NearestPoint(map_.images[m], matches.points0[k], o_.snap_radius);
+        const int p = NearestPoint(map_.images[m], matches.points0[k], radius);
         if (p < 0) continue;
         image_points.push_back(matches.points1[k]);
         const Vec3& X = map_.images[m].points[p];
@@ -252,6 +263,7 @@ class QueryLocalizer {
   const LocalizationMap& map_;
   const std::vector<Query>& queries_;
   std::unique_ptr<ImageSetMatcher> matcher_;
+  bool given_keypoints_ = false;
   std::vector<std::vector<float>> map_descriptors_;
 };
 
@@ -287,6 +299,7 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   settings["pairs"] = o.pairs;
   settings["retrieval"] = o.retrieval;
   settings["snap_radius"] = o.snap_radius;
+  settings["correspondences"] = o.correspondences;
   settings["camera"] = o.camera;
   settings["pose"] = {{"max_reprojection_error", o.pose.max_reprojection_error},
                       {"min_inliers", o.pose.min_inliers},

@@ -49,8 +49,16 @@ struct LocalizeOptions {
   std::string method = "rcm";
   // The matcher's settings (weights empty: the shipped model).
   MatcherOptions matcher;
-  // A match's map-side point takes the 3-D point of the nearest triangulated
-  // keypoint within this many pixels.
+  // How matches become 2D-3D correspondences:
+  //   keypoints  RCM's semi-sparse form: the map image is the source with its
+  //              triangulated keypoints as the source keypoints, the query
+  //              the dense target, so every match lands on a 3-D point;
+  //   snap       match as usual; a match's map-side point takes the 3-D point
+  //              of the nearest triangulated keypoint within snap_radius.
+  // snap is the default: on entry-P10 (docs/localization.md) keypoints gave
+  // RCM as many inliers and no better poses (its map keypoints are matched
+  // points, often not detector maxima, whose descriptors match less well).
+  std::string correspondences = "snap";
   double snap_radius = 3.0;
   // The pose solver.
   AbsolutePoseOptions pose;

@@ -28,4 +28,8 @@ std::unique_ptr<ImageSetMatcher> CreateImageSetMatcher(const std::vector<std::st
   return CreateFeatureImageSetMatcher(paths, o);
 }
 
+Matches ImageSetMatcher::MatchWithSourceKeypoints(int, int, const std::vector<Point2f>&) {
+  RCM_THROW(Name(), " has no matching with given source keypoints (RCM's semi-sparse form only)");
+}
+
 }  // namespace rcm

@@ -45,6 +45,11 @@ class ImageSetMatcher {
   // Matches image i with image j of the set (indices into the paths given).
   // Throws rcm::Error on a bad index or an image that cannot be read.
   virtual Matches Match(int i, int j) = 0;
+  // RCM's semi-sparse form with image i's keypoints given (in its pixels)
+  // instead of detected: image i is the source, every match's points0 is one
+  // of `keypoints_i` (those outside the image dropped). Other methods have
+  // no such form: throws rcm::Error naming the method.
+  virtual Matches MatchWithSourceKeypoints(int i, int j, const std::vector<Point2f>& keypoints_i);
   // The image's own detected keypoints, in its pixels: for RCM the keypoints
   // it would take as the source of a pair (detector, NMS, top max_keypoints);
   // for the classical methods and ALIKE its features' positions.

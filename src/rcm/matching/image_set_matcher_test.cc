@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 
 #include "rcm/io/image.h"
@@ -85,6 +86,52 @@ TEST(ImageSetMatcher, RcmLiteEqualsThePlainMatcher) {
   o.resize_long_side = 320;
   o.max_keypoints = 512;
   CheckAgainstPlain(o);
+}
+
+// RCM's semi-sparse form with given source keypoints: given the image's own
+// detected keypoints, it is the plain matching of an unswitched pair; every
+// match's source point is one of the given keypoints; a pair the switcher
+// would switch keeps image 0 as the source; SIFT has no such form.
+TEST(ImageSetMatcher, RcmWithGivenSourceKeypoints) {
+  if (!fs::exists(kSamples / "box.png")) GTEST_SKIP() << "opencv-doc samples missing";
+  MatcherOptions o;
+  o.method = MatcherMethod::kRcm;
+  o.resize_long_side = 320;
+  o.max_keypoints = 512;
+  ImageSetMatcherOptions so;
+  so.matcher = o;
+  auto set = CreateImageSetMatcher(SampleSet(), so);
+  for (const auto& [i, j] : {std::pair<int, int>{0, 1}, {1, 0}}) {
+    const Matches plain = set->Match(i, j);
+    const std::vector<Point2f> detected = set->Keypoints(i);
+    const Matches given = set->MatchWithSourceKeypoints(i, j, detected);
+    EXPECT_FALSE(given.switched);
+    if (!plain.switched) {
+      ExpectSame(given, plain, "detected keypoints given");
+    } else {
+      EXPECT_GT(given.size(), 0u) << "switched pair, image " << i << " kept as the source";
+    }
+    // A subset at sub-pixel positions: the matches' source points are among them.
+    std::vector<Point2f> some;
+    for (size_t k = 0; k < detected.size(); k += 3) some.push_back({detected[k].x + 0.3f, detected[k].y - 0.4f});
+    some.push_back({-50.f, 10.f});  // outside the image: dropped
+    const Matches m = set->MatchWithSourceKeypoints(i, j, some);
+    ASSERT_GT(m.size(), 0u);
+    for (size_t k = 0; k < m.size(); ++k) {
+      double best = 1e9;
+      for (const Point2f& p : some) {
+        best = std::min<double>(best, std::hypot(p.x - m.points0[k].x, p.y - m.points0[k].y));
+      }
+      ASSERT_LT(best, 1e-3) << "match " << k << " is not on a given keypoint";
+    }
+  }
+  EXPECT_EQ(set->MatchWithSourceKeypoints(0, 1, {}).size(), 0u) << "no keypoints, no matches";
+  MatcherOptions sift;
+  sift.method = MatcherMethod::kSift;
+  so.matcher = sift;
+  auto sift_set = CreateImageSetMatcher(SampleSet(), so);
+  testing::ExpectError([&] { sift_set->MatchWithSourceKeypoints(0, 1, {{1.f, 1.f}}); },
+                       "sift has no matching with given source keypoints");
 }
 
 TEST(ImageSetMatcher, UnreadableImageIsAnError) {

@@ -190,6 +190,24 @@ class RcmImageSetMatcher : public ImageSetMatcher {
         {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
     return ToMatches(out, a.image, b.image, matcher_.max_fine_std());
   }
+  Matches MatchWithSourceKeypoints(int i, int j,
+                                   const std::vector<Point2f>& keypoints_i) override {
+    ++stats_.pairs;
+    torch::InferenceMode guard;
+    const Entry a = Get(i);
+    const Entry b = Get(j);
+    // Caller pixels to network pixels: x_net = (x + 0.5) / scale - 0.5.
+    auto xy = torch::empty({static_cast<int64_t>(keypoints_i.size()), 2}, torch::kFloat);
+    auto acc = xy.accessor<float, 2>();
+    for (size_t k = 0; k < keypoints_i.size(); ++k) {
+      acc[k][0] = static_cast<float>((keypoints_i[k].x + 0.5) / a.image.scale_x - 0.5);
+      acc[k][1] = static_cast<float>((keypoints_i[k].y + 0.5) / a.image.scale_y - 0.5);
+    }
+    const auto out = matcher_.model()->MatchWithKeypoints(
+        a.features, b.features, xy.to(matcher_.device()), matcher_.inference(),
+        {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
+    return ToMatches(out, a.image, b.image, matcher_.max_fine_std());
+  }
   std::vector<Point2f> Keypoints(int i) override {
     torch::InferenceMode guard;
     const Entry& e = Get(i);

@@ -69,10 +69,11 @@ void SetEmptyMatches(PairOutput& out, const torch::TensorOptions& float_options)
 
 PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatures& f1,
                                        const torch::Tensor& switch_probs, ImageSize valid0,
-                                       ImageSize valid1, const InferenceOptions& options) {
+                                       ImageSize valid1, const InferenceOptions& options,
+                                       const torch::Tensor& given0) {
   PairOutput out;
   out.switch_probs = switch_probs;
-  out.switched = switch_probs[0].item<float>() > 0.5f;
+  out.switched = !given0.defined() && switch_probs[0].item<float>() > 0.5f;
   const ImageFeatures& src = out.switched ? f1 : f0;
   const ImageFeatures& tgt = out.switched ? f0 : f1;
   const ImageSize valid_s = out.switched ? valid1 : valid0;
@@ -82,9 +83,20 @@ PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatu
   const int64_t c = config.coarse_stride();
   const auto fopts = src.scores.options();
 
-  // §4 sparse branch.
-  const Keypoints kp =
-      SelectKeypoints(src.scores.select(0, 0), valid_s.height, valid_s.width, options);
+  // §4 sparse branch: detected, or given (inside the valid region, with the
+  // detector's score at the nearest pixel).
+  Keypoints kp;
+  if (given0.defined()) {
+    const auto xy = given0.to(fopts);
+    const auto x = xy.select(1, 0), y = xy.select(1, 1);
+    const auto inside = (x >= 0) & (y >= 0) & (x <= valid_s.width - 1) & (y <= valid_s.height - 1);
+    kp.xy = xy.index({inside}).contiguous();
+    const auto px = kp.xy.select(1, 0).round().to(torch::kLong);
+    const auto py = kp.xy.select(1, 1).round().to(torch::kLong);
+    kp.scores = src.scores.select(0, 0).index({py, px});
+  } else {
+    kp = SelectKeypoints(src.scores.select(0, 0), valid_s.height, valid_s.width, options);
+  }
   out.keypoints0 = kp.xy;
   out.scores0 = kp.scores;
   // §5 dense branch: the grid of the target, its scores and padding mask.
@@ -233,6 +245,22 @@ PairOutput RcmModelImpl::MatchExtracted(const ImageFeatures& f0, const ImageFeat
   if (valid1.height == 0) valid1 = {f1.scores.size(1), f1.scores.size(2)};
   const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
   return MatchFeatures(f0, f1, probs[0], valid0, valid1, options);
+}
+
+PairOutput RcmModelImpl::MatchWithKeypoints(const ImageFeatures& f0, const ImageFeatures& f1,
+                                            const torch::Tensor& keypoints0,
+                                            const InferenceOptions& options, ImageSize valid0,
+                                            ImageSize valid1) {
+  options.Check();
+  RCM_CHECK(f0.scores.defined() && f1.scores.defined() && f0.scores.size(0) == 1 &&
+                f1.scores.size(0) == 1,
+            "MatchWithKeypoints takes the features of one image each");
+  RCM_CHECK(keypoints0.dim() == 2 && keypoints0.size(1) == 2,
+            "MatchWithKeypoints: keypoints0 must be [N, 2], got ", keypoints0.sizes());
+  if (valid0.height == 0) valid0 = {f0.scores.size(1), f0.scores.size(2)};
+  if (valid1.height == 0) valid1 = {f1.scores.size(1), f1.scores.size(2)};
+  const auto probs = extractor->EstimateScale(f0.cDa, f1.cDa);
+  return MatchFeatures(f0, f1, probs[0], valid0, valid1, options, keypoints0);
 }
 
 Variant DetectVariant(const std::map<std::string, torch::Tensor>& weights) {

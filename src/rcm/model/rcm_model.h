@@ -70,6 +70,17 @@ struct RcmModelImpl : torch::nn::Module {
                             const InferenceOptions& options, ImageSize valid0 = {},
                             ImageSize valid1 = {});
 
+  // The semi-sparse form with the source's keypoints given instead of
+  // detected (rcm localize: a map image's triangulated keypoints, so that
+  // every match lands on a 3-D point): image 0 is the source whatever the
+  // view switcher says (switch_probs still reports it; switched is false).
+  // keypoints0 [N, 2] (x, y) in network pixels of image 0; those outside
+  // its valid region are dropped. Scores are the detector's at the nearest
+  // pixel. Matches' source points are the given keypoints exactly.
+  PairOutput MatchWithKeypoints(const ImageFeatures& f0, const ImageFeatures& f1,
+                                const torch::Tensor& keypoints0, const InferenceOptions& options,
+                                ImageSize valid0 = {}, ImageSize valid1 = {});
+
   // §6: position encoding and attention. desc* [1, 256, N*], keypoints [N*, 2],
   // scores [N*], image sizes for normalisation, mask1 [1, N1] or undefined.
   std::pair<torch::Tensor, torch::Tensor> Attend(
@@ -102,9 +113,11 @@ struct RcmModelImpl : torch::nn::Module {
   // decoder on a bfloat16 copy (made on first use and again whenever
   // `extractor`'s weights change); all outputs float32.
   ImageFeatures RunExtractor(const torch::Tensor& images, const InferenceOptions& options);
+  // given0 defined: MatchWithKeypoints' source keypoints (no switch).
   PairOutput MatchFeatures(const ImageFeatures& f0, const ImageFeatures& f1,
                            const torch::Tensor& switch_probs, ImageSize valid0, ImageSize valid1,
-                           const InferenceOptions& options);
+                           const InferenceOptions& options,
+                           const torch::Tensor& given0 = torch::Tensor());
 
   // RunExtractor's bfloat16 copy (not a registered submodule: not saved,
   // loaded or trained) and the fingerprint of the weights it was made from.
