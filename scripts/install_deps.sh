@@ -34,5 +34,6 @@ fi
 # Debian's Chromium and downloads no browser of its own. Without npm the test
 # is skipped with a message.
 if command -v npm >/dev/null; then
-  (cd "$(dirname "$0")/../tests/browser" && npm ci --no-audit --no-fund --loglevel=error)
+  (cd "$(dirname "$0")/../tests/browser" && npm ci --no-audit --no-fund --loglevel=error) ||
+    echo "install_deps: npm ci failed in tests/browser; the browser test will be skipped" >&2
 fi
