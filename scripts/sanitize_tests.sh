@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
 # The tests under AddressSanitizer and UndefinedBehaviorSanitizer (issue 12),
-# in build-asan/ (clang): by default the I/O, geometry, matching and sfm
-# suites, which CI runs next to the normal build within its time budget; pass
+# in build-asan/ (clang): by default the I/O, geometry, matching, sfm and
+# serve (HTTP) suites, which CI runs next to the normal build within its
+# time budget; pass
 # a ctest regex for others ("." for all, "^(model|train|eval|tools)/" for the
 # rest; docs/robustness.md reports both).
 #   bash scripts/sanitize_tests.sh [CTEST_REGEX]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-regex="${1:-^(io|geometry|matching|sfm)/}"
-targets=$(grep -ohE 'rcm_add_test\((io|geometry|matching|sfm|model|train|eval) [a-z_]+' src/rcm/*/CMakeLists.txt |
+regex="${1:-^(io|geometry|matching|sfm|serve)/}"
+targets=$(grep -ohE 'rcm_add_test\((io|geometry|matching|sfm|serve|model|train|eval) [a-z_]+' src/rcm/*/CMakeLists.txt |
   awk '{sub(/rcm_add_test\(/, "", $1); print $1 "_" $2 "_test"}')
-if [ "$regex" = "^(io|geometry|matching|sfm)/" ]; then
-  targets=$(echo "$targets" | grep -E "^(io|geometry|matching|sfm)_")
+if [ "$regex" = "^(io|geometry|matching|sfm|serve)/" ]; then
+  targets=$(echo "$targets" | grep -E "^(io|geometry|matching|sfm|serve)_")
 else
   targets="$targets rcm"  # the tools/ tests run the rcm command line
 fi
