@@ -351,9 +351,9 @@ nlohmann::json MatchService::Match(const MatchRequest& request, const std::strin
                                   std::to_string(options_.retry_after_seconds) + " s");
     }
     // The caller waits for the answer, so the request outlives the job.
-    std::packaged_task<nlohmann::json()> job(
-        [this, &request, &request_id, admitted] { return Run(request, request_id, admitted); });
-    answer = job.get_future();
+    Job job{[this, &request, &request_id, admitted] { return Run(request, request_id, admitted); },
+            {}};
+    answer = job.answer.get_future();
     jobs_.push_back(std::move(job));
   }
   job_ready_.notify_one();
@@ -362,7 +362,7 @@ nlohmann::json MatchService::Match(const MatchRequest& request, const std::strin
 
 void MatchService::WorkerLoop() {
   for (;;) {
-    std::packaged_task<nlohmann::json()> job;
+    Job job;
     {
       std::unique_lock<std::mutex> lock(load_mutex_);
       job_ready_.wait(lock, [&] { return stopping_ || !jobs_.empty(); });
@@ -371,9 +371,24 @@ void MatchService::WorkerLoop() {
       jobs_.pop_front();
       ++running_;
     }
-    job();
-    std::lock_guard<std::mutex> lock(load_mutex_);
-    --running_;
+    nlohmann::json result;
+    std::exception_ptr error;
+    try {
+      result = job.work();
+    } catch (...) {
+      error = std::current_exception();
+    }
+    // The worker is free before its client hears back, so that the client's
+    // next request is never refused for the slot it has just left.
+    {
+      std::lock_guard<std::mutex> lock(load_mutex_);
+      --running_;
+    }
+    if (error) {
+      job.answer.set_exception(error);
+    } else {
+      job.answer.set_value(std::move(result));
+    }
   }
 }
 

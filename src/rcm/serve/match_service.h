@@ -163,7 +163,11 @@ class MatchService {
   // Admission and the workers: jobs_ waits for a worker; running_ are on one.
   mutable std::mutex load_mutex_;
   std::condition_variable job_ready_;
-  std::deque<std::packaged_task<nlohmann::json()>> jobs_;
+  struct Job {
+    std::function<nlohmann::json()> work;
+    std::promise<nlohmann::json> answer;
+  };
+  std::deque<Job> jobs_;
   int running_ = 0;
   bool stopping_ = false;
   std::vector<std::thread> workers_;
