@@ -122,6 +122,7 @@ void RunMatchPairs(const MatchCommandOptions& o) {
     HlocExportOptions h;
     h.pairs_file = o.pairs;
     h.match_dir = o.output_dir;
+    h.extension = "." + o.format;
     h.features_path = (std::filesystem::path(o.output_dir) / "features.h5").string();
     h.matches_path = (std::filesystem::path(o.output_dir) / "matches.h5").string();
     const HlocExportResult e = ExportHloc(h);

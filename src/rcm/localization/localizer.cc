@@ -182,7 +182,6 @@ class QueryLocalizer {
     so.matcher = o.matcher;
     so.cache_images = o.cache_images;
     matcher_ = CreateImageSetMatcher(paths, so);
-    given_keypoints_ = o.correspondences == "keypoints";
   }
 
   // The map images to match query q with, by retrieval.
@@ -229,10 +228,11 @@ class QueryLocalizer {
       r->retrieved.push_back(map_.images[m].name);
       // Given keypoints: each match's map point is one of them (up to the
       // pixel conversions' rounding), found within a hundredth of a pixel.
-      const Matches matches = given_keypoints_
-                                  ? matcher_->MatchWithSourceKeypoints(m, qi, map_.images[m].keypoints)
-                                  : matcher_->Match(m, qi);
-      const double radius = given_keypoints_ ? 0.01 : o_.snap_radius;
+      const bool given = o_.correspondences == "keypoints";
+      const Matches matches =
+          given ? matcher_->MatchWithSourceKeypoints(m, qi, map_.images[m].keypoints)
+                : matcher_->Match(m, qi);
+      const double radius = given ? 0.01 : o_.snap_radius;
       r->matches += static_cast<int64_t>(matches.size());
       for (size_t k = 0; k < matches.size(); ++k) {
         const int p = NearestPoint(map_.images[m], matches.points0[k], radius);
@@ -263,7 +263,6 @@ class QueryLocalizer {
   const LocalizationMap& map_;
   const std::vector<Query>& queries_;
   std::unique_ptr<ImageSetMatcher> matcher_;
-  bool given_keypoints_ = false;
   std::vector<std::vector<float>> map_descriptors_;
 };
 

@@ -459,7 +459,9 @@ nlohmann::json MatchService::Methods() const {
     }
     methods.push_back(std::move(entry));
   }
+  // The defaults are the option structs' own, so that they cannot drift.
   const MatcherOptions plain;
+  const MatchRequest request;
   return {{"methods", methods},
           {"fields", MatchRequestFields()},
           {"defaults",
@@ -471,8 +473,8 @@ nlohmann::json MatchService::Methods() const {
             {"match_threshold", nullptr},
             {"max_fine_std", nullptr},
             {"ratio", plain.ratio},
-            {"ransac", "homography"},
-            {"ransac_threshold", 3.0}}},
+            {"ransac", GeometryModelName(request.ransac)},
+            {"ransac_threshold", request.ransac_threshold}}},
           {"limits",
            {{"max_pixels", options_.max_pixels},
             {"max_resize", options_.max_resize},

@@ -77,9 +77,7 @@ class H5Writer {
   void Finish() {
     groups_.clear();
     RCM_CHECK(H5Fflush(file_, H5F_SCOPE_GLOBAL) >= 0, "HDF5: cannot flush ", tmp_);
-    finished_ = true;
   }
-  ~H5Writer() = default;
   // After the file is closed (the writer destroyed): the rename.
   static void Commit(const std::string& path) {
     std::error_code ec;
@@ -92,7 +90,6 @@ class H5Writer {
   H5Id file_;
   H5Id lcpl_;
   std::map<std::string, std::unique_ptr<H5Id>> groups_;
-  bool finished_ = false;
 };
 
 // HDF5 prints every failed call's stack to stderr by default; errors here
@@ -118,6 +115,8 @@ void HlocExportOptions::Check() const {
             "match_dir are needed");
   RCM_CHECK(!features_path.empty() && !matches_path.empty() && features_path != matches_path,
             "HlocExportOptions: features_path and matches_path must be two files");
+  RCM_CHECK(extension == ".txt" || extension == ".json",
+            "HlocExportOptions.extension must be .txt or .json, got '", extension, "'");
   tracks.Check();
 }
 
@@ -146,13 +145,9 @@ HlocExportResult ExportHloc(const HlocExportOptions& options) {
   for (const PairLine& p : file.pairs) {
     const std::string key = HlocPairKey(p.name0, p.name1);
     if (!keys.insert(key).second) continue;  // a repeated line
-    const auto match = ReadCompleteMatchFile(
-        (fs::path(options.match_dir) / PairMatchFileName(p.name0, p.name1, ".txt")).string());
-    const auto json = match ? std::nullopt
-                            : ReadCompleteMatchFile((fs::path(options.match_dir) /
-                                                     PairMatchFileName(p.name0, p.name1, ".json"))
-                                                        .string());
-    const std::optional<MatchFile>& m = match ? match : json;
+    const std::optional<MatchFile> m = ReadCompleteMatchFile(
+        (fs::path(options.match_dir) / PairMatchFileName(p.name0, p.name1, options.extension))
+            .string());
     if (!m) {
       ++r.missing;
       continue;

@@ -25,6 +25,8 @@ struct HlocExportOptions {
   // (not read), and the folder of its match files (PairMatchFileName).
   std::string pairs_file;
   std::string match_dir;
+  // The match files' format, as the run wrote them: ".txt" or ".json".
+  std::string extension = ".txt";
   // The files written (replaced when they exist; each whole or not at all).
   std::string features_path;
   std::string matches_path;
