@@ -9,10 +9,14 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 regex="${1:-^(io|geometry|matching|sfm|serve)/}"
+exclude='^$'  # nothing, unless the default set (below)
 targets=$(grep -ohE 'rcm_add_test\((io|geometry|matching|sfm|serve|model|train|eval) [a-z_]+' src/rcm/*/CMakeLists.txt |
   awk '{sub(/rcm_add_test\(/, "", $1); print $1 "_" $2 "_test"}')
 if [ "$regex" = "^(io|geometry|matching|sfm|serve)/" ]; then
   targets=$(echo "$targets" | grep -E "^(io|geometry|matching|sfm|serve)_")
+  # These two start the rcm command line, which the default set does not
+  # build (an ASan build of it costs CI minutes); the full set runs them.
+  exclude='^serve/(browser_page|load_8_clients_60s)$'
 else
   targets="$targets rcm"  # the tools/ tests run the rcm command line
 fi
@@ -20,4 +24,4 @@ bash scripts/build_asan.sh $targets
 # Leak checking is off: LibTorch keeps allocations for the process's lifetime.
 export ASAN_OPTIONS="detect_leaks=0:allocator_may_return_null=1"
 export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1"
-ctest --test-dir build-asan -R "$regex" --output-on-failure -j2 --timeout 1500
+ctest --test-dir build-asan -R "$regex" -E "$exclude" --output-on-failure -j2 --timeout 1500
