@@ -63,3 +63,10 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                        --output ${base_out}/calibrated_std.safetensors --match-threshold 0.15
                        --max-fine-std 0.7 --force)
 endif()
+
+# scripts/transplant_to_lite.py: an RCM-Lite start from a trained RCM model,
+# checked on the parity models and loaded by rcm match (skips without ../shared).
+add_test(NAME tools/transplant_to_lite
+         COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/train/transplant_to_lite_test.py
+                 --rcm $<TARGET_FILE:rcm> --work ${train_out}/transplant)
+set_tests_properties(tools/transplant_to_lite PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
