@@ -66,6 +66,10 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   rcm_cli_test(bad_resize 1 "--resize takes" COMMAND match --method sift --resize big a.png b.png)
   rcm_cli_test(bad_max_fine_std nonzero "--max-fine-std"
                COMMAND match --max-fine-std -1 a.png b.png)
+  rcm_cli_test(bad_scale_search 1 "rcm: error: .*--scale-search takes 'none' or factors > 1.*got '1,4'"
+               COMMAND match --method sift --scale-search 1,4 a.png b.png)
+  rcm_cli_test(scale_search_with_pairs 1 "rcm: error: .*--scale-search matches two images"
+               COMMAND match --method sift --scale-search 2 --pairs p.txt --images . --output-dir x)
 
   set(RCM_SAMPLES /usr/share/doc/opencv-doc/examples/data)
   if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
@@ -73,6 +77,9 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
                  FILES ${out}/graf_sift.txt ${out}/graf_sift.png
                  COMMAND match --method sift ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
                          --output ${out}/graf_sift.txt --viz ${out}/graf_sift.png)
+    rcm_cli_test(match_scale_search 0 "sift: [1-9][0-9]* matches"
+                 COMMAND match --method sift --scale-search 2 ${RCM_SAMPLES}/graf1.png
+                         ${RCM_SAMPLES}/graf3.png)
     rcm_cli_test(match_orb_json 0 "orb: [0-9]+ matches" FILES ${out}/graf_orb.json
                  COMMAND match --method orb --threads 1 --resize 640 ${RCM_SAMPLES}/graf1.png
                          ${RCM_SAMPLES}/graf3.png --output ${out}/graf_orb.json)

@@ -123,8 +123,8 @@ void PrintModel(const ModelCeiling& m, const std::string& what) {
             << " pairs at 2-6x scale change).\n";
 }
 
-// (Not rcm/eval/report.h's WriteJsonFile: that header's eval HomographyPair
-// clashes with the training one.)
+// (Not rcm/eval/report.h's WriteJsonFile: this command is also built against
+// rcm_core alone, without OpenCV, for the GPU machine.)
 void WriteJson(const std::string& path, const nlohmann::ordered_json& json) {
   std::ofstream out(path);
   RCM_CHECK(out.good(), "cannot write --json ", path);

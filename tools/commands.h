@@ -4,6 +4,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace CLI {
 class App;
@@ -27,6 +28,11 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 // weights' own calibrated bound, else keeps every match. Shared by `rcm
 // match`, `rcm eval` and `rcm sfm` (defined in tools/match_command.cc).
 void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std);
+
+// Adds `--scale-search none|F1,F2,...` to `cmd`, writing *factors
+// (MatcherOptions::scale_search, rcm/matching/scale_search.h). Shared by `rcm
+// match` and `rcm eval` (defined in tools/match_command.cc).
+void AddScaleSearchOption(CLI::App* cmd, std::vector<double>* factors);
 
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
 // MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`

@@ -14,6 +14,7 @@
 #include "rcm/io/image.h"
 #include "rcm/io/match_io.h"
 #include "rcm/matching/matcher.h"
+#include "rcm/matching/scale_search.h"
 #include "rcm/sfm/hloc_export.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
@@ -37,6 +38,14 @@ void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std) {
          "window (default: the weights' calibrated bound, else 0; 0 keeps every match; 0.75 "
          "trades half the matches for pixel accuracy)")
       ->check(CLI::NonNegativeNumber);
+}
+
+void AddScaleSearchOption(CLI::App* cmd, std::vector<double>* factors) {
+  cmd->add_option_function<std::string>(
+      "--scale-search", [factors](const std::string& v) { *factors = ParseScaleFactors(v); },
+      "Match again with the larger-scale image shrunk by each factor (e.g. 2,4; RCM: its "
+      "source image) and keep the pass with the most epipolar inliers, or 'none' (default: "
+      "none; one more match per factor)");
 }
 
 void AddPrecisionOption(CLI::App* cmd, Precision* precision) {
@@ -142,6 +151,8 @@ void RunMatch(MatchCommandOptions o) {
   o.matcher.resize_long_side = ParseResize(o.resize);
   o.matcher.threads = ThreadsOrAllCpus(o.matcher.threads);
   o.matcher.Check();
+  RCM_CHECK(o.pairs.empty() || o.matcher.scale_search.empty(),
+            "--scale-search matches two images; it does not apply to --pairs yet");
   if (!o.pairs.empty()) return RunMatchPairs(o);
   RCM_CHECK(!o.image0.empty() && !o.image1.empty(),
             "give two images (rcm match IMAGE0 IMAGE1) or a pairs list (--pairs FILE)");
@@ -208,6 +219,7 @@ void AddMatchCommand(CLI::App& app) {
   AddMatchThresholdOption(cmd, &o->matcher.match_threshold);
   AddMaxFineStdOption(cmd, &o->matcher.max_fine_std);
   AddPrecisionOption(cmd, &o->matcher.precision);
+  AddScaleSearchOption(cmd, &o->matcher.scale_search);
   cmd->add_option("--resize", o->resize,
                   "Resize so the long side has this many pixels, or 'none' (matches are "
                   "reported in the given images' pixels)")

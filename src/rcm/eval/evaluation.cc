@@ -170,6 +170,10 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     } else {
       s << " max_features=" << row.options.max_features << " ratio=" << row.options.ratio;
     }
+    // Only when set, as precision above.
+    for (std::size_t i = 0; i < row.options.scale_search.size(); ++i) {
+      s << (i == 0 ? " scale_search=" : ",") << row.options.scale_search[i];
+    }
     row.settings = s.str();
     rows.push_back(row);
   }

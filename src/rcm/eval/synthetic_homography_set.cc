@@ -151,7 +151,7 @@ SyntheticHomographySet WriteSyntheticHomographySet(const PhotoPack& photos, cons
                                                      static_cast<uint64_t>(options.kind) * 7919ULL +
                                                      static_cast<uint64_t>(i) * 104729ULL + 1);
     const int64_t index = i % usable->size();
-    const HomographyPair hp = source.Generate(index, g);
+    const GeneratedHomographyPair hp = source.Generate(index, g);
     char name[64];
     std::snprintf(name, sizeof(name), "%s%03d", Prefix(options.kind).c_str(), i);
     const fs::path seq = dir / name;

@@ -57,9 +57,8 @@ TEST_F(SyntheticHomographySetTest, WritesPairsInTheHPatchesLayout) {
     ASSERT_EQ(set.pairs.size(), 3u);
     EXPECT_EQ(set.photos_used, 2);  // the 300x400 photo is skipped
     EXPECT_EQ(set.photos_skipped, 1);
-    // The benchmark's layout (rcm/eval/homography_benchmark.h reads it; its
-    // HomographyPair shares a name with the generator's, so it is not
-    // included here): one folder per pair, with HPatches' subset prefix.
+    // The benchmark's layout (rcm/eval/homography_benchmark.h reads it): one
+    // folder per pair, with HPatches' subset prefix.
     const std::string prefix = kind == SyntheticPairKind::kViewpoint ? "v_synth_"
                                : kind == SyntheticPairKind::kScale   ? "s_synth_"
                                                                      : "i_synth_";

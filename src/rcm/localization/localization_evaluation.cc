@@ -21,21 +21,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-cv::Matx33d ToCv(const Mat3& m) {
-  cv::Matx33d r;
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) r(i, j) = m[i][j];
-  }
-  return r;
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return std::numeric_limits<double>::infinity();
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
-}
-
 // The query names of RESULTS.log.jsonl, in order, or empty when it is absent.
 std::vector<std::string> LoggedQueries(const fs::path& results) {
   std::vector<std::string> names;
@@ -93,7 +78,7 @@ LocalizationEvaluation EvaluateLocalization(const fs::path& results_path,
     e.alignment_inliers = static_cast<int>(std::count(r.inliers.begin(), r.inliers.end(), true));
     e.aligned = true;
   }
-  const cv::Matx33d Ra = ToCv(align.R);
+  const cv::Matx33d Ra = ToMatx(align.R);
   const double inf = std::numeric_limits<double>::infinity();
   std::vector<double> pos, rot;
   for (const std::string& name : names) {
@@ -111,7 +96,7 @@ LocalizationEvaluation EvaluateLocalization(const fs::path& results_path,
           std::sqrt((c[0] - cg[0]) * (c[0] - cg[0]) + (c[1] - cg[1]) * (c[1] - cg[1]) +
                     (c[2] - cg[2]) * (c[2] - cg[2]));
       // World-to-camera rotation in the ground truth's frame: R·Raᵀ.
-      q.rotation_error_deg = RotationError(ToCv(g->second->pose.R), ToCv(r->second->pose.R) * Ra.t());
+      q.rotation_error_deg = RotationError(ToMatx(g->second->pose.R), ToMatx(r->second->pose.R) * Ra.t());
     }
     e.localized += q.localized;
     pos.push_back(q.position_error_m);
@@ -125,8 +110,8 @@ LocalizationEvaluation EvaluateLocalization(const fs::path& results_path,
     for (const auto& q : e.per_query) ok += q.position_error_m <= m && q.rotation_error_deg <= deg;
     e.recall.push_back(static_cast<double>(ok) / e.queries);
   }
-  e.position_error_median_m = Median(pos);
-  e.rotation_error_median_deg = Median(rot);
+  e.position_error_median_m = MedianOrInfinity(pos);
+  e.rotation_error_median_deg = MedianOrInfinity(rot);
   return e;
 }
 

@@ -8,6 +8,7 @@
 #include "rcm/io/image.h"
 #include "rcm/matching/feature_matcher.h"
 #include "rcm/matching/learned_matchers.h"
+#include "rcm/matching/scale_search.h"
 #include "rcm/util/check.h"
 
 #ifndef RCM_MODELS_DIR
@@ -99,6 +100,11 @@ void MatcherOptions::Check() const {
               resize_long_side);
   }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
+  for (double f : scale_search) {
+    if (!(std::isfinite(f) && f > 1.0)) {
+      RCM_THROW("MatcherOptions.scale_search factors must be > 1, got ", f);
+    }
+  }
   if (precision != Precision::kFloat32 && precision != Precision::kBFloat16) {
     RCM_THROW("MatcherOptions.precision is out of range");
   }
@@ -154,8 +160,18 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   options.Check();
   MatcherOptions o = options;
   if (TakesWeights(o.method) && o.weights.empty()) o.weights = DefaultWeightsPath(o.method);
-  if (TakesWeights(o.method)) return LearnedMatchers().create_matcher(o);
-  return CreateFeatureMatcher(o);
+  ScaleSearchOptions search;
+  search.factors = o.scale_search;
+  search.shrink_source_only = IsRcm(o.method);
+  if (!search.factors.empty()) {
+    // The search resizes before it shrinks; the matcher it wraps must not.
+    search.resize_long_side = o.resize_long_side;
+    o.resize_long_side = 0;
+  }
+  std::unique_ptr<Matcher> matcher =
+      TakesWeights(o.method) ? LearnedMatchers().create_matcher(o) : CreateFeatureMatcher(o);
+  if (search.factors.empty()) return matcher;
+  return CreateScaleSearchMatcher(std::move(matcher), search);
 }
 
 }  // namespace rcm

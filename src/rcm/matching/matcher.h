@@ -6,6 +6,7 @@
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "rcm/matching/matches.h"
 #include "rcm/model/config.h"
@@ -80,6 +81,13 @@ struct MatcherOptions {
   // linears and products in bfloat16 (rcm/model/config.h; CPU only, needs
   // AVX-512 BF16 to be fast). ALIKE and the OpenCV methods ignore it.
   Precision precision = Precision::kFloat32;
+  // Test-time scale search (rcm/matching/scale_search.h): besides the plain
+  // pass, match with the larger-scale image shrunk by each factor (> 1) and
+  // keep the pass with the most epipolar inliers. RCM shrinks its source
+  // (the view switcher's pick), the others each image in turn. Empty: one
+  // pass. Every method; costs one more match per factor (per image without
+  // a switcher).
+  std::vector<double> scale_search;
 
   // --- SIFT / ORB / AKAZE (OpenCV), ALIKE ---
   // Most features per image (SIFT, ORB, ALIKE; AKAZE keeps what it finds).

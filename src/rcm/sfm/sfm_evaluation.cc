@@ -19,18 +19,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-cv::Matx33d ToCv(const Mat3& m) {
-  cv::Matx33d c;
-  for (int i = 0; i < 3; ++i)
-    for (int k = 0; k < 3; ++k) c(i, k) = m[i][k];
-  return c;
-}
-Mat3 FromCv(const cv::Matx33d& c) {
-  Mat3 m;
-  for (int i = 0; i < 3; ++i)
-    for (int k = 0; k < 3; ++k) m[i][k] = c(i, k);
-  return m;
-}
 double Distance(const Vec3& a, const Vec3& b) {
   return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
                    (a[2] - b[2]) * (a[2] - b[2]));
@@ -40,14 +28,28 @@ double RotationAngleDeg(const cv::Matx33d& a, const cv::Matx33d& b) {
   const double c = std::clamp((cv::trace(d) - 1) / 2, -1.0, 1.0);
   return std::acos(c) * 180.0 / M_PI;
 }
-double Median(std::vector<double> v) {
+}  // namespace
+
+cv::Matx33d ToMatx(const Mat3& m) {
+  cv::Matx33d c;
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < 3; ++k) c(i, k) = m[i][k];
+  return c;
+}
+
+Mat3 FromMatx(const cv::Matx33d& c) {
+  Mat3 m;
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < 3; ++k) m[i][k] = c(i, k);
+  return m;
+}
+
+double MedianOrInfinity(std::vector<double> v) {
   if (v.empty()) return std::numeric_limits<double>::infinity();
   std::sort(v.begin(), v.end());
   const size_t n = v.size();
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
-
-}  // namespace
 
 Vec3 Similarity::Apply(const Vec3& x) const {
   Vec3 y{};
@@ -87,7 +89,7 @@ Similarity FitSimilarity(const std::vector<Vec3>& src, const std::vector<Vec3>& 
   const cv::Vec3d t = md - s * (R * ms);
   Similarity out;
   out.s = s;
-  out.R = FromCv(R);
+  out.R = FromMatx(R);
   out.t = {t[0], t[1], t[2]};
   return out;
 }
@@ -125,7 +127,7 @@ RobustSimilarity FitSimilarityRobust(const std::vector<Vec3>& src, const std::ve
     }
     auto r = residuals(T);
     for (double& v : r) v *= v;
-    const double med = Median(r);
+    const double med = MedianOrInfinity(r);
     if (med < best) best = med, best_t = T;
   }
   RCM_CHECK(std::isfinite(best), "no three camera centres span a plane: cannot align");
@@ -156,7 +158,7 @@ RobustSimilarity FitSimilarityFromPoses(const std::vector<CameraPose>& src,
   RCM_CHECK(n >= 2, "aligning cameras by their poses needs 2, got ", n);
   // X_dst = s·Ra·X_src + t makes R_src = R_dst·Ra: each camera's Ra.
   std::vector<cv::Matx33d> ra(n);
-  for (int i = 0; i < n; ++i) ra[i] = ToCv(dst[i].R).t() * ToCv(src[i].R);
+  for (int i = 0; i < n; ++i) ra[i] = ToMatx(dst[i].R).t() * ToMatx(src[i].R);
   int best = 0, best_count = -1;
   for (int i = 0; i < n; ++i) {
     int count = 0;
@@ -211,7 +213,7 @@ RobustSimilarity FitSimilarityFromPoses(const std::vector<CameraPose>& src,
       residual[i] = cv::norm(x - cv::Vec3d(b[0], b[1], b[2]));
       if (in[i]) used.push_back(residual[i]);
     }
-    return Median(used);
+    return MedianOrInfinity(used);
   };
   const double bound = std::max(3 * residuals(), 1e-3);
   std::vector<bool> kept = in;
@@ -223,7 +225,7 @@ RobustSimilarity FitSimilarityFromPoses(const std::vector<CameraPose>& src,
   }
   RobustSimilarity r;
   r.transform.s = s;
-  r.transform.R = FromCv(R);
+  r.transform.R = FromMatx(R);
   r.transform.t = {t[0], t[1], t[2]};
   r.inliers = in;
   return r;
@@ -262,7 +264,7 @@ SfmEvaluation EvaluateSfm(const fs::path& model_dir_in, const fs::path& ground_t
   if (e.registered < 3) return e;
   const RobustSimilarity align = FitSimilarityRobust(src, dst);
   e.alignment_inliers = static_cast<int>(std::count(align.inliers.begin(), align.inliers.end(), true));
-  const cv::Matx33d Ra = ToCv(align.transform.R);
+  const cv::Matx33d Ra = ToMatx(align.transform.R);
   std::vector<double> pos, rot;
   for (size_t i = 0; i < matched.size(); ++i) {
     SfmEvaluation::Camera c;
@@ -271,15 +273,15 @@ SfmEvaluation EvaluateSfm(const fs::path& model_dir_in, const fs::path& ground_t
     c.aligned_centre = align.transform.Apply(src[i]);
     c.position_error_m = Distance(c.aligned_centre, c.gt_centre);
     // World-to-camera rotation of the model in the ground truth's frame: R·Raᵀ.
-    const cv::Matx33d r_model = ToCv(by_name.at(c.name)->pose.R) * Ra.t();
-    c.rotation_error_deg = RotationAngleDeg(r_model, ToCv(matched[i]->pose.R));
+    const cv::Matx33d r_model = ToMatx(by_name.at(c.name)->pose.R) * Ra.t();
+    c.rotation_error_deg = RotationAngleDeg(r_model, ToMatx(matched[i]->pose.R));
     pos.push_back(c.position_error_m);
     rot.push_back(c.rotation_error_deg);
     e.cameras.push_back(c);
   }
-  e.position_error_median_m = Median(pos);
+  e.position_error_median_m = MedianOrInfinity(pos);
   e.position_error_max_m = *std::max_element(pos.begin(), pos.end());
-  e.rotation_error_median_deg = Median(rot);
+  e.rotation_error_median_deg = MedianOrInfinity(rot);
   e.rotation_error_max_deg = *std::max_element(rot.begin(), rot.end());
   for (const auto& p : model.points) e.aligned_points.push_back(align.transform.Apply(p.xyz));
   return e;

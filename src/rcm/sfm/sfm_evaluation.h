@@ -17,6 +17,12 @@
 
 namespace rcm {
 
+// The model's rotation as OpenCV's matrix, and back.
+cv::Matx33d ToMatx(const Mat3& m);
+Mat3 FromMatx(const cv::Matx33d& c);
+// The median of `v`; infinite when `v` is empty (no camera or query scored).
+double MedianOrInfinity(std::vector<double> v);
+
 // X_gt = s·R·X + t.
 struct Similarity {
   double s = 1;

@@ -121,7 +121,7 @@ DrawnPair Draw(const PairSource& source, uint64_t seed, int64_t k) {
   const int64_t index = k % source.size();
   DrawnPair d;
   if (const auto* h = dynamic_cast<const HomographyPairSource*>(&source)) {
-    HomographyPair hp = h->Generate(index, gen);
+    GeneratedHomographyPair hp = h->Generate(index, gen);
     d.pair = std::move(hp.pair);
     d.scale = hp.info.scale;
   } else {

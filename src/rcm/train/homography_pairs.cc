@@ -204,7 +204,7 @@ TrainingPair HomographyPairSource::Get(int64_t index, at::Generator& generator) 
   return Generate(index, generator).pair;
 }
 
-HomographyPair HomographyPairSource::Generate(int64_t index, at::Generator& generator) const {
+GeneratedHomographyPair HomographyPairSource::Generate(int64_t index, at::Generator& generator) const {
   torch::NoGradGuard no_grad;
   RCM_CHECK(index >= 0 && index < size(), "pair index ", index, " is outside [0, ", size(), ")");
   const PackedPhoto& photo = photos_->photos[index];
@@ -294,7 +294,7 @@ HomographyPair HomographyPairSource::Generate(int64_t index, at::Generator& gene
   auto H = torch::matmul(torch::inverse(A1), A0);
   H = H / H[2][2];
 
-  HomographyPair out;
+  GeneratedHomographyPair out;
   out.pair.image0 = image0.contiguous();
   out.pair.image1 = image1.contiguous();
   const ImageSize size{o.height, o.width};

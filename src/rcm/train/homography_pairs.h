@@ -86,7 +86,7 @@ struct HomographyPairInfo {
   double photo_px_per_output_px[2] = {1.0, 1.0};  // sampling step of each view in the photo
 };
 
-struct HomographyPair {
+struct GeneratedHomographyPair {
   TrainingPair pair;
   HomographyPairInfo info;
 };
@@ -105,7 +105,7 @@ class HomographyPairSource : public PairSource {
   std::string Describe() const override;
 
   // Get plus what was drawn.
-  HomographyPair Generate(int64_t index, at::Generator& generator) const;
+  GeneratedHomographyPair Generate(int64_t index, at::Generator& generator) const;
 
   const HomographyPairOptions& options() const { return options_; }
 

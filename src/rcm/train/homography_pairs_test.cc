@@ -57,7 +57,7 @@ TEST(HomographyPairs, HomographyMapsImage0OntoImage1) {
   auto gen = at::detail::createCPUGenerator(42);
   at::Generator g(gen);
   for (int trial = 0; trial < 6; ++trial) {
-    const HomographyPair hp = source.Generate(0, g);
+    const GeneratedHomographyPair hp = source.Generate(0, g);
     const TrainingPair& pair = hp.pair;
     ASSERT_EQ(pair.image0.sizes(), torch::IntArrayRef({1, 240, 320}));
     ASSERT_EQ(pair.image1.sizes(), torch::IntArrayRef({1, 240, 320}));
@@ -77,7 +77,7 @@ TEST(HomographyPairs, LargeScaleChangesAreExactToo) {
   at::Generator g = at::detail::createCPUGenerator(7);
   int large = 0;
   for (int trial = 0; trial < 12; ++trial) {
-    const HomographyPair hp = source.Generate(0, g);
+    const GeneratedHomographyPair hp = source.Generate(0, g);
     if (std::max(hp.info.scale, 1 / hp.info.scale) < 3) continue;
     ++large;
     EXPECT_LT(WarpError(hp.pair, hp.pair.geometry.H_0to1), 0.02) << "scale " << hp.info.scale;
@@ -100,7 +100,7 @@ TEST(HomographyPairs, ScaleDistributionIsSymmetric) {
   double sum = 0, lo = 1, hi = 1;
   int up = 0;
   for (int i = 0; i < n; ++i) {
-    const HomographyPair hp = source.Generate(0, g);
+    const GeneratedHomographyPair hp = source.Generate(0, g);
     const double s = hp.info.scale;
     sum += std::log(s);
     lo = std::min(lo, s);
@@ -138,12 +138,14 @@ TEST(HomographyPairs, MinScaleBoundsTheScaleChangeFromBelow) {
   int up = 0;
   const int n = 40;
   for (int i = 0; i < n; ++i) {
-    const HomographyPair hp = source.Generate(0, g);
+    const GeneratedHomographyPair hp = source.Generate(0, g);
     const double zoom = std::max(hp.info.scale, 1 / hp.info.scale);
     EXPECT_GE(zoom, 2.0 - 1e-9) << i;
     EXPECT_LE(zoom, 6.0 + 1e-9) << i;
     up += hp.info.scale > 1;
-    if (i < 6) EXPECT_LT(WarpError(hp.pair, hp.pair.geometry.H_0to1), 0.02) << zoom;
+    if (i < 6) {
+      EXPECT_LT(WarpError(hp.pair, hp.pair.geometry.H_0to1), 0.02) << zoom;
+    }
   }
   EXPECT_GT(up, n / 4);
   EXPECT_LT(up, 3 * n / 4);
@@ -215,7 +217,7 @@ TEST(HomographyPairs, SupervisionFindsManyCoarseMatches) {
   const auto grid = torch::meshgrid({ys, xs}, "ij");
   const auto keypoints = torch::stack({grid[1].flatten(), grid[0].flatten()}, 1);
   for (int trial = 0; trial < 5; ++trial) {
-    const HomographyPair hp = source.Generate(0, g);
+    const GeneratedHomographyPair hp = source.Generate(0, g);
     const TrainingPair& pair = hp.pair;
     for (const bool switched : {false, true}) {
       const PairTargets t = SupervisePair(pair.geometry, switched, keypoints, {240, 320},

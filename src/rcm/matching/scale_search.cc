@@ -1,0 +1,166 @@
+#include "rcm/matching/scale_search.h"
+
+#include <cmath>
+#include <sstream>
+#include <utility>
+
+#include <opencv2/imgproc.hpp>
+
+#include "rcm/geometry/epipolar.h"
+#include "rcm/util/check.h"
+
+namespace rcm {
+namespace {
+
+// Fundamental-matrix inliers of `m` (finite points only); 0 below 8 points.
+int EpipolarInliers(const Matches& m, double threshold) {
+  std::vector<cv::Point2d> p0, p1;
+  p0.reserve(m.size());
+  p1.reserve(m.size());
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const Point2f& a = m.points0[i];
+    const Point2f& b = m.points1[i];
+    if (!std::isfinite(a.x) || !std::isfinite(a.y) || !std::isfinite(b.x) || !std::isfinite(b.y)) {
+      continue;
+    }
+    p0.emplace_back(a.x, a.y);
+    p1.emplace_back(b.x, b.y);
+  }
+  if (p0.size() < 8) return 0;
+  FundamentalOptions o;
+  o.ransac.threshold = threshold;
+  const FundamentalResult f = EstimateFundamental(p0, p1, o);
+  return f.success ? f.num_inliers : 0;
+}
+
+// Resizes `image` by 1 / `factor` (area interpolation when shrinking,
+// bilinear when enlarging); *scale_x, *scale_y receive the per-axis factors
+// that map its pixels back: x = (x' + 0.5)·s − 0.5.
+cv::Mat Shrink(const cv::Mat& image, double factor, double* scale_x, double* scale_y) {
+  const int w = std::max(1, static_cast<int>(std::lround(image.cols / factor)));
+  const int h = std::max(1, static_cast<int>(std::lround(image.rows / factor)));
+  *scale_x = static_cast<double>(image.cols) / w;
+  *scale_y = static_cast<double>(image.rows) / h;
+  if (w == image.cols && h == image.rows) return image;
+  cv::Mat out;
+  cv::resize(image, out, cv::Size(w, h), 0, 0, factor > 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
+  return out;
+}
+
+// The factor that brings the long side of `image` to `long_side` (1: kept).
+double ResizeFactor(const cv::Mat& image, int long_side) {
+  if (long_side <= 0) return 1.0;
+  return static_cast<double>(std::max(image.cols, image.rows)) / long_side;
+}
+
+void MapBack(std::vector<Point2f>& points, double sx, double sy) {
+  for (Point2f& p : points) {
+    p.x = static_cast<float>((p.x + 0.5) * sx - 0.5);
+    p.y = static_cast<float>((p.y + 0.5) * sy - 0.5);
+  }
+}
+
+class ScaleSearchMatcher : public Matcher {
+ public:
+  ScaleSearchMatcher(std::unique_ptr<Matcher> inner, ScaleSearchOptions options)
+      : inner_(std::move(inner)), options_(std::move(options)) {
+    RCM_CHECK(inner_ != nullptr, "scale search needs a matcher");
+    options_.Check();
+  }
+  Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
+    return MatchWithScaleSearch(*inner_, image0, image1, options_);
+  }
+  std::string Name() const override { return inner_->Name(); }
+
+ private:
+  std::unique_ptr<Matcher> inner_;
+  ScaleSearchOptions options_;
+};
+
+}  // namespace
+
+void ScaleSearchOptions::Check() const {
+  for (double f : factors) {
+    RCM_CHECK(std::isfinite(f) && f > 1.0, "scale search factors must be > 1, got ", f);
+  }
+  RCM_CHECK(std::isfinite(inlier_threshold) && inlier_threshold > 0,
+            "scale search inlier threshold must be > 0, got ", inlier_threshold);
+  RCM_CHECK(resize_long_side == 0 || resize_long_side >= 32,
+            "scale search resize_long_side must be 0 or >= 32, got ", resize_long_side);
+}
+
+std::vector<double> ParseScaleFactors(const std::string& value) {
+  if (value == "none") return {};
+  const std::string usage =
+      "--scale-search takes 'none' or factors > 1 separated by commas (e.g. 2,4), got '" + value +
+      "'";
+  if (value.empty() || value.back() == ',') RCM_THROW(usage);
+  std::vector<double> out;
+  std::stringstream in(value);
+  for (std::string item; std::getline(in, item, ',');) {
+    char* end = nullptr;
+    const double f = std::strtod(item.c_str(), &end);
+    if (item.empty() || end != item.c_str() + item.size() || !std::isfinite(f) || !(f > 1.0)) {
+      RCM_THROW(usage);
+    }
+    out.push_back(f);
+  }
+  return out;
+}
+
+Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& given0, const cv::Mat& given1,
+                             const ScaleSearchOptions& options, std::vector<ScaleSearchTry>* tries) {
+  options.Check();
+  RCM_CHECK(!given0.empty() && !given1.empty(), "scale search: an image is empty");
+  if (options.resize_long_side > 0) {
+    // Resize here, search on the resized images, map the answer back.
+    double sx0 = 1, sy0 = 1, sx1 = 1, sy1 = 1;
+    const cv::Mat r0 = Shrink(given0, ResizeFactor(given0, options.resize_long_side), &sx0, &sy0);
+    const cv::Mat r1 = Shrink(given1, ResizeFactor(given1, options.resize_long_side), &sx1, &sy1);
+    ScaleSearchOptions inner = options;
+    inner.resize_long_side = 0;
+    Matches m = MatchWithScaleSearch(matcher, r0, r1, inner, tries);
+    MapBack(m.points0, sx0, sy0);
+    MapBack(m.points1, sx1, sy1);
+    m.switched ? MapBack(m.source_keypoints, sx1, sy1) : MapBack(m.source_keypoints, sx0, sy0);
+    return m;
+  }
+  const cv::Mat& image0 = given0;
+  const cv::Mat& image1 = given1;
+  Matches best = matcher.Match(image0, image1);
+  if (tries != nullptr) tries->clear();
+  if (options.factors.empty()) return best;
+  int best_inliers = EpipolarInliers(best, options.inlier_threshold);
+  if (tries != nullptr) {
+    tries->push_back({1.0, 0, static_cast<int>(best.size()), best_inliers});
+  }
+  // RCM's switcher names the larger-scale image (its source); a matcher
+  // without one shrinks each image in turn.
+  const std::vector<int> shrink =
+      options.shrink_source_only ? std::vector<int>{best.switched ? 1 : 0} : std::vector<int>{0, 1};
+  for (const int image : shrink) {
+    for (const double factor : options.factors) {
+      double sx = 1, sy = 1;
+      const cv::Mat small = Shrink(image == 0 ? image0 : image1, factor, &sx, &sy);
+      Matches m = image == 0 ? matcher.Match(small, image1) : matcher.Match(image0, small);
+      MapBack(image == 0 ? m.points0 : m.points1, sx, sy);
+      if ((image == 0) != m.switched) MapBack(m.source_keypoints, sx, sy);
+      const int inliers = EpipolarInliers(m, options.inlier_threshold);
+      if (tries != nullptr) {
+        tries->push_back({factor, image, static_cast<int>(m.size()), inliers});
+      }
+      if (inliers > best_inliers) {
+        best_inliers = inliers;
+        best = std::move(m);
+      }
+    }
+  }
+  return best;
+}
+
+std::unique_ptr<Matcher> CreateScaleSearchMatcher(std::unique_ptr<Matcher> inner,
+                                                  ScaleSearchOptions options) {
+  return std::make_unique<ScaleSearchMatcher>(std::move(inner), std::move(options));
+}
+
+}  // namespace rcm
