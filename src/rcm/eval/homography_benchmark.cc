@@ -8,6 +8,7 @@
 #include <map>
 #include <sstream>
 
+#include "rcm/matching/match_points.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -197,19 +198,10 @@ HomographyPairResult EvaluateHomographyPair(const HomographyPair& pair, const Ma
   r.sequence = pair.sequence;
   r.num_matches = static_cast<int>(matches.size());
 
-  std::vector<cv::Point2d> p0, p1;
-  p0.reserve(matches.size());
-  p1.reserve(matches.size());
-  for (std::size_t i = 0; i < matches.size(); ++i) {
-    const Point2f& a = matches.points0[i];
-    const Point2f& b = matches.points1[i];
-    if (!std::isfinite(a.x) || !std::isfinite(a.y) || !std::isfinite(b.x) ||
-        !std::isfinite(b.y)) {
-      continue;  // counts as a match, never as correct
-    }
-    p0.emplace_back(a.x, a.y);
-    p1.emplace_back(b.x, b.y);
-  }
+  // A non-finite match counts as a match, never as correct.
+  const MatchPoints finite = FiniteMatchPoints(matches);
+  const std::vector<cv::Point2d>& p0 = finite.points0;
+  const std::vector<cv::Point2d>& p1 = finite.points1;
 
   // MMA: share of all matches within t px of the ground-truth warp.
   if (r.num_matches > 0) {

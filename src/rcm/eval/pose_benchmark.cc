@@ -7,6 +7,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "rcm/matching/match_points.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -155,15 +156,9 @@ PosePairResult EvaluatePosePair(const std::string& name, const Matches& matches,
   r.name = name;
   r.num_matches = static_cast<int>(matches.size());
 
-  std::vector<cv::Point2d> p0, p1;
-  for (std::size_t i = 0; i < matches.size(); ++i) {
-    const Point2f& a = matches.points0[i];
-    const Point2f& b = matches.points1[i];
-    if (std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(b.x) && std::isfinite(b.y)) {
-      p0.emplace_back(a.x, a.y);
-      p1.emplace_back(b.x, b.y);
-    }
-  }
+  const MatchPoints finite = FiniteMatchPoints(matches);
+  const std::vector<cv::Point2d>& p0 = finite.points0;
+  const std::vector<cv::Point2d>& p1 = finite.points1;
 
   const cv::Matx33d R_gt = T_0to1.get_minor<3, 3>(0, 0);
   const cv::Vec3d t_gt(T_0to1(0, 3), T_0to1(1, 3), T_0to1(2, 3));

@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "rcm/geometry/epipolar.h"
+#include "rcm/matching/match_points.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -14,22 +15,11 @@ namespace {
 
 // Fundamental-matrix inliers of `m` (finite points only); 0 below 8 points.
 int EpipolarInliers(const Matches& m, double threshold) {
-  std::vector<cv::Point2d> p0, p1;
-  p0.reserve(m.size());
-  p1.reserve(m.size());
-  for (std::size_t i = 0; i < m.size(); ++i) {
-    const Point2f& a = m.points0[i];
-    const Point2f& b = m.points1[i];
-    if (!std::isfinite(a.x) || !std::isfinite(a.y) || !std::isfinite(b.x) || !std::isfinite(b.y)) {
-      continue;
-    }
-    p0.emplace_back(a.x, a.y);
-    p1.emplace_back(b.x, b.y);
-  }
-  if (p0.size() < 8) return 0;
+  const MatchPoints p = FiniteMatchPoints(m);
+  if (p.points0.size() < 8) return 0;
   FundamentalOptions o;
   o.ransac.threshold = threshold;
-  const FundamentalResult f = EstimateFundamental(p0, p1, o);
+  const FundamentalResult f = EstimateFundamental(p.points0, p.points1, o);
   return f.success ? f.num_inliers : 0;
 }
 
@@ -108,15 +98,15 @@ std::vector<double> ParseScaleFactors(const std::string& value) {
   return out;
 }
 
-Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& given0, const cv::Mat& given1,
+Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& image0, const cv::Mat& image1,
                              const ScaleSearchOptions& options, std::vector<ScaleSearchTry>* tries) {
   options.Check();
-  RCM_CHECK(!given0.empty() && !given1.empty(), "scale search: an image is empty");
+  RCM_CHECK(!image0.empty() && !image1.empty(), "scale search: an image is empty");
   if (options.resize_long_side > 0) {
     // Resize here, search on the resized images, map the answer back.
     double sx0 = 1, sy0 = 1, sx1 = 1, sy1 = 1;
-    const cv::Mat r0 = Shrink(given0, ResizeFactor(given0, options.resize_long_side), &sx0, &sy0);
-    const cv::Mat r1 = Shrink(given1, ResizeFactor(given1, options.resize_long_side), &sx1, &sy1);
+    const cv::Mat r0 = Shrink(image0, ResizeFactor(image0, options.resize_long_side), &sx0, &sy0);
+    const cv::Mat r1 = Shrink(image1, ResizeFactor(image1, options.resize_long_side), &sx1, &sy1);
     ScaleSearchOptions inner = options;
     inner.resize_long_side = 0;
     Matches m = MatchWithScaleSearch(matcher, r0, r1, inner, tries);
@@ -125,8 +115,6 @@ Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& given0, const cv::
     m.switched ? MapBack(m.source_keypoints, sx1, sy1) : MapBack(m.source_keypoints, sx0, sy0);
     return m;
   }
-  const cv::Mat& image0 = given0;
-  const cv::Mat& image1 = given1;
   Matches best = matcher.Match(image0, image1);
   if (tries != nullptr) tries->clear();
   if (options.factors.empty()) return best;
