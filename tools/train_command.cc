@@ -219,6 +219,10 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--base-lr-ratio", t.base_lr_ratio,
                   "with --no-freeze-extractor: the base's learning rate as a share of --lr")
       ->capture_default_str();
+  cmd->add_option("--freeze", t.frozen_prefixes,
+                  "parameter-name prefixes that do not train either (e.g. gnn kenc assign: "
+                  "train a new level under a fixed attention)")
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   cmd->add_option("--coarse-loss", o->coarse_loss, "focal (the paper) or nll")
       ->capture_default_str();
   cmd->add_flag("--coarse-log-unclamped", t.loss.coarse_log_unclamped,

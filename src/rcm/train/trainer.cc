@@ -28,6 +28,10 @@ bool IsInModules(const std::string& name, const std::vector<std::string>& module
   return false;
 }
 
+bool HasPrefix(const std::string& name, const std::string& prefix) {
+  return name.rfind(prefix, 0) == 0 && (name.size() == prefix.size() || name[prefix.size()] == '.');
+}
+
 // The paper's base: SuperPoint's encoder, detector and descriptor head.
 std::vector<std::string> PaperBaseModules() {
   std::vector<std::string> m = kBaseEncoderDetectorModules;
@@ -82,6 +86,10 @@ void TrainerOptions::Check() const {
             "a detector loss weight > 0 trains the detector, which freeze_extractor freezes");
   RCM_CHECK(base_lr_ratio > 0 && std::isfinite(base_lr_ratio),
             "base_lr_ratio must be > 0, got ", base_lr_ratio);
+  for (const auto& p : frozen_prefixes) {
+    RCM_CHECK(!p.empty() && p.front() != '.' && p.back() != '.',
+              "a frozen prefix must be a parameter name or its start up to a '.', got '", p, "'");
+  }
   detector_labels.Check();
   fine_sampling.Check();
   RCM_CHECK(attention_block_elements >= 0, "attention_block_elements must be >= 0");
@@ -128,6 +136,7 @@ void ForEachJsonField(Options& o, Visit&& field) {
   field("", "pad_keypoints_to", o.pad_keypoints_to);
   field("", "freeze_extractor", o.freeze_extractor);
   field("", "base_lr_ratio", o.base_lr_ratio);
+  field("", "frozen_prefixes", o.frozen_prefixes);
   field("loss", "focal_alpha", o.loss.focal_alpha);
   field("loss", "focal_gamma", o.loss.focal_gamma);
   field("loss", "probability_epsilon", o.loss.probability_epsilon);
@@ -321,15 +330,29 @@ Trainer::Trainer(const TrainerOptions& options, std::shared_ptr<const PairSource
   // parts at base_lr_ratio of it (when they train at all). trained_ lists
   // them in the optimizer's order.
   NamedParameters rest, base;
+  std::vector<int> prefix_hits(options_.frozen_prefixes.size(), 0);
   for (auto& kv : model_->named_parameters()) {
     const bool in_base = IsInModules(kv.key(), base_modules_);
-    if (options_.freeze_extractor && in_base) {
+    bool frozen_by_prefix = false;
+    for (size_t i = 0; i < options_.frozen_prefixes.size(); ++i) {
+      if (HasPrefix(kv.key(), options_.frozen_prefixes[i])) {
+        frozen_by_prefix = true;
+        ++prefix_hits[i];
+      }
+    }
+    if ((options_.freeze_extractor && in_base) || frozen_by_prefix) {
       kv.value().requires_grad_(false);
     } else {
       kv.value().requires_grad_(true);
       (in_base ? base : rest).emplace_back(kv.key(), kv.value());
     }
   }
+  for (size_t i = 0; i < prefix_hits.size(); ++i) {
+    RCM_CHECK(prefix_hits[i] > 0, "frozen prefix '", options_.frozen_prefixes[i],
+              "' names no parameter of the ", VariantName(model_->config.variant),
+              " model (parameter names start with e.g. extractor, gnn, gnn_fine, kenc, assign)");
+  }
+  RCM_CHECK(!rest.empty() || !base.empty(), "nothing left to train: every parameter is frozen");
   const auto adamw = torch::optim::AdamWOptions(options_.lr)
                          .betas({options_.beta1, options_.beta2})
                          .eps(options_.adam_eps)

@@ -84,6 +84,13 @@ struct TrainerOptions {
   // With freeze_extractor false: the base parts' learning rate as a share of
   // the schedule's (e.g. 0.1 fine-tunes a pretrained encoder gently).
   double base_lr_ratio = 1.0;
+  // Parameter-name prefixes that do not train either, besides the frozen
+  // base: "gnn" freezes the attention, "extractor.up3" one decoder stage
+  // (a prefix matches a whole name or a name continuing with '.'). For
+  // training one part of a model (e.g. RCM-Lite's 1/16 level under an
+  // attention transplanted from RCM) while the rest stays as it is. Each must
+  // name at least one parameter of the model (checked by the Trainer).
+  std::vector<std::string> frozen_prefixes;
   // The losses (focal coarse loss, fine and switch terms; spec §9; and the
   // detector term, which needs freeze_extractor false).
   LossOptions loss;

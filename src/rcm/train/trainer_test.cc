@@ -277,6 +277,48 @@ TEST_F(TrainerTest, FrozenExtractorGetsNoGradientAndDoesNotMove) {
   EXPECT_FALSE(torch::equal(w0, u.model()->named_parameters()["extractor.conv1a.weight"]));
 }
 
+// --freeze: named parts keep their weights, the rest trains; a prefix that
+// names nothing is refused with its name.
+TEST_F(TrainerTest, FrozenPrefixesDoNotMoveAndUnknownOnesAreRefused) {
+  auto o = TinyOptions(Dir("frozen_prefixes"));
+  o.steps = 2;
+  o.frozen_prefixes = {"gnn", "extractor.up3"};
+  Trainer t(o, TinyPairs());
+  const auto before = StateDict(*t.model());
+  t.Run();
+  const auto after = StateDict(*t.model());
+  int frozen = 0, moved = 0;
+  for (const auto& kv : t.model()->named_parameters()) {
+    const std::string& name = kv.key();
+    // "gnn" is a whole first component: gnn_fine still trains.
+    if (name.rfind("gnn.", 0) == 0 || name.rfind("extractor.up3.", 0) == 0) {
+      ++frozen;
+      EXPECT_FALSE(kv.value().requires_grad()) << name;
+      EXPECT_TRUE(torch::equal(before.at(name), after.at(name))) << name;
+    } else if (!torch::equal(before.at(name), after.at(name))) {
+      ++moved;
+      if (name.rfind("gnn_fine.", 0) == 0) EXPECT_TRUE(kv.value().requires_grad()) << name;
+    }
+  }
+  EXPECT_GT(frozen, 50);
+  EXPECT_GT(moved, 20);
+  for (const auto& np : t.trained_parameters()) EXPECT_NE(np.first.rfind("gnn.", 0), 0u);
+  // The prefixes travel in run.json: a resume with other ones is refused.
+  EXPECT_EQ(TrainerOptions::FromJson(o.ToJson()).frozen_prefixes, o.frozen_prefixes);
+  auto other = o;
+  other.frozen_prefixes = {"gnn"};
+  EXPECT_EQ(o.FirstIncompatibleField(other), "frozen_prefixes");
+
+  auto bad = TinyOptions(Dir("bad_prefix"));
+  bad.frozen_prefixes = {"gnn.self"};  // not at a '.' boundary of any name
+  testing::ExpectError([&] { Trainer(bad, TinyPairs()); }, "frozen prefix 'gnn.self' names no parameter");
+  bad.frozen_prefixes = {"extractor."};
+  testing::ExpectError([&] { bad.Check(); }, "a frozen prefix must be");
+  bad.frozen_prefixes = {"extractor", "gnn", "gnn_fine", "kenc", "assign", "dustbin", "down_proj",
+                         "merge_feat"};
+  testing::ExpectError([&] { Trainer(bad, TinyPairs()); }, "nothing left to train");
+}
+
 // A MagicPoint-like base (encoder + detector, no descriptor head) in RCM's
 // names, written by the test: loaded, frozen; the descriptor head trains.
 TEST_F(TrainerTest, PretrainedBaseIsLoadedAndFrozenAndTheDescriptorHeadTrains) {
