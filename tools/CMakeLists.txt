@@ -109,6 +109,13 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
                    COMMAND match ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png
                            --output ${out}/graf_rcm.txt --viz ${out}/graf_rcm.png)
     endif()
+    if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm_lite.safetensors)
+      # The fast choice, shipped too: --method rcm-lite finds its model alone.
+      rcm_cli_test(match_default_lite_model 0 "rcm-lite: [1-9][0-9]* matches"
+                   FILES ${out}/graf_rcm_lite.txt
+                   COMMAND match --method rcm-lite ${RCM_SAMPLES}/graf1.png
+                           ${RCM_SAMPLES}/graf3.png --output ${out}/graf_rcm_lite.txt)
+    endif()
   endif()
   include(eval_cli_tests.cmake)  # rcm eval
   include(pack_cli_tests.cmake)  # rcm pack

@@ -40,6 +40,14 @@ void AddScaleSearchOption(CLI::App* cmd, std::vector<double>* factors);
 enum class Precision;
 void AddPrecisionOption(CLI::App* cmd, Precision* precision);
 
+// Adds the matcher flags of the commands that match image sets (`rcm sfm`,
+// `rcm localize`): --weights, --resize (written to *resize, parsed by the
+// caller with ParseResize), --max-keypoints, --match-threshold,
+// --max-fine-std, --precision and --max-features, into *matcher (defined in
+// tools/match_command.cc).
+struct MatcherOptions;
+void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string* resize);
+
 // A subcommand's name and its line in `rcm --help`.
 struct CommandSummary {
   const char* name;

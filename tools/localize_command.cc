@@ -109,9 +109,6 @@ void AddLocalizeCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--method", o.method, "rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l")
       ->capture_default_str();
-  cmd->add_option("--weights", o.matcher.weights,
-                  "RCM or ALIKE weights (default: the shipped model; ALIKE: "
-                  "$RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors)");
   cmd->add_option("--correspondences", o.correspondences,
                   "2D-3D correspondences: snap (match as usual, then --snap-radius) or keypoints "
                   "(RCM only: the map image is the source with its triangulated keypoints)")
@@ -125,15 +122,7 @@ void AddLocalizeCommand(CLI::App& app) {
   cmd->add_option("--min-inliers", o.pose.min_inliers, "inliers a pose needs")
       ->capture_default_str();
   cmd->add_option("--seed", o.pose.seed, "RANSAC seed")->capture_default_str();
-  cmd->add_option("--resize", c->resize, "matcher resize of the long side, or none")
-      ->capture_default_str();
-  cmd->add_option("--max-keypoints", o.matcher.max_keypoints, "RCM: source keypoints")
-      ->capture_default_str();
-  AddMatchThresholdOption(cmd, &o.matcher.match_threshold);
-  AddMaxFineStdOption(cmd, &o.matcher.max_fine_std);
-  AddPrecisionOption(cmd, &o.matcher.precision);
-  cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
-      ->capture_default_str();
+  AddImageSetMatcherFlags(cmd, &o.matcher, &c->resize);
   cmd->add_option("--cache-images", o.cache_images, "images whose matcher results are kept")
       ->capture_default_str();
   cmd->add_option("--threads", c->threads, "matcher threads (0: one per CPU)")

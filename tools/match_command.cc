@@ -56,6 +56,21 @@ void AddPrecisionOption(CLI::App* cmd, Precision* precision) {
       ->check(CLI::IsMember({"fp32", "bf16"}));
 }
 
+void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string* resize) {
+  cmd->add_option("--weights", matcher->weights,
+                  "RCM or ALIKE weights (default: the shipped model; ALIKE: "
+                  "$RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors)");
+  cmd->add_option("--resize", *resize, "matcher resize of the long side, or none")
+      ->capture_default_str();
+  cmd->add_option("--max-keypoints", matcher->max_keypoints, "RCM: source keypoints")
+      ->capture_default_str();
+  AddMatchThresholdOption(cmd, &matcher->match_threshold);
+  AddMaxFineStdOption(cmd, &matcher->max_fine_std);
+  AddPrecisionOption(cmd, &matcher->precision);
+  cmd->add_option("--max-features", matcher->max_features, "SIFT/ORB/ALIKE: features per image")
+      ->capture_default_str();
+}
+
 int ParseResize(const std::string& value) {
   if (value == "none") return 0;
   std::size_t used = 0;

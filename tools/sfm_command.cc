@@ -113,9 +113,6 @@ void AddSfmCommand(CLI::App& app) {
   cmd->add_option("--method", o.method,
                   "rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l, or colmap-sift")
       ->capture_default_str();
-  cmd->add_option("--weights", o.matcher.weights,
-                  "RCM or ALIKE weights (default: the shipped model; ALIKE: "
-                  "$RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors)");
   cmd->add_option("--pairs", o.pairs, "exhaustive, sequential:K, or a pairs file (name0 name1)")
       ->capture_default_str();
   cmd->add_option("--tracks", c->tracks, "keypoint merging across pairs: none, quantize, snap")
@@ -129,15 +126,7 @@ void AddSfmCommand(CLI::App& app) {
                   "COLMAP text model with pinhole cameras): only the points are triangulated "
                   "(colmap point_triangulator), in the cameras' frame");
   cmd->add_flag("--camera-per-image", c->camera_per_image, "one camera per image (default: shared)");
-  cmd->add_option("--resize", c->resize, "matcher resize of the long side, or none")
-      ->capture_default_str();
-  cmd->add_option("--max-keypoints", o.matcher.max_keypoints, "RCM: source keypoints")
-      ->capture_default_str();
-  AddMatchThresholdOption(cmd, &o.matcher.match_threshold);
-  AddMaxFineStdOption(cmd, &o.matcher.max_fine_std);
-  AddPrecisionOption(cmd, &o.matcher.precision);
-  cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
-      ->capture_default_str();
+  AddImageSetMatcherFlags(cmd, &o.matcher, &c->resize);
   cmd->add_option("--cache-images", o.cache_images, "images whose extractor results are kept")
       ->capture_default_str();
   cmd->add_option("--threads", o.threads, "threads for COLMAP and the matcher (0: defaults)")

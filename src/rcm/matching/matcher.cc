@@ -100,11 +100,10 @@ void MatcherOptions::Check() const {
               resize_long_side);
   }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
-  for (double f : scale_search) {
-    if (!(std::isfinite(f) && f > 1.0)) {
-      RCM_THROW("MatcherOptions.scale_search factors must be > 1, got ", f);
-    }
-  }
+  // The search's own check, so that a bad factor fails here, before a model loads.
+  ScaleSearchOptions search;
+  search.factors = scale_search;
+  search.Check();
   if (precision != Precision::kFloat32 && precision != Precision::kBFloat16) {
     RCM_THROW("MatcherOptions.precision is out of range");
   }

@@ -128,6 +128,12 @@ TEST(ScaleSearch, ParsesFactorsAndRefusesBadOnes) {
   EXPECT_NE(ErrorOf([&] { o.Check(); }).find("inlier threshold"), std::string::npos);
   EXPECT_NE(ErrorOf([] { CreateScaleSearchMatcher(nullptr, {}); }).find("needs a matcher"),
             std::string::npos);
+  // MatcherOptions take the search's check: a bad factor fails before any model loads.
+  MatcherOptions m;
+  m.method = MatcherMethod::kOrb;
+  m.scale_search = {2, 1};
+  EXPECT_NE(ErrorOf([&] { CreateMatcher(m); }).find("factors must be > 1, got 1"),
+            std::string::npos);
 }
 
 }  // namespace
