@@ -243,16 +243,26 @@ int main(int argc, char** argv) {
         const std::string pa = (tmp / "a.png").string(), pb = (tmp / "b.png").string();
         cv::imwrite(pa, a);
         cv::imwrite(pb, b);
+        // rcm match refuses weights of the other variant: name the method.
+        const char* method = rcm::LoadRcmModel(weights)->config.lite() ? "rcm-lite" : "rcm";
         for (const auto& p : precision_list) {
           std::ostringstream cmd;
-          cmd << "'" << rcm_tool << "' match '" << pa << "' '" << pb << "' --weights '" << weights
-              << "' --threads " << threads << " --max-keypoints " << max_keypoints
-              << " --precision " << p << " > /dev/null";
+          cmd << "'" << rcm_tool << "' match '" << pa << "' '" << pb << "' --method " << method
+              << " --weights '" << weights << "' --threads " << threads << " --max-keypoints "
+              << max_keypoints << " --precision " << p << " > /dev/null";
           std::vector<double> times;
+          int failed = 0;
           for (int r = 0; r < repeats; ++r) {
             const auto t0 = Clock::now();
-            status |= std::system(cmd.str().c_str());
+            const int rc = std::system(cmd.str().c_str());
             times.push_back(Seconds(t0, Clock::now()));
+            if (rc != 0) failed = rc;
+          }
+          status |= failed;
+          if (failed != 0) {  // a time of a process that failed is no figure
+            std::printf("%5dx%-5d %s whole `rcm match` process failed (status %d)\n", w, h,
+                        p.c_str(), failed);
+            continue;
           }
           std::sort(times.begin(), times.end());
           std::printf("%5dx%-5d %s whole `rcm match` process %.3f s (min %.3f, %d runs)\n", w, h,

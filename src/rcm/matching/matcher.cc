@@ -147,7 +147,7 @@ std::string DefaultWeightsPath(MatcherMethod method) {
     if (fs::is_regular_file(path, ec)) return path.string();
     searched += (searched.empty() ? "" : ", ") + dir.string();
   }
-  RCM_THROW("no trained weights shipped yet; pass --weights FILE (no ", file, " in ", searched,
+  RCM_THROW("the shipped weights are missing; pass --weights FILE (no ", file, " in ", searched,
             ")");
 }
 

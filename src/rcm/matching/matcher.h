@@ -30,7 +30,7 @@ bool TakesWeights(MatcherMethod method);
 // The shipped weights of kRcm ("rcm.safetensors") or kRcmLite
 // ("rcm_lite.safetensors"): the first that exists in $RCM_MODELS_DIR (when
 // set), the source tree's models/ folder, and <executable dir>/../models.
-// Throws rcm::Error ("no trained weights shipped yet; pass --weights FILE",
+// Throws rcm::Error ("the shipped weights are missing; pass --weights FILE",
 // listing the folders searched) when none does.
 // kAlikeN / kAlikeL: the authors' weights are not shipped in the repository;
 // they are read from $RCM_SHARED_DIR/pretrained/alike-{n,l}.safetensors, and

@@ -127,11 +127,11 @@ TEST(MatcherTest, AlikeWeightsComeFromTheSharedFolder) {
 TEST(MatcherTest, MissingDefaultWeightsSayWhatToDo) {
   const fs::path dir = testing::TempDir("no_models");
   ScopedEnv env("RCM_MODELS_DIR", dir.string());
-  // RCM's weights are shipped (models/); RCM-Lite's are not.
+  // Both models are shipped (models/): this runs only where an install lacks them.
   const std::string message = ErrorOf([] { DefaultWeightsPath(MatcherMethod::kRcmLite); });
   if (message.empty())
     GTEST_SKIP() << "RCM-Lite weights are present: " << DefaultWeightsPath(MatcherMethod::kRcmLite);
-  EXPECT_NE(message.find("no trained weights shipped yet; pass --weights FILE"), std::string::npos);
+  EXPECT_NE(message.find("the shipped weights are missing; pass --weights FILE"), std::string::npos);
   EXPECT_NE(message.find("rcm_lite.safetensors"), std::string::npos) << message;
   EXPECT_NE(message.find(dir.string()), std::string::npos) << message;
   MatcherOptions options;  // no weights: the factory asks for them first
