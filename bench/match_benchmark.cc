@@ -212,6 +212,9 @@ int main(int argc, char** argv) {
     const auto tmp = std::filesystem::temp_directory_path() /
                      ("rcm_match_benchmark_" + std::to_string(::getpid()));
     std::filesystem::create_directories(tmp);
+    // rcm match refuses weights of the other variant: name the method (read once).
+    const char* method =
+        rcm_tool.empty() ? "" : (rcm::LoadRcmModel(weights)->config.lite() ? "rcm-lite" : "rcm");
     int status = 0;
     for (const auto& size : split(sizes)) {
       int w = 0, h = 0;
@@ -243,8 +246,6 @@ int main(int argc, char** argv) {
         const std::string pa = (tmp / "a.png").string(), pb = (tmp / "b.png").string();
         cv::imwrite(pa, a);
         cv::imwrite(pb, b);
-        // rcm match refuses weights of the other variant: name the method.
-        const char* method = rcm::LoadRcmModel(weights)->config.lite() ? "rcm-lite" : "rcm";
         for (const auto& p : precision_list) {
           std::ostringstream cmd;
           cmd << "'" << rcm_tool << "' match '" << pa << "' '" << pb << "' --method " << method

@@ -20,16 +20,17 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
+// Whether `name` (a state-dict key) is `prefix` or continues it past a '.'.
+bool HasPrefix(const std::string& name, const std::string& prefix) {
+  return name.rfind(prefix, 0) == 0 && (name.size() == prefix.size() || name[prefix.size()] == '.');
+}
+
 // Whether `name` (a state-dict key) belongs to one of the extractor `modules`.
 bool IsInModules(const std::string& name, const std::vector<std::string>& modules) {
   for (const auto& m : modules) {
-    if (name.rfind("extractor." + m + ".", 0) == 0) return true;
+    if (HasPrefix(name, "extractor." + m)) return true;
   }
   return false;
-}
-
-bool HasPrefix(const std::string& name, const std::string& prefix) {
-  return name.rfind(prefix, 0) == 0 && (name.size() == prefix.size() || name[prefix.size()] == '.');
 }
 
 // The paper's base: SuperPoint's encoder, detector and descriptor head.

@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
+#include <utility>
 
 #include "rcm/io/safetensors.h"
 #include "rcm/model/extractor_base.h"
@@ -241,13 +243,19 @@ TEST_F(TrainerTest, ResumeIsExact) {
   EXPECT_EQ(ReadCheckpointInfo(*CheckpointDir(Dir("split/checkpoints"), 3).Latest()).step, 5);
 }
 
+// The model's weights before and after `t.Run()`.
+std::pair<std::map<std::string, torch::Tensor>, std::map<std::string, torch::Tensor>>
+WeightsAroundRun(Trainer& t) {
+  auto before = StateDict(*t.model());
+  t.Run();
+  return {std::move(before), StateDict(*t.model())};
+}
+
 TEST_F(TrainerTest, FrozenExtractorGetsNoGradientAndDoesNotMove) {
   auto o = TinyOptions(Dir("frozen"));
   o.steps = 2;
   Trainer t(o, TinyPairs());
-  const auto before = StateDict(*t.model());
-  t.Run();
-  const auto after = StateDict(*t.model());
+  const auto [before, after] = WeightsAroundRun(t);
   int frozen = 0, moved = 0;
   for (const auto& kv : t.model()->named_parameters()) {
     const bool is_frozen = kv.key().rfind("extractor.conv1a", 0) == 0 ||
@@ -284,9 +292,7 @@ TEST_F(TrainerTest, FrozenPrefixesDoNotMoveAndUnknownOnesAreRefused) {
   o.steps = 2;
   o.frozen_prefixes = {"gnn", "extractor.up3"};
   Trainer t(o, TinyPairs());
-  const auto before = StateDict(*t.model());
-  t.Run();
-  const auto after = StateDict(*t.model());
+  const auto [before, after] = WeightsAroundRun(t);
   int frozen = 0, moved = 0;
   for (const auto& kv : t.model()->named_parameters()) {
     const std::string& name = kv.key();
