@@ -45,7 +45,7 @@ endif()
 
 find_package(Torch REQUIRED)
 if(RCM_WITH_OPENCV)
-  find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d)
+  find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video)
 endif()
 find_package(CLI11 REQUIRED)  # header-only; the tools and benchmarks
 find_package(nlohmann_json REQUIRED)

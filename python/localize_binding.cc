@@ -31,6 +31,7 @@ py::dict QueryDict(const QueryLocalization& q) {
   d["retrieved"] = q.retrieved;
   d["matches"] = q.matches;
   d["correspondences"] = q.correspondences;
+  d["refined"] = q.refined;
   d["inliers"] = q.inliers;
   d["seconds"] = q.seconds;
   return d;
@@ -45,7 +46,8 @@ void DefLocalizeFunctions(py::module_& m) {
          const std::string& output, std::optional<std::string> query_images,
          std::optional<std::string> camera, std::optional<std::string> pairs, int retrieval,
          const std::string& method, std::optional<std::string> weights, std::optional<int> resize,
-         const std::string& correspondences, double snap_radius, double max_error, int min_inliers, uint64_t seed, int threads,
+         const std::string& correspondences, double snap_radius, const std::string& refine,
+         double max_error, int min_inliers, uint64_t seed, int threads,
          bool resume, bool overwrite, bool progress) {
         LocalizeOptions o;
         CheckFileExists(map, "map folder");
@@ -67,6 +69,7 @@ void DefLocalizeFunctions(py::module_& m) {
         o.matcher.resize_long_side = resize.value_or(0);
         o.correspondences = correspondences;
         o.snap_radius = snap_radius;
+        o.refine = refine;
         o.pose.max_reprojection_error = max_error;
         o.pose.min_inliers = min_inliers;
         o.pose.seed = seed;
@@ -98,7 +101,8 @@ void DefLocalizeFunctions(py::module_& m) {
       py::arg("query_images") = py::none(), py::arg("camera") = py::none(),
       py::arg("pairs") = py::none(), py::arg("retrieval") = 20, py::arg("method") = "rcm",
       py::arg("weights") = py::none(), py::arg("resize") = py::none(),
-      py::arg("correspondences") = "snap", py::arg("snap_radius") = 3.0, py::arg("max_error") = 4.0, py::arg("min_inliers") = 12,
+      py::arg("correspondences") = "snap", py::arg("snap_radius") = 3.0,
+      py::arg("refine") = "auto", py::arg("max_error") = 4.0, py::arg("min_inliers") = 12,
       py::arg("seed") = 0, py::arg("threads") = 0, py::arg("resume") = false,
       py::arg("overwrite") = false, py::arg("progress") = false,
       "`rcm localize`: locates query photos in a map (an rcm sfm output); writes hloc's results "

@@ -78,6 +78,8 @@ def main():
     p.add_argument("--max-error", default=None, help="rcm localize --max-error (px; default: its own)")
     p.add_argument("--correspondences", default=None,
                    help="rcm localize --correspondences (snap, keypoints; default: its own)")
+    p.add_argument("--refine", default=None,
+                   help="rcm localize --refine (lk, none; default: its own)")
     a = p.parse_args()
     methods = a.method or ["sift"]
     kinds = a.maps.split(",")
@@ -121,14 +123,16 @@ def main():
                         errors += [(math.inf, math.inf)] * len(query_names)
                         continue
                 tag = (f"k{a.retrieval}" + (f"_e{a.max_error}" if a.max_error else "") +
-                       (f"_c{a.correspondences}" if a.correspondences else ""))
+                       (f"_c{a.correspondences}" if a.correspondences else "") +
+                       (f"_r{a.refine}" if a.refine else ""))
                 results = os.path.join(d, f"results_{tag}.txt")
                 if not os.path.exists(results):
                     run([a.rcm, "localize", sfm, "--map-images", views, "--queries", qlist,
                          "--query-images", queries, "--output", results, "--method", method,
                          "--resize", a.resize, "--threads", a.threads, "--retrieval", a.retrieval,
                          "--overwrite"] + (["--max-error", a.max_error] if a.max_error else []) +
-                        (["--correspondences", a.correspondences] if a.correspondences else []),
+                        (["--correspondences", a.correspondences] if a.correspondences else []) +
+                        (["--refine", a.refine] if a.refine else []),
                         results + ".stdout")
                 ev = results + ".eval.json"
                 cmd = [a.rcm, "eval", "localize", results, a.cameras, "--json", ev]

@@ -117,6 +117,16 @@ void AddLocalizeCommand(CLI::App& app) {
   cmd->add_option("--snap-radius", o.snap_radius,
                   "px: with snap, a match takes the 3-D point of the map keypoint this near")
       ->capture_default_str();
+  cmd->add_option("--refine", o.refine,
+                  "query points aligned at the photos' resolution to the map keypoints: lk "
+                  "(Lucas-Kanade), none, or auto (lk for rcm and rcm-lite)")
+      ->check(CLI::IsMember({"auto", "lk", "none"}))
+      ->capture_default_str();
+  cmd->add_option("--refine-window", o.refinement.window, "px, odd: the refinement's window")
+      ->capture_default_str();
+  cmd->add_option("--refine-max-back-error", o.refinement.max_back_error,
+                  "px: a refined point must align back to its map keypoint this closely")
+      ->capture_default_str();
   cmd->add_option("--max-error", o.pose.max_reprojection_error, "PnP inlier threshold, px")
       ->capture_default_str();
   cmd->add_option("--min-inliers", o.pose.min_inliers, "inliers a pose needs")

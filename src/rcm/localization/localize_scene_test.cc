@@ -1,10 +1,14 @@
 // rcm localize end to end on a real scene with ground truth: entry-P10's
 // even views make the map (reconstructed by rcm sfm, or triangulated at the
-// known cameras), its odd views are the queries, SIFT matches (fast); the
-// same with the shipped RCM model in scripts/localize_scene.py.
+// known cameras), its odd views are the queries; SIFT (fast) on both map
+// kinds at 640 px, the shipped RCM model on known poses at full size (at
+// 640 px its five-view map has 150 points and view 9 does not localise). The
+// leave-one-out table of docs/localization.md is scripts/localize_scene.py.
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <ostream>
+#include <string>
 
 #include "rcm/localization/localization_evaluation.h"
 #include "rcm/localization/localizer.h"
@@ -44,19 +48,30 @@ Split AlternateSplit(const fs::path& dir) {
   return s;
 }
 
-class LocalizeScene : public ::testing::TestWithParam<bool> {};
+struct SceneRun {
+  std::string method;
+  bool known_poses;
+};
+void PrintTo(const SceneRun& r, std::ostream* os) {
+  *os << r.method << (r.known_poses ? ", known poses" : ", reconstructed");
+}
 
-TEST_P(LocalizeScene, SiftLocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
+class LocalizeScene : public ::testing::TestWithParam<SceneRun> {};
+
+TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
   RCM_REQUIRE_SHARED_DIR();
   if (!ColmapRunner().Available()) GTEST_SKIP() << "colmap is not installed (apt install colmap)";
-  const bool known_poses = GetParam();
-  const fs::path dir = testing::TempDir(known_poses ? "loc_known" : "loc_sfm");
+  const std::string method = GetParam().method;
+  const bool known_poses = GetParam().known_poses;
+  const bool rcm = method != "sift";
+  const fs::path dir =
+      testing::TempDir("loc_" + method + (known_poses ? "_known" : "_sfm"));
   const Split split = AlternateSplit(dir);
   SfmOptions sfm;
   sfm.images = split.map_images.string();
   sfm.output = (dir / "sfm").string();
-  sfm.method = "sift";
-  sfm.matcher.resize_long_side = 640;
+  sfm.method = method;
+  sfm.matcher.resize_long_side = rcm ? 0 : 640;  // RCM: full size, the tools' default
   sfm.threads = 2;
   if (known_poses) {
     sfm.poses = (EntryP10() / "cameras.txt").string();
@@ -71,8 +86,8 @@ TEST_P(LocalizeScene, SiftLocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
   o.map_images = sfm.images;
   o.queries = split.query_list.string();
   o.query_images = split.queries.string();
-  o.method = "sift";
-  o.matcher.resize_long_side = 640;
+  o.method = method;
+  o.matcher.resize_long_side = sfm.matcher.resize_long_side;
   o.output = (dir / "results.txt").string();
   const LocalizeResult r = Localize(o);
   ASSERT_EQ(r.queries.size(), 5u);
@@ -80,21 +95,51 @@ TEST_P(LocalizeScene, SiftLocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
   for (const auto& q : r.queries) {
     EXPECT_TRUE(q.localized) << q.name << ": " << q.failure;
     EXPECT_EQ(q.retrieved.size(), 5u);
-    EXPECT_GT(q.inliers, 50) << q.name;
+    EXPECT_GT(q.inliers, rcm ? 20 : 50) << q.name;
+    // refine auto: RCM's query points aligned to the map keypoints, SIFT's kept.
+    if (rcm) {
+      EXPECT_GT(q.refined, 0) << q.name;
+    } else {
+      EXPECT_EQ(q.refined, 0) << q.name;
+    }
   }
   LocalizationEvaluationOptions eo;
   if (!known_poses) eo.map = sfm.output;
   const LocalizationEvaluation e =
       EvaluateLocalization(o.output, EntryP10() / "cameras.txt", eo);
   EXPECT_EQ(e.queries, 5);
-  EXPECT_EQ(e.recall[0], 1.0) << LocalizationTable({{"sift", e}});
+  EXPECT_EQ(e.recall[0], 1.0) << LocalizationTable({{method, e}});
   // A map of five views reconstructed at 640 px is itself a few cm off.
-  EXPECT_LT(e.position_error_median_m, known_poses ? 0.05 : 0.25);
+  EXPECT_LT(e.position_error_median_m, known_poses ? (rcm ? 0.10 : 0.05) : 0.25);
+  if (rcm) {
+    fs::remove_all(dir);
+    return;
+  }
+
+  // The query points aligned to the map keypoints (RCM's default, asked for
+  // here): most are moved, and every query is still within (0.25 m, 2 deg).
+  o.refine = "lk";
+  o.output = (dir / "results_lk.txt").string();
+  const LocalizeResult refined = Localize(o);
+  EXPECT_EQ(refined.localized, 5);
+  for (const auto& q : refined.queries) {
+    EXPECT_GT(q.refined, q.correspondences / 4) << q.name;
+  }
+  const LocalizationEvaluation el =
+      EvaluateLocalization(o.output, EntryP10() / "cameras.txt", eo);
+  EXPECT_EQ(el.recall[0], 1.0) << LocalizationTable({{"sift, lk", el}});
   fs::remove_all(dir);
 }
 
-INSTANTIATE_TEST_SUITE_P(MapKinds, LocalizeScene, ::testing::Values(true, false),
-                         [](const auto& info) { return info.param ? "KnownPoses" : "Reconstructed"; });
+// The shipped RCM with known poses only: its map takes about a minute here.
+INSTANTIATE_TEST_SUITE_P(MapKinds, LocalizeScene,
+                         ::testing::Values(SceneRun{"sift", true}, SceneRun{"sift", false},
+                                           SceneRun{"rcm", true}),
+                         [](const auto& info) {
+                           return (info.param.method == "sift" ? std::string("Sift")
+                                                               : std::string("Rcm")) +
+                                  (info.param.known_poses ? "KnownPoses" : "Reconstructed");
+                         });
 
 }  // namespace
 }  // namespace rcm

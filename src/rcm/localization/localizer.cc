@@ -42,6 +42,9 @@ void LocalizeOptions::Check() const {
   RCM_CHECK(correspondences != "keypoints" || IsRcm(ParseMatcherMethod(method)),
             "correspondences 'keypoints' (given source keypoints) needs method rcm or rcm-lite, "
             "not ", method);
+  RCM_CHECK(refine == "auto" || refine == "lk" || refine == "none",
+            "refine must be auto, lk or none, got '", refine, "'");
+  if (refine != "none") refinement.Check();
   RCM_CHECK(!(resume && overwrite), "--resume and --overwrite exclude each other");
   MatcherOptions m = matcher;
   m.method = ParseMatcherMethod(method);
@@ -50,6 +53,14 @@ void LocalizeOptions::Check() const {
 }
 
 namespace {
+
+// refine "auto": RCM's query points are fine-stage estimates, refined; a
+// detector's are sub-pixel maxima already (SIFT at 640 px on entry-P10:
+// median 1.1 cm unrefined, 1.4 cm refined), kept.
+bool RefinesQueryPoints(const LocalizeOptions& o) {
+  if (o.refine == "auto") return IsRcm(ParseMatcherMethod(o.method));
+  return o.refine == "lk";
+}
 
 struct Query {
   std::string name, path;
@@ -125,6 +136,7 @@ Json ToJson(const QueryLocalization& r) {
             {"retrieved", r.retrieved},
             {"matches", r.matches},
             {"correspondences", r.correspondences},
+            {"refined", r.refined},
             {"inliers", r.inliers},
             {"seconds", r.seconds}};
   if (r.localized) {
@@ -142,6 +154,7 @@ QueryLocalization FromJson(const std::string& name, const Json& j) {
   r.retrieved = j.at("retrieved").get<std::vector<std::string>>();
   r.matches = j.at("matches");
   r.correspondences = j.at("correspondences");
+  r.refined = j.value("refined", int64_t{0});
   r.inliers = j.at("inliers");
   r.seconds = j.at("seconds");
   if (r.localized) {
@@ -224,6 +237,9 @@ class QueryLocalizer {
     }
     std::vector<Point2f> image_points;
     std::vector<cv::Point3d> world_points;
+    const bool refine = RefinesQueryPoints(o_);
+    cv::Mat query_image;
+    if (refine) query_image = ReadGrayImage(query.path);
     for (const int m : retrieved) {
       r->retrieved.push_back(map_.images[m].name);
       // Given keypoints: each match's map point is one of them (up to the
@@ -234,12 +250,26 @@ class QueryLocalizer {
                 : matcher_->Match(m, qi);
       const double radius = given ? 0.01 : o_.snap_radius;
       r->matches += static_cast<int64_t>(matches.size());
+      std::vector<Point2f> keypoints, start;
+      const size_t first = image_points.size();
       for (size_t k = 0; k < matches.size(); ++k) {
         const int p = NearestPoint(map_.images[m], matches.points0[k], radius);
         if (p < 0) continue;
-        image_points.push_back(matches.points1[k]);
+        const Point2f& kp = map_.images[m].keypoints[p];
+        // The match moved by the snap, so that the query point starts where
+        // the keypoint (not the matched point) would be.
+        keypoints.push_back(kp);
+        start.push_back({matches.points1[k].x + (kp.x - matches.points0[k].x),
+                         matches.points1[k].y + (kp.y - matches.points0[k].y)});
+        image_points.push_back(refine ? start.back() : matches.points1[k]);
         const Vec3& X = map_.images[m].points[p];
         world_points.emplace_back(X[0], X[1], X[2]);
+      }
+      if (refine && !keypoints.empty()) {
+        const MatchRefinementResult refined = RefineMatches(
+            ReadGrayImage(map_.images[m].path), query_image, keypoints, start, o_.refinement);
+        std::copy(refined.points1.begin(), refined.points1.end(), image_points.begin() + first);
+        r->refined += refined.num_refined;
       }
     }
     r->correspondences = static_cast<int64_t>(image_points.size());
@@ -299,6 +329,13 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   settings["retrieval"] = o.retrieval;
   settings["snap_radius"] = o.snap_radius;
   settings["correspondences"] = o.correspondences;
+  settings["refine"] = RefinesQueryPoints(o) ? "lk" : "none";
+  if (RefinesQueryPoints(o)) {
+    settings["refinement"] = {{"window", o.refinement.window},
+                              {"pyramid_levels", o.refinement.pyramid_levels},
+                              {"max_shift", o.refinement.max_shift},
+                              {"max_back_error", o.refinement.max_back_error}};
+  }
   settings["camera"] = o.camera;
   settings["pose"] = {{"max_reprojection_error", o.pose.max_reprojection_error},
                       {"min_inliers", o.pose.min_inliers},

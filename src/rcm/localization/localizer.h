@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "rcm/geometry/absolute_pose.h"
+#include "rcm/matching/match_refinement.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/sfm/colmap_model.h"
 
@@ -60,6 +61,13 @@ struct LocalizeOptions {
   // points, often not detector maxima, whose descriptors match less well).
   std::string correspondences = "snap";
   double snap_radius = 3.0;
+  // Each correspondence's query point aligned at the photos' own resolution
+  // to the map keypoint that holds its 3-D point (matching/match_refinement.h):
+  // "lk" (Lucas-Kanade), "none", or "auto": lk for rcm and rcm-lite (their
+  // query points are fine-stage estimates; entry-P10, docs/localization.md:
+  // RCM's median 4.4 -> 2.7 cm), none for the detectors (SIFT 1.1 -> 1.4 cm).
+  std::string refine = "auto";
+  MatchRefinementOptions refinement;
   // The pose solver.
   AbsolutePoseOptions pose;
   // Per-image matcher results kept (map images and the query).
@@ -83,7 +91,7 @@ struct QueryLocalization {
   std::string failure;  // why not, when !localized
   CameraPose pose;      // world to camera, when localized
   std::vector<std::string> retrieved;
-  int64_t matches = 0, correspondences = 0;
+  int64_t matches = 0, correspondences = 0, refined = 0;
   int inliers = 0;
   double seconds = 0;
   bool resumed = false;  // taken from the log of an earlier run

@@ -97,6 +97,13 @@ TEST_F(LocalizationMapTest, LocalizeRefusesBadInputBeforeWriting) {
   ExpectError([&] { Localize(o); }, "line 2: map image c.png is not in the map");
   std::ofstream(Dir("pairs.txt")) << "x.png a.png\n";
   ExpectError([&] { Localize(o); }, "line 1: query x.png is not among the queries");
+  o.refine = "sub-pixel";
+  ExpectError([&] { Localize(o); }, "refine must be auto, lk or none, got 'sub-pixel'");
+  o.refine = "lk";
+  o.refinement.window = 4;
+  ExpectError([&] { Localize(o); }, "refinement window must be odd and >= 5, got 4");
+  o.refine = "auto";
+  o.refinement = {};
   std::ofstream(Dir("queries.txt")) << "q.png PINHOLE 64 48 50 50 32 240\n";
   o.pairs.clear();
   ExpectError([&] { Localize(o); }, "line 1: principal point (32, 240) is outside");
