@@ -6,7 +6,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <memory>
+#include <optional>
 #include <opencv2/core.hpp>
 #include <string>
 
@@ -19,6 +21,7 @@
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
 #include "rcm/util/cpus.h"
+#include "rcm/util/parse.h"
 #include "tools/commands.h"
 
 namespace rcm {
@@ -73,17 +76,11 @@ void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string
 
 int ParseResize(const std::string& value) {
   if (value == "none") return 0;
-  std::size_t used = 0;
-  int n = 0;
-  try {
-    n = std::stoi(value, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != value.size() || n <= 0) {
+  const std::optional<long long> n = ParseWholeNumber(value);
+  if (!n || *n <= 0 || *n > std::numeric_limits<int>::max()) {
     RCM_THROW("--resize takes a long side in pixels or 'none', got '", value, "'");
   }
-  return n;
+  return static_cast<int>(*n);
 }
 
 namespace {

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <optional>
 #include <sstream>
 
 #include "rcm/geometry/epipolar.h"
@@ -11,6 +12,7 @@
 #include "rcm/io/image.h"
 #include "rcm/io/match_io.h"
 #include "rcm/model/config.h"
+#include "rcm/util/parse.h"
 
 namespace rcm {
 namespace {
@@ -28,18 +30,12 @@ double Seconds(Clock::time_point since) {
 
 // A whole number in [lo, hi]; nothing else, not even trailing spaces.
 int ParseInt(const std::string& field, const std::string& value, int lo, int hi) {
-  std::size_t used = 0;
-  long long n = 0;
-  try {
-    n = std::stoll(value, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used == 0 || used != value.size() || n < lo || n > hi) {
+  const std::optional<long long> n = ParseWholeNumber(value);
+  if (!n || *n < lo || *n > hi) {
     BadField(field, value,
              "expected a whole number from " + std::to_string(lo) + " to " + std::to_string(hi));
   }
-  return static_cast<int>(n);
+  return static_cast<int>(*n);
 }
 
 double ParseNumber(const std::string& field, const std::string& value, double lo, double hi) {

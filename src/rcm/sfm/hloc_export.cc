@@ -136,8 +136,7 @@ HlocExportResult ExportHloc(const HlocExportOptions& options) {
 #else
   const PairsFile file = ReadPairsFile(options.pairs_file);
   HlocExportResult r;
-  std::vector<std::string> names;
-  std::map<std::string, int> index;
+  ImageNumbering images;
   std::vector<std::array<int, 2>> sizes;
   std::vector<PairMatches> pairs;
   std::vector<const PairLine*> lines;
@@ -155,12 +154,9 @@ HlocExportResult ExportHloc(const HlocExportOptions& options) {
     int ij[2];
     for (int k = 0; k < 2; ++k) {
       const std::string& n = k == 0 ? p.name0 : p.name1;
-      const auto [at, added] = index.emplace(n, static_cast<int>(names.size()));
-      if (added) {
-        names.push_back(n);
-        sizes.push_back(k == 0 ? m->info.size0 : m->info.size1);
-      }
-      ij[k] = at->second;
+      const auto [i, added] = images.Add(n);
+      if (added) sizes.push_back(k == 0 ? m->info.size0 : m->info.size1);
+      ij[k] = i;
     }
     pairs.push_back({{ij[0], ij[1]}, m->matches});
     lines.push_back(&p);
@@ -168,6 +164,7 @@ HlocExportResult ExportHloc(const HlocExportOptions& options) {
   RCM_CHECK(!pairs.empty(), "no pair of ", options.pairs_file, " has a match file in ",
             options.match_dir, " (run rcm match --pairs first)");
   // Semi-dense matches: no per-image detections, keypoints from the points.
+  const std::vector<std::string>& names = images.names();
   const TrackGraph graph = BuildTracks(std::vector<std::vector<Point2f>>(names.size()), pairs,
                                        options.tracks);
 

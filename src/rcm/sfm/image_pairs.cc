@@ -10,6 +10,12 @@
 
 namespace rcm {
 
+std::pair<int, bool> ImageNumbering::Add(const std::string& name) {
+  const auto [at, added] = index_.emplace(name, static_cast<int>(names_.size()));
+  if (added) names_.push_back(name);
+  return {at->second, added};
+}
+
 PairsFile ReadPairsFile(const std::string& path) {
   std::error_code ec;
   RCM_CHECK(std::filesystem::is_regular_file(path, ec), "pairs file ", path, " does not exist");

@@ -3,6 +3,7 @@
 // per line, '#' comments).
 #pragma once
 
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
@@ -31,6 +32,19 @@ struct PairsFile {
 // is reported in `errors` and the other lines are still read; only a missing
 // or unreadable file throws rcm::Error (naming it).
 PairsFile ReadPairsFile(const std::string& path);
+
+// The images a pairs file names, numbered in order of first mention (what
+// `rcm match --pairs` matches and hloc's files list).
+class ImageNumbering {
+ public:
+  // The number of `name` and whether it is new (then it is names().size()-1).
+  std::pair<int, bool> Add(const std::string& name);
+  const std::vector<std::string>& names() const { return names_; }
+
+ private:
+  std::vector<std::string> names_;
+  std::map<std::string, int> index_;
+};
 
 // `spec` is "exhaustive", "sequential:K" (K >= 1) or the path of a pairs file
 // naming images of `names` (file names relative to the image folder). Pairs

@@ -62,5 +62,13 @@ TEST(ImagePairs, ReadPairsFileKeepsGoodLinesAndNamesBadOnes) {
   testing::ExpectError([&] { ReadPairsFile((dir / "missing.txt").string()); }, "missing.txt");
 }
 
+TEST(ImageNumbering, NumbersNamesInOrderOfFirstMention) {
+  ImageNumbering images;
+  EXPECT_EQ(images.Add("b.png"), std::make_pair(0, true));
+  EXPECT_EQ(images.Add("a.png"), std::make_pair(1, true));
+  EXPECT_EQ(images.Add("b.png"), std::make_pair(0, false));
+  EXPECT_EQ(images.names(), (std::vector<std::string>{"b.png", "a.png"}));
+}
+
 }  // namespace
 }  // namespace rcm

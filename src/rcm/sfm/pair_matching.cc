@@ -128,8 +128,8 @@ PairMatchingResult MatchPairsFile(const std::string& pairs_file,
   PairMatchingResult r;
   r.errors = file.errors;
   // The images in order of first mention, and each pair line's output file.
-  std::vector<std::string> names, paths;
-  std::map<std::string, int> index;
+  ImageNumbering images;
+  std::vector<std::string> paths;
   struct Job {
     const PairLine* pair;
     int i, j;
@@ -154,12 +154,9 @@ PairMatchingResult MatchPairsFile(const std::string& pairs_file,
     int ij[2];
     for (int k = 0; k < 2; ++k) {
       const std::string& n = k == 0 ? p.name0 : p.name1;
-      const auto [at, added] = index.emplace(n, static_cast<int>(names.size()));
-      if (added) {
-        names.push_back(n);
-        paths.push_back((fs::path(o.images) / n).string());
-      }
-      ij[k] = at->second;
+      const auto [i, added] = images.Add(n);
+      if (added) paths.push_back((fs::path(o.images) / n).string());
+      ij[k] = i;
     }
     jobs.push_back({&p, ij[0], ij[1], (fs::path(o.output_dir) / name).string()});
   }
