@@ -45,6 +45,7 @@ void DefLocalizeFunctions(py::module_& m) {
       [](const std::string& map, const std::string& map_images, const std::string& queries,
          const std::string& output, std::optional<std::string> query_images,
          std::optional<std::string> camera, std::optional<std::string> pairs, int retrieval,
+         const std::string& retrieval_descriptor,
          const std::string& method, std::optional<std::string> weights, std::optional<int> resize,
          const std::string& correspondences, double snap_radius, const std::string& refine,
          double max_error, int min_inliers, uint64_t seed, int threads,
@@ -60,6 +61,7 @@ void DefLocalizeFunctions(py::module_& m) {
         o.camera = camera.value_or("");
         o.pairs = pairs.value_or("");
         o.retrieval = retrieval;
+        o.retrieval_options.descriptor = retrieval_descriptor;
         o.method = method;
         if (weights) {
           CheckFileExists(*weights, "weights file");
@@ -99,7 +101,8 @@ void DefLocalizeFunctions(py::module_& m) {
       },
       py::arg("map"), py::kw_only(), py::arg("map_images"), py::arg("queries"), py::arg("output"),
       py::arg("query_images") = py::none(), py::arg("camera") = py::none(),
-      py::arg("pairs") = py::none(), py::arg("retrieval") = 20, py::arg("method") = "rcm",
+      py::arg("pairs") = py::none(), py::arg("retrieval") = 20,
+      py::arg("retrieval_descriptor") = "vlad", py::arg("method") = "rcm",
       py::arg("weights") = py::none(), py::arg("resize") = py::none(),
       py::arg("correspondences") = "snap", py::arg("snap_radius") = 3.0,
       py::arg("refine") = "auto", py::arg("max_error") = 4.0, py::arg("min_inliers") = 12,

@@ -118,6 +118,8 @@ void AddEvalSfmCommand(CLI::App& eval);
 // (tools/localize_command.cc).
 void AddLocalizeCommand(CLI::App& app);
 void AddEvalLocalizeCommand(CLI::App& eval);
+// `rcm eval retrieval CAMERAS --images DIR` (rcm/localization/retrieval_evaluation.h).
+void AddEvalRetrievalCommand(CLI::App& eval);
 
 // `rcm serve` (tools/serve_command.cc).
 void AddServeCommand(CLI::App& app);

@@ -183,6 +183,7 @@ void AddEvalCommand(CLI::App& app) {
 
   AddEvalSfmCommand(*eval);
   AddEvalLocalizeCommand(*eval);
+  AddEvalRetrievalCommand(*eval);
 }
 
 }  // namespace rcm

@@ -10,6 +10,7 @@
 #include "rcm/eval/report.h"
 #include "rcm/localization/localization_evaluation.h"
 #include "rcm/localization/localizer.h"
+#include "rcm/localization/retrieval_evaluation.h"
 #include "rcm/util/check.h"
 #include "rcm/util/cpus.h"
 #include "tools/commands.h"
@@ -81,6 +82,36 @@ void RunEvalLocalize(const EvalLocalizeOptions& c) {
   }
 }
 
+struct EvalRetrievalOptions {
+  RetrievalEvaluationOptions evaluation;
+  std::string cameras, images, json;
+};
+
+void RunEvalRetrieval(const EvalRetrievalOptions& c) {
+  const auto dir = fs::path(c.json).parent_path();
+  RCM_CHECK(c.json.empty() || dir.empty() || fs::is_directory(dir), "cannot write --json ",
+            c.json, ": folder ", dir.string(), " does not exist");
+  const RetrievalEvaluation e = EvaluateRetrieval(c.cameras, c.images, c.evaluation);
+  std::cout << "retrieval (" << e.descriptor << "), " << e.images << " photos, each the query "
+            << "against the others: recall of its " << e.neighbours
+            << " nearest views by optical axis among the K retrieved\n| K |";
+  for (const auto& [k, r] : e.recall) std::cout << " " << k << " |";
+  std::cout << "\n|---|";
+  for (size_t i = 0; i < e.recall.size(); ++i) std::cout << "---|";
+  std::cout << "\n| recall |";
+  for (const auto& [k, r] : e.recall) std::cout << " " << std::fixed << std::setprecision(3) << r << " |";
+  std::cout << "\n" << std::setprecision(1) << e.seconds << " s\n";
+  if (!c.json.empty()) {
+    nlohmann::ordered_json j = {{"descriptor", e.descriptor},
+                                {"images", e.images},
+                                {"neighbours", e.neighbours},
+                                {"seconds", e.seconds}};
+    for (const auto& [k, r] : e.recall) j["recall"].push_back({{"k", k}, {"recall", r}});
+    WriteJsonFile(c.json, j);
+    std::cout << "wrote " << c.json << "\n";
+  }
+}
+
 }  // namespace
 
 void AddLocalizeCommand(CLI::App& app) {
@@ -105,7 +136,12 @@ void AddLocalizeCommand(CLI::App& app) {
       ->required();
   cmd->add_option("--pairs", o.pairs, "hloc pairs file: query map-image per line");
   cmd->add_option("--retrieval", o.retrieval,
-                  "without --pairs: the K map images most like the query (tiny images; 0: all)")
+                  "without --pairs: the K map images most like the query (0: all)")
+      ->capture_default_str();
+  cmd->add_option("--retrieval-descriptor", o.retrieval_options.descriptor,
+                  "the retrieval's global descriptor: vlad (VLAD of RootSIFT, vocabulary from "
+                  "the map) or tiny (32x24 tiny images)")
+      ->check(CLI::IsMember({"vlad", "tiny"}))
       ->capture_default_str();
   cmd->add_option("--method", o.method, "rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l")
       ->capture_default_str();
@@ -159,6 +195,27 @@ void AddEvalLocalizeCommand(CLI::App& eval) {
   cmd->add_option("--json", o->json, "write the figures as JSON");
   cmd->add_option("--label", o->label, "row name in the table")->capture_default_str();
   cmd->callback([o] { RunEvalLocalize(*o); });
+}
+
+void AddEvalRetrievalCommand(CLI::App& eval) {
+  auto o = std::make_shared<EvalRetrievalOptions>();
+  CLI::App* cmd = eval.add_subcommand(
+      "retrieval", "rcm localize's retrieval on a scene with known cameras: each photo the "
+                   "query against the others, the recall of its nearest views by pose among "
+                   "the K retrieved");
+  cmd->add_option("cameras", o->cameras,
+                  "cameras file (NAME W H FX FY CX CY QW QX QY QZ TX TY TZ)")
+      ->required();
+  cmd->add_option("--images", o->images, "the photos' folder")->required();
+  cmd->add_option("--descriptor", o->evaluation.retrieval.descriptor, "vlad or tiny")
+      ->check(CLI::IsMember({"vlad", "tiny"}))
+      ->capture_default_str();
+  cmd->add_option("--neighbours", o->evaluation.neighbours,
+                  "the nearest views by optical axis each query should find")
+      ->capture_default_str();
+  cmd->add_option("--k", o->evaluation.ks, "the K to report")->delimiter(',');
+  cmd->add_option("--json", o->json, "write the figures as JSON");
+  cmd->callback([o] { RunEvalRetrieval(*o); });
 }
 
 }  // namespace rcm

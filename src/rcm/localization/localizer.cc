@@ -34,6 +34,7 @@ void LocalizeOptions::Check() const {
   RCM_CHECK(!queries.empty(), "no queries given (--queries)");
   RCM_CHECK(!output.empty(), "no output file given (--output)");
   RCM_CHECK(retrieval >= 0, "retrieval must be >= 0 (0: every map image), got ", retrieval);
+  retrieval_options.Check();
   RCM_CHECK(snap_radius > 0 && std::isfinite(snap_radius), "snap radius must be > 0, got ",
             snap_radius);
   RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
@@ -205,13 +206,16 @@ class QueryLocalizer {
       for (int i = 0; i < n; ++i) all[i] = i;
       return all;
     }
-    if (map_descriptors_.empty()) {
+    if (!retrieval_) {
+      std::vector<RetrievalFeatures> features;
       for (const auto& im : map_.images) {
-        map_descriptors_.push_back(TinyImageDescriptor(ReadGrayImage(im.path)));
+        features.push_back(ComputeRetrievalFeatures(ReadGrayImage(im.path), o_.retrieval_options));
       }
+      retrieval_ = std::make_unique<ImageRetrieval>(features, o_.retrieval_options);
     }
-    return RetrieveNearest(TinyImageDescriptor(ReadGrayImage(queries_[q].path)), map_descriptors_,
-                           o_.retrieval);
+    return retrieval_->Nearest(
+        ComputeRetrievalFeatures(ReadGrayImage(queries_[q].path), o_.retrieval_options),
+        o_.retrieval);
   }
 
   void Localize(int q, const std::vector<int>& retrieved, QueryLocalization* r) {
@@ -293,7 +297,7 @@ class QueryLocalizer {
   const LocalizationMap& map_;
   const std::vector<Query>& queries_;
   std::unique_ptr<ImageSetMatcher> matcher_;
-  std::vector<std::vector<float>> map_descriptors_;
+  std::unique_ptr<ImageRetrieval> retrieval_;  // built at the first retrieval
 };
 
 }  // namespace
@@ -327,6 +331,15 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   settings["map"] = fs::weakly_canonical(map.model_dir).string();
   settings["pairs"] = o.pairs;
   settings["retrieval"] = o.retrieval;
+  if (o.pairs.empty() && o.retrieval > 0) {
+    const RetrievalOptions& r = o.retrieval_options;
+    settings["retrieval_descriptor"] = {{"descriptor", r.descriptor},
+                                        {"clusters", r.clusters},
+                                        {"max_features", r.max_features},
+                                        {"long_side", r.long_side},
+                                        {"max_training_features", r.max_training_features},
+                                        {"seed", r.seed}};
+  }
   settings["snap_radius"] = o.snap_radius;
   settings["correspondences"] = o.correspondences;
   settings["refine"] = RefinesQueryPoints(o) ? "lk" : "none";

@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "rcm/geometry/absolute_pose.h"
+#include "rcm/localization/retrieval.h"
 #include "rcm/matching/match_refinement.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/sfm/colmap_model.h"
@@ -46,6 +47,9 @@ struct LocalizeOptions {
   std::string pairs;
   // Without pairs: match the K map images most similar to the query (0: all).
   int retrieval = 20;
+  // The retrieval's global descriptor (retrieval.h): VLAD of RootSIFT by
+  // default, or tiny images.
+  RetrievalOptions retrieval_options;
   // rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l.
   std::string method = "rcm";
   // The matcher's settings (weights empty: the shipped model).
