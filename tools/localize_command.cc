@@ -51,14 +51,19 @@ void RunLocalizeCommand(LocalizeCommandOptions c) {
   RCM_CHECK(r.localized > 0, "no query was localised (reasons above and in ", r.log.string(), ")");
 }
 
+// Before any work: the folder of --json (when given) exists.
+void CheckJsonFolder(const std::string& json) {
+  const auto dir = fs::path(json).parent_path();
+  RCM_CHECK(json.empty() || dir.empty() || fs::is_directory(dir), "cannot write --json ", json,
+            ": folder ", dir.string(), " does not exist");
+}
+
 struct EvalLocalizeOptions {
   std::string results, ground_truth, map, json, label = "results";
 };
 
 void RunEvalLocalize(const EvalLocalizeOptions& c) {
-  const auto dir = fs::path(c.json).parent_path();
-  RCM_CHECK(c.json.empty() || dir.empty() || fs::is_directory(dir), "cannot write --json ",
-            c.json, ": folder ", dir.string(), " does not exist");
+  CheckJsonFolder(c.json);
   LocalizationEvaluationOptions o;
   o.map = c.map;
   const LocalizationEvaluation e = EvaluateLocalization(c.results, c.ground_truth, o);
@@ -88,9 +93,7 @@ struct EvalRetrievalOptions {
 };
 
 void RunEvalRetrieval(const EvalRetrievalOptions& c) {
-  const auto dir = fs::path(c.json).parent_path();
-  RCM_CHECK(c.json.empty() || dir.empty() || fs::is_directory(dir), "cannot write --json ",
-            c.json, ": folder ", dir.string(), " does not exist");
+  CheckJsonFolder(c.json);
   const RetrievalEvaluation e = EvaluateRetrieval(c.cameras, c.images, c.evaluation);
   std::cout << "retrieval (" << e.descriptor << "), " << e.images << " photos, each the query "
             << "against the others: recall of its " << e.neighbours

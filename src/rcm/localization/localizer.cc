@@ -208,8 +208,8 @@ class QueryLocalizer {
     }
     if (!retrieval_) {
       std::vector<RetrievalFeatures> features;
-      for (const auto& im : map_.images) {
-        features.push_back(ComputeRetrievalFeatures(ReadGrayImage(im.path), o_.retrieval_options));
+      for (int m = 0; m < static_cast<int>(map_.images.size()); ++m) {
+        features.push_back(ComputeRetrievalFeatures(MapPhoto(m), o_.retrieval_options));
       }
       retrieval_ = std::make_unique<ImageRetrieval>(features, o_.retrieval_options);
     }
@@ -254,24 +254,28 @@ class QueryLocalizer {
                 : matcher_->Match(m, qi);
       const double radius = given ? 0.01 : o_.snap_radius;
       r->matches += static_cast<int64_t>(matches.size());
-      std::vector<Point2f> keypoints, start;
+      std::vector<Point2f> keypoints;  // with refine: the map keypoint of each point
       const size_t first = image_points.size();
       for (size_t k = 0; k < matches.size(); ++k) {
         const int p = NearestPoint(map_.images[m], matches.points0[k], radius);
         if (p < 0) continue;
-        const Point2f& kp = map_.images[m].keypoints[p];
-        // The match moved by the snap, so that the query point starts where
-        // the keypoint (not the matched point) would be.
-        keypoints.push_back(kp);
-        start.push_back({matches.points1[k].x + (kp.x - matches.points0[k].x),
-                         matches.points1[k].y + (kp.y - matches.points0[k].y)});
-        image_points.push_back(refine ? start.back() : matches.points1[k]);
+        if (refine) {
+          // The match moved by the snap, so that the query point starts where
+          // the keypoint (not the matched point) would be.
+          const Point2f& kp = map_.images[m].keypoints[p];
+          keypoints.push_back(kp);
+          image_points.push_back({matches.points1[k].x + (kp.x - matches.points0[k].x),
+                                  matches.points1[k].y + (kp.y - matches.points0[k].y)});
+        } else {
+          image_points.push_back(matches.points1[k]);
+        }
         const Vec3& X = map_.images[m].points[p];
         world_points.emplace_back(X[0], X[1], X[2]);
       }
       if (refine && !keypoints.empty()) {
-        const MatchRefinementResult refined = RefineMatches(
-            ReadGrayImage(map_.images[m].path), query_image, keypoints, start, o_.refinement);
+        const std::vector<Point2f> start(image_points.begin() + first, image_points.end());
+        const MatchRefinementResult refined =
+            RefineMatches(MapPhoto(m), query_image, keypoints, start, o_.refinement);
         std::copy(refined.points1.begin(), refined.points1.end(), image_points.begin() + first);
         r->refined += refined.num_refined;
       }
@@ -293,11 +297,19 @@ class QueryLocalizer {
   }
 
  private:
+  // Map image m's grey photo, decoded once while it stays among the
+  // cache_images most recently used (retrieval and refinement read them).
+  const cv::Mat& MapPhoto(int m) {
+    if (const cv::Mat* photo = map_photos_.Find(m)) return *photo;
+    return map_photos_.Insert(m, ReadGrayImage(map_.images[m].path));
+  }
+
   const LocalizeOptions& o_;
   const LocalizationMap& map_;
   const std::vector<Query>& queries_;
   std::unique_ptr<ImageSetMatcher> matcher_;
   std::unique_ptr<ImageRetrieval> retrieval_;  // built at the first retrieval
+  ImageLru<cv::Mat> map_photos_{o_.cache_images};
 };
 
 }  // namespace

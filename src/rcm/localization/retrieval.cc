@@ -9,6 +9,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "rcm/io/image.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -24,14 +25,6 @@ void RetrievalOptions::Check() const {
 }
 
 namespace {
-
-cv::Mat Gray(const cv::Mat& image) {
-  RCM_CHECK(!image.empty(), "retrieval features of an empty image");
-  if (image.channels() == 1) return image;
-  cv::Mat gray;
-  cv::cvtColor(image, gray, image.channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
-  return gray;
-}
 
 // Squared distances [rows x centres] by |x|^2 + |c|^2 - 2 x.c.
 cv::Mat SquaredDistances(const cv::Mat& x, const cv::Mat& centres) {
@@ -107,7 +100,8 @@ cv::Mat KMeans(const cv::Mat& x, int k, std::mt19937_64& rng) {
 RetrievalFeatures ComputeRetrievalFeatures(const cv::Mat& image, const RetrievalOptions& options) {
   options.Check();
   RetrievalFeatures f;
-  const cv::Mat gray = Gray(image);
+  RCM_CHECK(!image.empty(), "retrieval features of an empty image");
+  const cv::Mat gray = ToGray(image);
   if (options.descriptor == "tiny") {
     f.tiny = TinyImageDescriptor(gray);
     return f;
@@ -118,7 +112,6 @@ RetrievalFeatures ComputeRetrievalFeatures(const cv::Mat& image, const Retrieval
     const double s = static_cast<double>(options.long_side) / side;
     cv::resize(gray, small, cv::Size(), s, s, cv::INTER_AREA);
   }
-  if (small.depth() != CV_8U) small.convertTo(small, CV_8U);
   std::vector<cv::KeyPoint> keypoints;
   cv::Mat d;
   cv::SIFT::create(options.max_features)->detectAndCompute(small, cv::noArray(), keypoints, d);
