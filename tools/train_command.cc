@@ -249,6 +249,11 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--keep", t.keep_checkpoints, "checkpoints kept")->capture_default_str();
   cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (0: one per CPU available)")
       ->capture_default_str();
+  cmd->add_option_function<std::string>(
+         "--precision", [trainer = &t](const std::string& p) { trainer->precision = ParsePrecision(p); },
+         "fp32 (default) or bf16: each step's forward passes and losses under autocast to "
+         "bfloat16 (weights, gradients and optimizer state stay float32; validation in fp32)")
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   cmd->add_option("--export-f16", o->export_f16, "write the final weights here (F16 safetensors)");
   cmd->add_option("--real-homography", o->real_homography,
                   "validate on these HPatches-layout folders too (as rcm eval homography)")

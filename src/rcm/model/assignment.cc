@@ -24,7 +24,9 @@ torch::Tensor AssignmentImpl::forward(const torch::Tensor& desc0, const torch::T
     const auto invalid = valid.logical_not().unsqueeze(1);
     s = in_place ? s.masked_fill_(invalid, -1e4) : s.masked_fill(invalid, -1e4);
   }
-  return torch::softmax(s, -1);
+  // Probabilities in float32 even from bf16 scores (the trainer's autocast):
+  // the coarse loss takes their logs.
+  return torch::softmax(s, -1, torch::kFloat);
 }
 
 AssignmentSummary SummarizeAssignment(const torch::Tensor& P) {

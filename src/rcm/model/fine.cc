@@ -85,8 +85,10 @@ torch::Tensor GatherWindows(const torch::Tensor& feat, const torch::Tensor& cy,
 }
 
 torch::Tensor FineExpectation(const torch::Tensor& f_s, const torch::Tensor& f_t, int64_t window) {
-  const auto h = torch::softmax((f_t * f_s.unsqueeze(1)).sum(-1) / 8, -1);  // [M, w²]
-  const auto lin = torch::linspace(-1, 1, window, f_s.options());
+  // The heatmap in float32 whatever the features' type (bf16 under the
+  // trainer's autocast): its moments are the fine loss's targets.
+  const auto h = torch::softmax((f_t * f_s.unsqueeze(1)).sum(-1) / 8, -1, torch::kFloat);  // [M, w²]
+  const auto lin = torch::linspace(-1, 1, window, h.options());
   const auto gx = lin.view({1, -1}).expand({window, window}).reshape({-1});
   const auto gy = lin.view({-1, 1}).expand({window, window}).reshape({-1});
   const auto ex = (h * gx).sum(-1), ey = (h * gy).sum(-1);

@@ -19,9 +19,21 @@ ChannelLayerNormImpl::ChannelLayerNormImpl(int64_t channels) {
   ln = register_module("ln", nn::LayerNorm(nn::LayerNormOptions({channels})));
 }
 
+namespace {
+
+// LayerNorm in its weights' type: LibTorch 1.13's CPU kernel refuses a bf16
+// input with float32 weights, which the trainer's autocast (whose lists leave
+// layer_norm out) would otherwise hand it. A no-op in float32.
+torch::Tensor LayerNormInWeightType(nn::LayerNormImpl& ln, const torch::Tensor& x) {
+  const auto type = ln.weight.defined() ? ln.weight.scalar_type() : x.scalar_type();
+  return ln.forward(x.scalar_type() == type ? x : x.to(type));
+}
+
+}  // namespace
+
 torch::Tensor ChannelLayerNormImpl::forward(const torch::Tensor& x) {
-  if (x.dim() == 3) return ln(x.transpose(1, 2)).transpose(1, 2);
-  return ln(x.permute({0, 2, 3, 1})).permute({0, 3, 1, 2});
+  if (x.dim() == 3) return LayerNormInWeightType(*ln, x.transpose(1, 2)).transpose(1, 2);
+  return LayerNormInWeightType(*ln, x.permute({0, 2, 3, 1})).permute({0, 3, 1, 2});
 }
 
 UpConvImpl::UpConvImpl(int64_t in_channels, int64_t out_channels) {
@@ -97,7 +109,7 @@ torch::Tensor LinearForward(nn::LinearImpl& linear, const torch::Tensor& input, 
 torch::Tensor FeedForwardForward(nn::SequentialImpl& ffn, const torch::Tensor& x,
                                  Precision precision, BFloat16Cache* cache, bool keep_bfloat16) {
   auto h = LinearForward(*ffn.ptr<nn::LinearImpl>(0), x, precision, cache);
-  h = ffn.ptr<nn::LayerNormImpl>(1)->forward(h);
+  h = LayerNormInWeightType(*ffn.ptr<nn::LayerNormImpl>(1), h);
   h = ffn.ptr<nn::GELUImpl>(2)->forward(h);
   return LinearForward(*ffn.ptr<nn::LinearImpl>(3), h, precision, cache, keep_bfloat16);
 }

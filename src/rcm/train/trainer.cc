@@ -6,6 +6,7 @@
 #include <fstream>
 #include <limits>
 
+#include <ATen/autocast_mode.h>
 #include <nlohmann/json.hpp>
 
 #include "rcm/io/safetensors.h"
@@ -19,6 +20,47 @@ using Json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
 namespace {
+
+// LibTorch's autocast to bfloat16 on `device` for one scope (as Python's
+// torch.autocast): the previous state comes back at its end, and the cast
+// weights are dropped when the outermost scope closes. Inactive when
+// `enabled` is false.
+class BFloat16Autocast {
+ public:
+  BFloat16Autocast(bool enabled, const torch::Device& device)
+      : enabled_(enabled), cuda_(device.is_cuda()) {
+    if (!enabled_) return;
+    was_enabled_ = cuda_ ? at::autocast::is_enabled() : at::autocast::is_cpu_enabled();
+    was_dtype_ = cuda_ ? at::autocast::get_autocast_gpu_dtype()
+                       : at::autocast::get_autocast_cpu_dtype();
+    if (cuda_) {
+      at::autocast::set_autocast_gpu_dtype(at::kBFloat16);
+      at::autocast::set_enabled(true);
+    } else {
+      at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+      at::autocast::set_cpu_enabled(true);
+    }
+    at::autocast::increment_nesting();
+  }
+  ~BFloat16Autocast() {
+    if (!enabled_) return;
+    if (at::autocast::decrement_nesting() == 0) at::autocast::clear_cache();
+    if (cuda_) {
+      at::autocast::set_enabled(was_enabled_);
+      at::autocast::set_autocast_gpu_dtype(was_dtype_);
+    } else {
+      at::autocast::set_cpu_enabled(was_enabled_);
+      at::autocast::set_autocast_cpu_dtype(was_dtype_);
+    }
+  }
+  BFloat16Autocast(const BFloat16Autocast&) = delete;
+  BFloat16Autocast& operator=(const BFloat16Autocast&) = delete;
+
+ private:
+  bool enabled_, cuda_;
+  bool was_enabled_ = false;
+  at::ScalarType was_dtype_ = at::kBFloat16;
+};
 
 // Whether `name` (a state-dict key) is `prefix` or continues it past a '.'.
 bool HasPrefix(const std::string& name, const std::string& prefix) {
@@ -115,8 +157,8 @@ void TrainerOptions::Check() const {
 namespace {
 
 // Every plain field of TrainerOptions once, under its JSON group ("" for the
-// top level) and key, for ToJson and FromJson alike. (The two enums, variant
-// and loss.coarse_type, are converted by name in those functions.)
+// top level) and key, for ToJson and FromJson alike. (The enums, variant,
+// precision and loss.coarse_type, are converted by name in those functions.)
 template <typename Options, typename Visit>
 void ForEachJsonField(Options& o, Visit&& field) {
   field("", "init_weights", o.init_weights);
@@ -178,6 +220,7 @@ std::string TrainerOptions::ToJson() const {
   Json j;
   j["variant"] = VariantName(variant);
   j["loss"]["coarse_type"] = loss.coarse_type == CoarseLossType::kNll ? "nll" : "focal";
+  j["precision"] = PrecisionName(precision);
   ForEachJsonField(*this, [&j](const char* group, const char* key, const auto& value) {
     (*group != 0 ? j[group][key] : j[key]) = value;
   });
@@ -194,6 +237,9 @@ TrainerOptions TrainerOptions::FromJson(const std::string& text) {
   TrainerOptions o;
   try {
     if (j.contains("variant")) o.variant = ParseVariant(j.at("variant").get<std::string>());
+    if (j.contains("precision")) {
+      o.precision = ParsePrecision(j.at("precision").get<std::string>());
+    }
     if (j.contains("loss") && j.at("loss").contains("coarse_type")) {
       o.loss.coarse_type =
           j.at("loss").at("coarse_type") == "nll" ? CoarseLossType::kNll : CoarseLossType::kFocal;
@@ -428,6 +474,10 @@ StepStats Trainer::Step(const Batch& batch_in) {
     field = Seconds(t, now);
     t = now;
   };
+  // The forward passes and losses under the chosen precision; the backward
+  // follows the recorded graph's dtypes (as Python's autocast advises).
+  std::optional<BFloat16Autocast> autocast;
+  autocast.emplace(options_.precision == Precision::kBFloat16, device_);
   const auto passes = ForwardCoarse(*model_, batch.images0, batch.images1, fwd, gen, {},
                                     batch.valid0, batch.valid1);
   lap(s.forward_seconds);
@@ -436,6 +486,7 @@ StepStats Trainer::Step(const Batch& batch_in) {
   lo.loss = options_.loss;
   lo.fine_sampling = options_.fine_sampling;
   const BatchLosses result = ComputeBatchLosses(*model_, passes, batch.geometry, lo, gen);
+  autocast.reset();
 
   s.lr = LearningRateAt(options_, step_);
   s.pairs = batch.size();

@@ -1,5 +1,6 @@
 #include "rcm/train/trainer.h"
 
+#include <ATen/autocast_mode.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -109,6 +110,12 @@ TEST(TrainerOptionsTest, JsonRoundTripAndCompatibility) {
   TrainerOptions labels = o;
   labels.detector_labels.nms_radius = 2;
   EXPECT_EQ(labels.FirstIncompatibleField(o), "detector_labels");
+  // The precision travels by name and a run is resumed only in its own.
+  TrainerOptions bf16 = o;
+  bf16.precision = Precision::kBFloat16;
+  EXPECT_EQ(TrainerOptions::FromJson(bf16.ToJson()).precision, Precision::kBFloat16);
+  EXPECT_EQ(bf16.FirstIncompatibleField(o), "precision");
+  EXPECT_THROW(TrainerOptions::FromJson(R"({"precision": "fp8"})"), Error);
 }
 
 TEST(TrainerOptionsTest, CheckNamesTheBadField) {
@@ -197,6 +204,35 @@ TEST_F(TrainerTest, LossFallsOnAFewPairs) {
   EXPECT_TRUE(fs::exists(Dir("run/run.json")));
   EXPECT_EQ(fs::path(r.last_checkpoint).filename(), "step_00000012.safetensors");
   EXPECT_EQ(ReadCsv(Dir("run/log.csv")).rows.size(), 12u);
+}
+
+// bf16 steps (autocast): the same batches give losses close to float32's,
+// the loss still falls, the weights stay float32, and autocast is off again
+// after each step (no global state left changed).
+TEST_F(TrainerTest, BFloat16StepsFollowFloat32AndRestoreAutocast) {
+  auto o = TinyOptions(Dir("fp32"));
+  o.steps = 12;
+  Trainer fp32(o, TinyPairs());
+  const TrainResult a = fp32.Run();
+  o.output_dir = Dir("bf16");
+  o.precision = Precision::kBFloat16;
+  Trainer bf16(o, TinyPairs());
+  const TrainResult b = bf16.Run();
+  EXPECT_FALSE(at::autocast::is_cpu_enabled());
+  ASSERT_EQ(a.steps.size(), 12u);
+  ASSERT_EQ(b.steps.size(), 12u);
+  for (size_t i = 0; i < b.steps.size(); ++i) {
+    ASSERT_TRUE(std::isfinite(b.steps[i].loss)) << "step " << i;
+    EXPECT_FALSE(b.steps[i].skipped);
+  }
+  // The first step sees the same weights and batch: bf16 rounding only.
+  EXPECT_NEAR(b.steps[0].loss, a.steps[0].loss, 0.05 * a.steps[0].loss);
+  const double first = (b.steps[0].loss + b.steps[1].loss) / 2;
+  const double last = (b.steps[9].loss + b.steps[10].loss + b.steps[11].loss) / 3;
+  std::printf("bf16 loss: first %.4f (fp32 %.4f), last three %.4f\n", b.steps[0].loss,
+              a.steps[0].loss, last);
+  EXPECT_LT(last, 0.8 * first);
+  for (const auto& p : bf16.model()->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat);
 }
 
 // Stop after K steps, resume in a new Trainer, train M more: the same losses
