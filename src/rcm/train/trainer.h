@@ -134,8 +134,9 @@ struct TrainerOptions {
   // Mixed precision: kBFloat16 runs each step's forward passes and losses
   // under LibTorch's autocast to bfloat16 (convolutions, linears and products
   // in bf16: oneDNN on CPUs with AVX-512 BF16, or CUDA), with the assignment
-  // and the fine heatmaps' softmaxes in float32; the weights, gradients and
-  // AdamW's state stay float32, and validation runs in float32.
+  // and the fine heatmaps' softmaxes and the layer norms in float32; the
+  // weights, gradients and AdamW's state stay float32, and validation runs in
+  // float32.
   Precision precision = Precision::kFloat32;
   // Progress bar on stderr; off the terminal a line every N steps.
   bool progress = true;
