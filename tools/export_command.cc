@@ -1,7 +1,9 @@
 // `rcm export --weights CHECKPOINT --output MODEL`: a training checkpoint (or
 // any weights file LoadRcmModel reads) as the F16 inference weights that
 // models/ ships and `rcm match --weights` loads (state dict only, no
-// optimizer state: a fifth of the checkpoint's size).
+// optimizer state: a fifth of the checkpoint's size). With --interpolate-from
+// BASE --alpha A it writes (1 - A) * BASE + A * WEIGHTS instead (WiSE-FT's
+// weight-space interpolation, rcm/train/weight_interpolation.h).
 #include <CLI/CLI.hpp>
 #include <filesystem>
 #include <iostream>
@@ -14,6 +16,7 @@
 #include "rcm/model/model_metadata.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/train/checkpoint.h"
+#include "rcm/train/weight_interpolation.h"
 #include "rcm/util/check.h"
 #include "tools/commands.h"
 
@@ -32,6 +35,11 @@ struct ExportOptions {
   // bound `rcm match` applies with these weights unless told otherwise
   // (MatcherOptions::max_fine_std). Unset: as match_threshold.
   std::optional<float> max_fine_std;
+  // Weights of the same variant to interpolate from (usually the model
+  // --weights was fine-tuned from); empty: export --weights as it is.
+  std::string interpolate_from;
+  // With interpolate_from: the share of --weights, (1 - alpha) of the base.
+  double alpha = 0.5;
   bool force = false;
 };
 
@@ -46,6 +54,12 @@ void RunExport(const ExportOptions& o) {
   const auto dir = fs::path(o.output).parent_path();
   RCM_CHECK(dir.empty() || fs::is_directory(dir), "cannot write ", o.output, ": folder ",
             dir.string(), " does not exist");
+  if (!o.interpolate_from.empty()) {
+    RCM_CHECK(fs::exists(o.interpolate_from, ec), "--interpolate-from file ", o.interpolate_from,
+              " does not exist");
+    RCM_CHECK(!fs::exists(o.output, ec) || !fs::equivalent(o.interpolate_from, o.output, ec),
+              "refusing to write --output over the input ", o.interpolate_from);
+  }
   std::map<std::string, std::string> metadata;
   std::string step = "?";
   try {
@@ -56,10 +70,21 @@ void RunExport(const ExportOptions& o) {
   } catch (const Error&) {
     metadata = ReadSafetensorsMetadata(o.weights);  // already inference weights (header only)
   }
-  const RcmModel model = LoadRcmModel(o.weights);
+  RcmModel model = LoadRcmModel(o.weights);  // changed in place by --interpolate-from
   metadata["variant"] = VariantName(model->config.variant);
   metadata["step"] = step;
   metadata["exported_from"] = fs::path(o.weights).filename().string();
+  if (!o.interpolate_from.empty()) {
+    const RcmModel base = LoadRcmModel(o.interpolate_from);
+    RCM_CHECK(base->config.variant == model->config.variant, "--interpolate-from ",
+              o.interpolate_from, " holds ", VariantName(base->config.variant),
+              " weights but --weights ", o.weights, " holds ", VariantName(model->config.variant));
+    InterpolateWeights(*model, *base, o.alpha, o.interpolate_from);
+    std::ostringstream alpha;
+    alpha << o.alpha;
+    metadata["interpolated_from"] = fs::path(o.interpolate_from).filename().string();
+    metadata["interpolation_alpha"] = alpha.str();
+  }
   auto store = [&](const char* key, std::optional<float> v) {
     if (!v) return;
     std::ostringstream value;
@@ -75,9 +100,14 @@ void RunExport(const ExportOptions& o) {
   auto named = [&](const char* key, const std::string& what) {
     return metadata.count(key) ? ", " + what + " " + metadata[key] : std::string();
   };
+  const std::string mix =
+      o.interpolate_from.empty()
+          ? std::string()
+          : ", " + metadata["interpolation_alpha"] + " of it and the rest of " +
+                metadata["interpolated_from"];
   std::cout << "rcm export: " << VariantName(model->config.variant) << " weights (step " << step
-            << named(kMatchThresholdKey, "match threshold") << named(kMaxFineStdKey, "max fine std")
-            << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
+            << mix << named(kMatchThresholdKey, "match threshold")
+            << named(kMaxFineStdKey, "max fine std") << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
             << " MB)" << std::endl;
 }
 
@@ -99,6 +129,13 @@ void AddExportCommand(CLI::App& app) {
          "stored in their metadata: rcm match, eval and sfm apply it unless given "
          "--max-fine-std (0 there keeps every match)")
       ->check(CLI::NonNegativeNumber);
+  auto* from = cmd->add_option("--interpolate-from", o->interpolate_from,
+                                "weights of the same variant (usually those --weights was "
+                                "fine-tuned from): write (1 - alpha) * these + alpha * --weights "
+                                "(WiSE-FT's weight-space interpolation)");
+  cmd->add_option("--alpha", o->alpha, "with --interpolate-from: the share of --weights")
+      ->check(CLI::Range(0.0, 1.0))
+      ->needs(from);
   cmd->add_flag("--force", o->force, "replace an existing --output");
   cmd->callback([o] { RunExport(*o); });
 }

@@ -62,7 +62,27 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/calibrated_std.safetensors --match-threshold 0.15
                        --max-fine-std 0.7 --force)
+  # WiSE-FT interpolation: of the same variant only, alpha in [0, 1].
+  rcm_cli_test(export_interpolate 0
+               "rcm export: rcm weights \\(step [0-9?]+, 0\\.25 of it and the rest of rcm\\.safetensors, match threshold 0\\.2"
+               FILES ${base_out}/interpolated.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --interpolate-from ${PROJECT_SOURCE_DIR}/models/rcm.safetensors --alpha 0.25
+                       --output ${base_out}/interpolated.safetensors --force)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm_lite.safetensors)
+    rcm_cli_test(export_interpolate_variant 1
+                 "rcm: error: .*rcm_lite\\.safetensors holds rcm-lite weights but --weights .*rcm\\.safetensors holds rcm"
+                 COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                         --interpolate-from ${PROJECT_SOURCE_DIR}/models/rcm_lite.safetensors
+                         --output ${base_out}/never.safetensors)
+  endif()
 endif()
+rcm_cli_test(export_alpha_range nonzero "--alpha"
+             COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m5.safetensors
+                     --interpolate-from ${base_out}/corrupt_base.safetensors --alpha 1.5)
+rcm_cli_test(export_alpha_alone nonzero "--alpha.*requires.*--interpolate-from"
+             COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m6.safetensors
+                     --alpha 0.5)
 
 # scripts/transplant_to_lite.py: an RCM-Lite start from a trained RCM model,
 # checked on the parity models and loaded by rcm match (skips without ../shared).

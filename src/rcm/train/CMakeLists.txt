@@ -15,7 +15,9 @@ rcm_add_test(train mixed_pairs SOURCES mixed_pairs_test.cc LIBS rcm_core)
 
 # --- Trainer (issue 4, training engineering): data loader, checkpoints,
 # logs, the trainer itself. ---
-target_sources(rcm_core PRIVATE data_loader.cc checkpoint.cc training_log.cc trainer.cc)
+target_sources(rcm_core PRIVATE data_loader.cc checkpoint.cc training_log.cc trainer.cc
+                                weight_interpolation.cc)
+rcm_add_test(train weight_interpolation SOURCES weight_interpolation_test.cc LIBS rcm_core)
 rcm_add_test(train trainer SOURCES trainer_test.cc LIBS rcm_core)
 rcm_add_test(train data_loader SOURCES data_loader_test.cc LIBS rcm_core)
 rcm_add_test(train training_log SOURCES training_log_test.cc LIBS rcm_core)
