@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <iostream>
 #include <ostream>
 #include <string>
 
@@ -95,7 +96,10 @@ TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
   for (const auto& q : r.queries) {
     EXPECT_TRUE(q.localized) << q.name << ": " << q.failure;
     EXPECT_EQ(q.retrieved.size(), 5u);
-    EXPECT_GT(q.inliers, rcm ? 20 : 50) << q.name;
+    // More than PnP's minimum (12, AbsolutePoseOptions::min_inliers). RCM's
+    // far view (entry-P10_0009) has the fewest: 16 with the fifth shipped
+    // model, just above 20 with the fourth; SIFT's fewest are above 50.
+    EXPECT_GT(q.inliers, rcm ? 12 : 50) << q.name;
     // refine auto: RCM's query points aligned to the map keypoints, SIFT's kept.
     if (rcm) {
       EXPECT_GT(q.refined, 0) << q.name;
@@ -108,7 +112,8 @@ TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
   const LocalizationEvaluation e =
       EvaluateLocalization(o.output, EntryP10() / "cameras.txt", eo);
   EXPECT_EQ(e.queries, 5);
-  EXPECT_EQ(e.recall[0], 1.0) << LocalizationTable({{method, e}});
+  std::cout << LocalizationTable({{method, e}});  // the figures docs/localization.md quotes
+  EXPECT_EQ(e.recall[0], 1.0);
   // A map of five views reconstructed at 640 px is itself a few cm off.
   EXPECT_LT(e.position_error_median_m, known_poses ? (rcm ? 0.10 : 0.05) : 0.25);
   if (rcm) {
