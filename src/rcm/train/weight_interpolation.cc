@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <map>
-#include <vector>
 
 #include "rcm/util/check.h"
 
@@ -15,12 +14,6 @@ std::map<std::string, torch::Tensor> NamedTensors(const torch::nn::Module& m) {
   for (const auto& p : m.named_parameters(/*recurse=*/true)) out[p.key()] = p.value();
   for (const auto& b : m.named_buffers(/*recurse=*/true)) out[b.key()] = b.value();
   return out;
-}
-
-std::string ShapeText(const torch::Tensor& t) {
-  std::string s = "[";
-  for (int64_t i = 0; i < t.dim(); ++i) s += (i ? ", " : "") + std::to_string(t.size(i));
-  return s + "]";
 }
 
 }  // namespace
@@ -38,8 +31,8 @@ WeightInterpolationResult InterpolateWeights(torch::nn::Module& tuned,
     RCM_CHECK(it != from.end(), base_name, " has no tensor '", name,
               "' (a model of another variant or configuration?)");
     RCM_CHECK(it->second.sizes() == t.sizes(), "tensor '", name, "' has shape ",
-              ShapeText(it->second), " in ", base_name, " but ", ShapeText(t),
-              " in the model interpolated");
+              it->second.sizes(), " in ", base_name, " but ", t.sizes(),
+              " in the model interpolated");  // IntArrayRef prints as [a, b]
     RCM_CHECK(it->second.is_floating_point() == t.is_floating_point(), "tensor '", name,
               "' is floating-point in only one of the two models");
   }

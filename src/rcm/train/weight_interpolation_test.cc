@@ -53,7 +53,9 @@ TEST(WeightInterpolation, AlphaZeroGivesTheBaseAndOneLeavesTheTunedModel) {
   InterpolateWeights(*tuned, *base, 0.0);
   const auto a = Copy(*base);
   for (const auto& [name, m] : Copy(*tuned)) {
-    if (m.is_floating_point()) EXPECT_TRUE(torch::equal(m, a.at(name))) << name;
+    if (m.is_floating_point()) {
+      EXPECT_TRUE(torch::equal(m, a.at(name))) << name;
+    }
   }
 }
 
@@ -67,6 +69,12 @@ TEST(WeightInterpolation, RefusesAnotherVariantOrABadAlphaAndChangesNothing) {
     testing::ExpectError([&] { InterpolateWeights(*rcm, *rcm, alpha); }, "alpha must be in [0, 1]");
   }
   for (const auto& [name, m] : Copy(*rcm)) EXPECT_TRUE(torch::equal(m, before.at(name))) << name;
+}
+
+TEST(WeightInterpolation, RefusesATensorOfAnotherShapeNamingBothShapes) {
+  torch::nn::Linear narrow(2, 3), wide(2, 4);
+  testing::ExpectError([&] { InterpolateWeights(*narrow, *wide, 0.5, "wide.safetensors"); },
+                       "tensor 'bias' has shape [4] in wide.safetensors but [3]");
 }
 
 }  // namespace
