@@ -47,19 +47,17 @@ void RunExport(const ExportOptions& o) {
   std::error_code ec;
   RCM_CHECK(fs::exists(o.weights, ec), "weights file ", o.weights, " does not exist");
   if (fs::exists(o.output, ec)) {
-    RCM_CHECK(!fs::equivalent(o.weights, o.output, ec), "refusing to write --output over the input ",
-              o.weights);
+    for (const std::string& input : {o.weights, o.interpolate_from}) {
+      RCM_CHECK(input.empty() || !fs::equivalent(input, o.output, ec),
+                "refusing to write --output over the input ", input);
+    }
     RCM_CHECK(o.force, "output ", o.output, " exists; pass --force to replace it");
   }
   const auto dir = fs::path(o.output).parent_path();
   RCM_CHECK(dir.empty() || fs::is_directory(dir), "cannot write ", o.output, ": folder ",
             dir.string(), " does not exist");
-  if (!o.interpolate_from.empty()) {
-    RCM_CHECK(fs::exists(o.interpolate_from, ec), "--interpolate-from file ", o.interpolate_from,
-              " does not exist");
-    RCM_CHECK(!fs::exists(o.output, ec) || !fs::equivalent(o.interpolate_from, o.output, ec),
-              "refusing to write --output over the input ", o.interpolate_from);
-  }
+  RCM_CHECK(o.interpolate_from.empty() || fs::exists(o.interpolate_from, ec),
+            "--interpolate-from file ", o.interpolate_from, " does not exist");
   std::map<std::string, std::string> metadata;
   std::string step = "?";
   try {

@@ -80,6 +80,11 @@ endif()
 rcm_cli_test(export_alpha_range nonzero "--alpha"
              COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m5.safetensors
                      --interpolate-from ${base_out}/corrupt_base.safetensors --alpha 1.5)
+rcm_cli_test(export_over_interpolate_from 1
+             "rcm: error: .*refusing to write --output over the input .*existing\\.safetensors"
+             COMMAND export --weights ${base_out}/corrupt_base.safetensors
+                     --interpolate-from ${base_out}/existing.safetensors
+                     --output ${base_out}/existing.safetensors --force)
 rcm_cli_test(export_alpha_alone nonzero "--alpha.*requires.*--interpolate-from"
              COMMAND export --weights ${base_out}/corrupt_base.safetensors --output ${base_out}/m6.safetensors
                      --alpha 0.5)

@@ -20,8 +20,8 @@ struct WeightInterpolationResult {
 // tuned <- (1 - alpha) * base + alpha * tuned, in place, for every parameter
 // and buffer of `tuned`; alpha 0 gives base, 1 leaves tuned. Throws
 // rcm::Error when alpha is outside [0, 1] or not finite, or when the two
-// modules differ in a tensor's name, shape or type (naming it and both
-// shapes), before anything is changed.
+// modules differ in a tensor's name, shape or type (LoadStateDict's strict
+// checks, naming it and `base_name`), before anything is changed.
 WeightInterpolationResult InterpolateWeights(torch::nn::Module& tuned,
                                              const torch::nn::Module& base, double alpha,
                                              const std::string& base_name = "base");

@@ -74,7 +74,7 @@ TEST(WeightInterpolation, RefusesAnotherVariantOrABadAlphaAndChangesNothing) {
 TEST(WeightInterpolation, RefusesATensorOfAnotherShapeNamingBothShapes) {
   torch::nn::Linear narrow(2, 3), wide(2, 4);
   testing::ExpectError([&] { InterpolateWeights(*narrow, *wide, 0.5, "wide.safetensors"); },
-                       "tensor 'bias' has shape [4] in wide.safetensors but [3]");
+                       "weights 'wide.safetensors': tensor 'weight' has shape [4, 2] but the model expects [3, 2]");
 }
 
 }  // namespace
