@@ -68,6 +68,10 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
                COMMAND match --max-fine-std -1 a.png b.png)
   rcm_cli_test(bad_scale_search 1 "rcm: error: .*--scale-search takes 'none' or factors > 1.*got '1,4'"
                COMMAND match --method sift --scale-search 1,4 a.png b.png)
+  rcm_cli_test(bad_scale_search_below nonzero "--scale-search-below"
+               COMMAND match --method sift --scale-search 2 --scale-search-below -5 a.png b.png)
+  rcm_cli_test(scale_search_below_without_search 1 "rcm: error: .*--scale-search-below 100.*gates the scale search, which is off"
+               COMMAND match --method sift --scale-search-below 100 a.png b.png)
   rcm_cli_test(scale_search_with_pairs 1 "rcm: error: .*--scale-search matches two images"
                COMMAND match --method sift --scale-search 2 --pairs p.txt --images . --output-dir x)
 

@@ -29,10 +29,12 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 // match`, `rcm eval` and `rcm sfm` (defined in tools/match_command.cc).
 void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std);
 
-// Adds `--scale-search none|F1,F2,...` to `cmd`, writing *factors
-// (MatcherOptions::scale_search, rcm/matching/scale_search.h). Shared by `rcm
-// match` and `rcm eval` (defined in tools/match_command.cc).
-void AddScaleSearchOption(CLI::App* cmd, std::vector<double>* factors);
+// Adds `--scale-search none|F1,F2,...` and `--scale-search-below N` to
+// `cmd`, writing matcher->scale_search and matcher->scale_search_below
+// (rcm/matching/scale_search.h). Shared by `rcm match` and `rcm eval`
+// (defined in tools/match_command.cc).
+struct MatcherOptions;
+void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher);
 
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
 // MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`
@@ -45,7 +47,6 @@ void AddPrecisionOption(CLI::App* cmd, Precision* precision);
 // caller with ParseResize), --max-keypoints, --match-threshold,
 // --max-fine-std, --precision and --max-features, into *matcher (defined in
 // tools/match_command.cc).
-struct MatcherOptions;
 void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string* resize);
 
 // A subcommand's name and its line in `rcm --help`.

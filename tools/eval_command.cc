@@ -105,7 +105,7 @@ void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* thresho
   AddMatchThresholdOption(cmd, &o.matcher.match_threshold);
   AddMaxFineStdOption(cmd, &o.matcher.max_fine_std);
   AddPrecisionOption(cmd, &o.matcher.precision);
-  AddScaleSearchOption(cmd, &o.matcher.scale_search);
+  AddScaleSearchOption(cmd, &o.matcher);
   cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
   cmd->add_option("--ratio", o.matcher.ratio, "SIFT/ORB/AKAZE: Lowe's ratio test threshold")

@@ -43,12 +43,18 @@ void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std) {
       ->check(CLI::NonNegativeNumber);
 }
 
-void AddScaleSearchOption(CLI::App* cmd, std::vector<double>* factors) {
+void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
   cmd->add_option_function<std::string>(
-      "--scale-search", [factors](const std::string& v) { *factors = ParseScaleFactors(v); },
+      "--scale-search",
+      [matcher](const std::string& v) { matcher->scale_search = ParseScaleFactors(v); },
       "Match again with the larger-scale image shrunk by each factor (e.g. 2,4; RCM: its "
       "source image) and keep the pass with the most epipolar inliers, or 'none' (default: "
       "none; one more match per factor)");
+  cmd->add_option("--scale-search-below", matcher->scale_search_below,
+                  "With --scale-search: search only when the plain pass keeps fewer matches "
+                  "than this (0: always)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
 }
 
 void AddPrecisionOption(CLI::App* cmd, Precision* precision) {
@@ -231,7 +237,7 @@ void AddMatchCommand(CLI::App& app) {
   AddMatchThresholdOption(cmd, &o->matcher.match_threshold);
   AddMaxFineStdOption(cmd, &o->matcher.max_fine_std);
   AddPrecisionOption(cmd, &o->matcher.precision);
-  AddScaleSearchOption(cmd, &o->matcher.scale_search);
+  AddScaleSearchOption(cmd, &o->matcher);
   cmd->add_option("--resize", o->resize,
                   "Resize so the long side has this many pixels, or 'none' (matches are "
                   "reported in the given images' pixels)")

@@ -174,6 +174,9 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     for (std::size_t i = 0; i < row.options.scale_search.size(); ++i) {
       s << (i == 0 ? " scale_search=" : ",") << row.options.scale_search[i];
     }
+    if (!row.options.scale_search.empty() && row.options.scale_search_below > 0) {
+      s << " scale_search_below=" << row.options.scale_search_below;
+    }
     row.settings = s.str();
     rows.push_back(row);
   }

@@ -103,7 +103,13 @@ void MatcherOptions::Check() const {
   // The search's own check, so that a bad factor fails here, before a model loads.
   ScaleSearchOptions search;
   search.factors = scale_search;
+  search.below_matches = scale_search_below;
   search.Check();
+  if (scale_search.empty() && scale_search_below > 0) {
+    RCM_THROW("MatcherOptions.scale_search_below (--scale-search-below ", scale_search_below,
+              ") gates the scale search, which is off: give scale_search factors too "
+              "(--scale-search 2,4)");
+  }
   if (precision != Precision::kFloat32 && precision != Precision::kBFloat16) {
     RCM_THROW("MatcherOptions.precision is out of range");
   }
@@ -161,6 +167,7 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   if (TakesWeights(o.method) && o.weights.empty()) o.weights = DefaultWeightsPath(o.method);
   ScaleSearchOptions search;
   search.factors = o.scale_search;
+  search.below_matches = o.scale_search_below;
   search.shrink_source_only = IsRcm(o.method);
   if (!search.factors.empty()) {
     // The search resizes before it shrinks; the matcher it wraps must not.

@@ -88,6 +88,9 @@ struct MatcherOptions {
   // pass. Every method; costs one more match per factor (per image without
   // a switcher).
   std::vector<double> scale_search;
+  // With scale_search: search only when the plain pass keeps fewer matches
+  // than this (0: always); ScaleSearchOptions::below_matches.
+  int scale_search_below = 0;
 
   // --- SIFT / ORB / AKAZE (OpenCV), ALIKE ---
   // Most features per image (SIFT, ORB, ALIKE; AKAZE keeps what it finds).

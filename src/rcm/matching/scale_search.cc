@@ -75,6 +75,7 @@ void ScaleSearchOptions::Check() const {
   }
   RCM_CHECK(std::isfinite(inlier_threshold) && inlier_threshold > 0,
             "scale search inlier threshold must be > 0, got ", inlier_threshold);
+  RCM_CHECK(below_matches >= 0, "scale search below_matches must be >= 0, got ", below_matches);
   RCM_CHECK(resize_long_side == 0 || resize_long_side >= 32,
             "scale search resize_long_side must be 0 or >= 32, got ", resize_long_side);
 }
@@ -118,6 +119,10 @@ Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& image0, const cv::
   Matches best = matcher.Match(image0, image1);
   if (tries != nullptr) tries->clear();
   if (options.factors.empty()) return best;
+  if (options.below_matches > 0 && static_cast<int>(best.size()) >= options.below_matches) {
+    if (tries != nullptr) tries->push_back({1.0, 0, static_cast<int>(best.size()), -1});
+    return best;
+  }
   int best_inliers = EpipolarInliers(best, options.inlier_threshold);
   if (tries != nullptr) {
     tries->push_back({1.0, 0, static_cast<int>(best.size()), best_inliers});

@@ -28,6 +28,11 @@ struct ScaleSearchOptions {
   // larger-scale pick, Matches::switched); false shrinks each image in turn
   // (matchers without a switcher).
   bool shrink_source_only = true;
+  // Search only when the first pass keeps fewer matches than this (0: always
+  // search). A first pass with many matches is kept as it is: the extra
+  // passes can only replace it with one of more epipolar inliers, and a
+  // fundamental matrix finds many inliers in a wrong match set too.
+  int below_matches = 0;
   // The matcher's own resize (MatcherOptions::resize_long_side), done here
   // before the search so that a shrunk image stays shrunk: each image is
   // resized so its long side has this many pixels (0: kept), and the matcher
@@ -45,7 +50,8 @@ struct ScaleSearchTry {
   double factor = 1.0;  // the larger-scale image was shrunk by this
   int image = 0;        // which image was shrunk (0 or 1; factor 1: none)
   int matches = 0;
-  int inliers = 0;      // of the fundamental matrix (0 with fewer than 8 matches)
+  int inliers = 0;      // of the fundamental matrix (0 with fewer than 8 matches;
+                        // -1: not counted, the first pass had below_matches)
 };
 
 // Runs `matcher` on (image0, image1) and on each shrunk version; returns the

@@ -91,6 +91,31 @@ TEST(ScaleSearch, ShrinksTheSourceAndKeepsTheTryThatAgrees) {
   EXPECT_FLOAT_EQ(m.source_keypoints[5].x, (m.switched ? m.points1 : m.points0)[5].x);
 }
 
+TEST(ScaleSearch, BelowMatchesSearchesOnlyAfterAWeakFirstPass) {
+  // The fake keeps 120 matches per pass: a gate at 120 trusts the first pass
+  // (one call, its wrong matches kept); at 121 the search runs as without one.
+  ScaleSensitiveMatcher matcher;
+  ScaleSearchOptions o;
+  o.factors = {2, 4};
+  o.below_matches = 120;
+  std::vector<ScaleSearchTry> tries;
+  const Matches kept = MatchWithScaleSearch(matcher, kImage0, kImage1, o, &tries);
+  EXPECT_EQ(matcher.calls, 1);
+  ASSERT_EQ(tries.size(), 1u);
+  EXPECT_EQ(tries[0].matches, 120);
+  EXPECT_EQ(tries[0].inliers, -1);  // not counted
+  EXPECT_EQ(RightShare(kept), 0.0);
+  matcher.calls = 0;
+  o.below_matches = 121;
+  const Matches searched = MatchWithScaleSearch(matcher, kImage0, kImage1, o, &tries);
+  EXPECT_EQ(matcher.calls, 3);
+  EXPECT_EQ(tries.size(), 3u);
+  EXPECT_EQ(RightShare(searched), 1.0);
+  o.below_matches = -1;
+  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("below_matches must be >= 0, got -1"),
+            std::string::npos);
+}
+
 TEST(ScaleSearch, NoFactorsIsOnePassAndBothImagesWithoutASwitcher) {
   ScaleSensitiveMatcher matcher;
   std::vector<ScaleSearchTry> tries;
@@ -133,6 +158,11 @@ TEST(ScaleSearch, ParsesFactorsAndRefusesBadOnes) {
   m.method = MatcherMethod::kOrb;
   m.scale_search = {2, 1};
   EXPECT_NE(ErrorOf([&] { CreateMatcher(m); }).find("factors must be > 1, got 1"),
+            std::string::npos);
+  // A gate without a search is refused, not ignored.
+  m.scale_search.clear();
+  m.scale_search_below = 100;
+  EXPECT_NE(ErrorOf([&] { CreateMatcher(m); }).find("gates the scale search, which is off"),
             std::string::npos);
 }
 
