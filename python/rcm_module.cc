@@ -29,6 +29,7 @@
 #include "rcm/sfm/sfm_evaluation.h"
 #include "rcm/io/image.h"
 #include "rcm/matching/matcher.h"
+#include "rcm/matching/scale_search.h"
 #include "rcm/model/kernel_cache.h"
 #include "rcm/util/check.h"
 #include "rcm/util/malloc_tuning.h"
@@ -132,9 +133,15 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
                            int max_keypoints, std::optional<float> match_threshold,
                            std::optional<int> resize, const std::string& device,
                            std::optional<int> threads, const std::string& precision = "fp32",
-                           std::optional<float> max_fine_std = std::nullopt) {
+                           std::optional<float> max_fine_std = std::nullopt,
+                           std::optional<std::string> scale_search = std::nullopt,
+                           int scale_search_below = 0) {
   MatcherOptions o;
   o.max_fine_std = max_fine_std;
+  if (scale_search) {
+    o.scale_search = AsValueError([&] { return ParseScaleFactors(*scale_search); });
+  }
+  o.scale_search_below = scale_search_below;
   o.method = AsValueError([&] { return ParseMatcherMethod(method); });
   o.precision = AsValueError([&] { return ParsePrecision(precision); });
   o.max_keypoints = max_keypoints;
@@ -513,15 +520,17 @@ PYBIND11_MODULE(_rcm, m) {
                        std::optional<float> match_threshold, std::optional<int> resize,
                        const std::string& device, std::optional<int> threads,
                        const std::string& method, const std::string& precision,
-                       std::optional<float> max_fine_std) {
-             return std::make_unique<PyMatcher>(MakeOptions(method, weights, max_keypoints,
-                                                            match_threshold, resize, device,
-                                                            threads, precision, max_fine_std));
+                       std::optional<float> max_fine_std, std::optional<std::string> scale_search,
+                       int scale_search_below) {
+             return std::make_unique<PyMatcher>(
+                 MakeOptions(method, weights, max_keypoints, match_threshold, resize, device,
+                             threads, precision, max_fine_std, scale_search, scale_search_below));
            }),
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
            py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
            py::arg("device") = "cpu", py::arg("threads") = py::none(), py::arg("method") = "rcm",
-           py::arg("precision") = "fp32", py::arg("max_fine_std") = py::none())
+           py::arg("precision") = "fp32", py::arg("max_fine_std") = py::none(),
+           py::arg("scale_search") = py::none(), py::arg("scale_search_below") = 0)
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
@@ -533,6 +542,13 @@ PYBIND11_MODULE(_rcm, m) {
           "The bound given, or None: the weights' own calibrated bound, else every match")
       .def_property_readonly("precision",
                              [](const PyMatcher& p) { return PrecisionName(p.options().precision); })
+      .def_property_readonly(
+          "scale_search", [](const PyMatcher& p) { return p.options().scale_search; },
+          "The scale search's factors (scale_search='2,4' as rcm match --scale-search; "
+          "empty: one pass)")
+      .def_property_readonly(
+          "scale_search_below", [](const PyMatcher& p) { return p.options().scale_search_below; },
+          "With scale_search: search only when the plain pass keeps fewer matches (0: always)")
       .def("__repr__", [](const PyMatcher& p) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
                (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";

@@ -181,7 +181,32 @@ def test_arrays_and_paths_give_the_same_matches():
     assert by_path.points0.flags.c_contiguous
 
 
+@needs_samples
+def test_scale_search_equals_the_cli(tmp_path):
+    # The gated search as rcm match runs it; a gate above the plain pass's
+    # count searches (the same matches as no gate), one below it keeps the pass.
+    kw = dict(method="sift", threads=1, scale_search="2")
+    searched = rcm.Matcher(**kw).match(GRAF1, GRAF3)
+    cli, _ = cli_matches(tmp_path, GRAF1, GRAF3, "--method", "sift", "--threads", "1",
+                         "--scale-search", "2")
+    np.testing.assert_array_equal(searched.points0, cli[:, 0:2])
+    plain = rcm.Matcher(method="sift", threads=1).match(GRAF1, GRAF3)
+    gated = rcm.Matcher(**kw, scale_search_below=len(plain)).match(GRAF1, GRAF3)
+    np.testing.assert_array_equal(gated.points0, plain.points0)
+    ungated = rcm.Matcher(**kw, scale_search_below=len(plain) + 1).match(GRAF1, GRAF3)
+    np.testing.assert_array_equal(ungated.points0, searched.points0)
+    m = rcm.Matcher(**kw, scale_search_below=100)
+    assert m.scale_search == [2.0] and m.scale_search_below == 100
+    assert rcm.Matcher(method="sift").scale_search == []
+
+
 def test_bad_arguments_raise_value_error():
+    with pytest.raises(ValueError, match="--scale-search takes"):
+        rcm.Matcher(method="sift", scale_search="1,4")
+    with pytest.raises(ValueError, match="gates the scale search, which is off"):
+        rcm.Matcher(method="sift", scale_search_below=100)
+    with pytest.raises(ValueError, match="below_matches must be >= 0"):
+        rcm.Matcher(method="sift", scale_search="2", scale_search_below=-1)
     with pytest.raises(ValueError, match="unknown matcher method"):
         rcm.Matcher(method="surf")
     with pytest.raises(ValueError, match="takes no weights"):
