@@ -20,6 +20,17 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// The scale search `o` asks for, for MatcherOptions::Check and CreateMatcher.
+ScaleSearchOptions ScaleSearchOf(const MatcherOptions& o) {
+  ScaleSearchOptions s;
+  s.factors = o.scale_search;
+  s.below_matches = o.scale_search_below;
+  s.shrink_source_only = IsRcm(o.method);
+  // The search resizes before it shrinks; the matcher it wraps must not.
+  if (!s.factors.empty()) s.resize_long_side = o.resize_long_side;
+  return s;
+}
+
 bool IsDevice(const std::string& device) {
   if (device == "cpu" || device == "cuda") return true;
   if (device.rfind("cuda:", 0) != 0 || device.size() == 5) return false;
@@ -101,15 +112,7 @@ void MatcherOptions::Check() const {
   }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
   // The search's own check, so that a bad factor fails here, before a model loads.
-  ScaleSearchOptions search;
-  search.factors = scale_search;
-  search.below_matches = scale_search_below;
-  search.Check();
-  if (scale_search.empty() && scale_search_below > 0) {
-    RCM_THROW("MatcherOptions.scale_search_below (--scale-search-below ", scale_search_below,
-              ") gates the scale search, which is off: give scale_search factors too "
-              "(--scale-search 2,4)");
-  }
+  ScaleSearchOf(*this).Check();
   if (precision != Precision::kFloat32 && precision != Precision::kBFloat16) {
     RCM_THROW("MatcherOptions.precision is out of range");
   }
@@ -165,15 +168,8 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   options.Check();
   MatcherOptions o = options;
   if (TakesWeights(o.method) && o.weights.empty()) o.weights = DefaultWeightsPath(o.method);
-  ScaleSearchOptions search;
-  search.factors = o.scale_search;
-  search.below_matches = o.scale_search_below;
-  search.shrink_source_only = IsRcm(o.method);
-  if (!search.factors.empty()) {
-    // The search resizes before it shrinks; the matcher it wraps must not.
-    search.resize_long_side = o.resize_long_side;
-    o.resize_long_side = 0;
-  }
+  const ScaleSearchOptions search = ScaleSearchOf(o);
+  if (!search.factors.empty()) o.resize_long_side = 0;  // the search resizes (ScaleSearchOf)
   std::unique_ptr<Matcher> matcher =
       TakesWeights(o.method) ? LearnedMatchers().create_matcher(o) : CreateFeatureMatcher(o);
   if (search.factors.empty()) return matcher;

@@ -76,6 +76,9 @@ void ScaleSearchOptions::Check() const {
   RCM_CHECK(std::isfinite(inlier_threshold) && inlier_threshold > 0,
             "scale search inlier threshold must be > 0, got ", inlier_threshold);
   RCM_CHECK(below_matches >= 0, "scale search below_matches must be >= 0, got ", below_matches);
+  RCM_CHECK(below_matches == 0 || !factors.empty(), "scale search below_matches ",
+            "(--scale-search-below ", below_matches,
+            ") gates the scale search, which is off: give factors too (--scale-search 2,4)");
   RCM_CHECK(resize_long_side == 0 || resize_long_side >= 32,
             "scale search resize_long_side must be 0 or >= 32, got ", resize_long_side);
 }

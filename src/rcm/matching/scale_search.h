@@ -29,7 +29,7 @@ struct ScaleSearchOptions {
   // (matchers without a switcher).
   bool shrink_source_only = true;
   // Search only when the first pass keeps fewer matches than this (0: always
-  // search). A first pass with many matches is kept as it is: the extra
+  // search; needs factors). A first pass with many matches is kept as it is: the extra
   // passes can only replace it with one of more epipolar inliers, and a
   // fundamental matrix finds many inliers in a wrong match set too.
   int below_matches = 0;

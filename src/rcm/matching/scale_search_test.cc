@@ -114,6 +114,10 @@ TEST(ScaleSearch, BelowMatchesSearchesOnlyAfterAWeakFirstPass) {
   o.below_matches = -1;
   EXPECT_NE(ErrorOf([&] { o.Check(); }).find("below_matches must be >= 0, got -1"),
             std::string::npos);
+  o.factors.clear();
+  o.below_matches = 100;
+  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("gates the scale search, which is off"),
+            std::string::npos);
 }
 
 TEST(ScaleSearch, NoFactorsIsOnePassAndBothImagesWithoutASwitcher) {
