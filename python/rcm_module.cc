@@ -135,9 +135,11 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
                            std::optional<int> threads, const std::string& precision = "fp32",
                            std::optional<float> max_fine_std = std::nullopt,
                            std::optional<std::string> scale_search = std::nullopt,
-                           int scale_search_below = 0) {
+                           int scale_search_below = 0,
+                           std::optional<float> zoom_gap = std::nullopt) {
   MatcherOptions o;
   o.max_fine_std = max_fine_std;
+  o.zoom_gap = zoom_gap;
   if (scale_search) {
     o.scale_search = AsValueError([&] { return ParseScaleFactors(*scale_search); });
   }
@@ -521,16 +523,17 @@ PYBIND11_MODULE(_rcm, m) {
                        const std::string& device, std::optional<int> threads,
                        const std::string& method, const std::string& precision,
                        std::optional<float> max_fine_std, std::optional<std::string> scale_search,
-                       int scale_search_below) {
-             return std::make_unique<PyMatcher>(
-                 MakeOptions(method, weights, max_keypoints, match_threshold, resize, device,
-                             threads, precision, max_fine_std, scale_search, scale_search_below));
+                       int scale_search_below, std::optional<float> zoom_gap) {
+             return std::make_unique<PyMatcher>(MakeOptions(
+                 method, weights, max_keypoints, match_threshold, resize, device, threads,
+                 precision, max_fine_std, scale_search, scale_search_below, zoom_gap));
            }),
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
            py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
            py::arg("device") = "cpu", py::arg("threads") = py::none(), py::arg("method") = "rcm",
            py::arg("precision") = "fp32", py::arg("max_fine_std") = py::none(),
-           py::arg("scale_search") = py::none(), py::arg("scale_search_below") = 0)
+           py::arg("scale_search") = py::none(), py::arg("scale_search_below") = 0,
+           py::arg("zoom_gap") = py::none())
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
@@ -549,6 +552,10 @@ PYBIND11_MODULE(_rcm, m) {
       .def_property_readonly(
           "scale_search_below", [](const PyMatcher& p) { return p.options().scale_search_below; },
           "With scale_search: search only when the plain pass keeps fewer matches (0: always)")
+      .def_property_readonly(
+          "zoom_gap", [](const PyMatcher& p) { return p.options().zoom_gap; },
+          "The overlap zoom's scale gap given (zoom_gap=2 as rcm match --zoom-gap; 0: off), "
+          "or None: the weights' own setting")
       .def("__repr__", [](const PyMatcher& p) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
                (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";

@@ -74,6 +74,10 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
                COMMAND match --method sift --scale-search-below 100 a.png b.png)
   rcm_cli_test(scale_search_with_pairs 1 "rcm: error: .*--scale-search matches two images"
                COMMAND match --method sift --scale-search 2 --pairs p.txt --images . --output-dir x)
+  rcm_cli_test(bad_zoom_gap 1 "rcm: error: .*zoom_gap \\(--zoom-gap\\) must be 0 \\(off\\) or > 1, got 0\\.5"
+               COMMAND match --method sift --zoom-gap 0.5 a.png b.png)
+  rcm_cli_test(zoom_gap_with_pairs 1 "rcm: error: .*--zoom-gap matches two images"
+               COMMAND match --method sift --zoom-gap 2 --pairs p.txt --images . --output-dir x)
 
   set(RCM_SAMPLES /usr/share/doc/opencv-doc/examples/data)
   if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)

@@ -29,9 +29,10 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 // match`, `rcm eval` and `rcm sfm` (defined in tools/match_command.cc).
 void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std);
 
-// Adds `--scale-search none|F1,F2,...` and `--scale-search-below N` to
-// `cmd`, writing matcher->scale_search and matcher->scale_search_below
-// (rcm/matching/scale_search.h). Shared by `rcm match` and `rcm eval`
+// Adds `--scale-search none|F1,F2,...`, `--scale-search-below N` and
+// `--zoom-gap G` to `cmd`, writing matcher->scale_search,
+// matcher->scale_search_below (rcm/matching/scale_search.h) and
+// matcher->zoom_gap (rcm/matching/overlap_zoom.h). Shared by `rcm match` and `rcm eval`
 // (defined in tools/match_command.cc).
 struct MatcherOptions;
 void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher);

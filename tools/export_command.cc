@@ -35,6 +35,10 @@ struct ExportOptions {
   // bound `rcm match` applies with these weights unless told otherwise
   // (MatcherOptions::max_fine_std). Unset: as match_threshold.
   std::optional<float> max_fine_std;
+  // Stored as the metadata's zoom_gap (kZoomGapKey): the overlap zoom `rcm
+  // match` and `rcm eval` run with these weights unless told otherwise
+  // (MatcherOptions::zoom_gap). Unset: as match_threshold.
+  std::optional<float> zoom_gap;
   // Weights of the same variant to interpolate from (usually the model
   // --weights was fine-tuned from); empty: export --weights as it is.
   std::string interpolate_from;
@@ -68,10 +72,14 @@ void RunExport(const ExportOptions& o) {
   } catch (const Error&) {
     metadata = ReadSafetensorsMetadata(o.weights);  // already inference weights (header only)
   }
+  // Inference weights exported again (a new calibration, an interpolation)
+  // keep the step and the checkpoint they came from.
+  const bool reexport = metadata.count("exported_from") > 0 && step == "?";
+  if (reexport && metadata.count("step")) step = metadata["step"];
   RcmModel model = LoadRcmModel(o.weights);  // changed in place by --interpolate-from
   metadata["variant"] = VariantName(model->config.variant);
   metadata["step"] = step;
-  metadata["exported_from"] = fs::path(o.weights).filename().string();
+  if (!reexport) metadata["exported_from"] = fs::path(o.weights).filename().string();
   if (!o.interpolate_from.empty()) {
     const RcmModel base = LoadRcmModel(o.interpolate_from);
     RCM_CHECK(base->config.variant == model->config.variant, "--interpolate-from ",
@@ -91,6 +99,7 @@ void RunExport(const ExportOptions& o) {
   };
   store(kMatchThresholdKey, o.match_threshold);
   store(kMaxFineStdKey, o.max_fine_std);
+  store(kZoomGapKey, o.zoom_gap);
   // The calibration the file will carry, including entries kept from an
   // inference file given as input, checked as the matchers check it on load.
   ReadCalibration(metadata, o.output);
@@ -105,7 +114,7 @@ void RunExport(const ExportOptions& o) {
                 metadata["interpolated_from"];
   std::cout << "rcm export: " << VariantName(model->config.variant) << " weights (step " << step
             << mix << named(kMatchThresholdKey, "match threshold")
-            << named(kMaxFineStdKey, "max fine std") << ") written to " << o.output << " (F16, "
+            << named(kMaxFineStdKey, "max fine std") << named(kZoomGapKey, "zoom gap") << ") written to " << o.output << " (F16, "
             << fs::file_size(o.output) / 1000000 << " MB)" << std::endl;
 }
 
@@ -126,6 +135,12 @@ void AddExportCommand(CLI::App& app) {
          "the fine-stage bound these weights are calibrated for (rcm match --max-fine-std), "
          "stored in their metadata: rcm match, eval and sfm apply it unless given "
          "--max-fine-std (0 there keeps every match)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option_function<float>(
+         "--zoom-gap", [o](float g) { o->zoom_gap = g; },
+         "the overlap zoom these weights are validated with (rcm match --zoom-gap), stored in "
+         "their metadata: rcm match and eval (two images) run it unless given --zoom-gap "
+         "(0: off; else > 1)")
       ->check(CLI::NonNegativeNumber);
   auto* from = cmd->add_option("--interpolate-from", o->interpolate_from,
                                 "weights of the same variant (usually those --weights was "

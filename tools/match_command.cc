@@ -55,6 +55,12 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
                   "than this (0: always)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  cmd->add_option_function<float>(
+         "--zoom-gap", [matcher](float g) { matcher->zoom_gap = g; },
+         "Overlap zoom: when the first pass's inliers show the source at this many times the "
+         "target's scale or more, match again with the target cropped to them and enlarged, "
+         "and keep that pass if it holds (default: the weights' setting, else off; 0: off)")
+      ->check(CLI::NonNegativeNumber);
 }
 
 void AddPrecisionOption(CLI::App* cmd, Precision* precision) {
@@ -171,6 +177,8 @@ void RunMatch(MatchCommandOptions o) {
   o.matcher.Check();
   RCM_CHECK(o.pairs.empty() || o.matcher.scale_search.empty(),
             "--scale-search matches two images; it does not apply to --pairs yet");
+  RCM_CHECK(o.pairs.empty() || !o.matcher.zoom_gap || *o.matcher.zoom_gap == 0.f,
+            "--zoom-gap matches two images; it does not apply to --pairs yet");
   if (!o.pairs.empty()) return RunMatchPairs(o);
   RCM_CHECK(!o.image0.empty() && !o.image1.empty(),
             "give two images (rcm match IMAGE0 IMAGE1) or a pairs list (--pairs FILE)");

@@ -57,11 +57,21 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/calibrated.safetensors --match-threshold 0.1 --force)
   rcm_cli_test(export_max_fine_std 0
-               "rcm export: rcm weights \\(step [0-9?]+, match threshold 0\\.15, max fine std 0\\.7\\)"
+               "rcm export: rcm weights \\(step [0-9?]+, match threshold 0\\.15, max fine std 0\\.7[,)]"
                FILES ${base_out}/calibrated_std.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/calibrated_std.safetensors --match-threshold 0.15
                        --max-fine-std 0.7 --force)
+  # The overlap zoom travels the same way; a re-export keeps the step.
+  rcm_cli_test(export_zoom_gap 0
+               "rcm export: rcm weights \\(step [0-9]+, match threshold 0\\.2, max fine std 0\\.65, zoom gap 2\\.5\\)"
+               FILES ${base_out}/zoomed.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/zoomed.safetensors --zoom-gap 2.5 --force)
+  rcm_cli_test(export_bad_zoom_gap 1
+               "rcm: error: .*metadata \"zoom_gap\" must be 0 \\(off\\) or a finite number > 1, got \"0\\.5\""
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/never_zoomed.safetensors --zoom-gap 0.5)
   # WiSE-FT interpolation: of the same variant only, alpha in [0, 1].
   rcm_cli_test(export_interpolate 0
                "rcm export: rcm weights \\(step [0-9?]+, 0\\.25 of it and the rest of rcm\\.safetensors, match threshold 0\\.2"

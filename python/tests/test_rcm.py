@@ -95,6 +95,22 @@ def test_bf16_matches_equal_the_cli_bf16(tmp_path):
 
 
 @needs_samples
+def test_a_zoom_that_does_not_run_changes_nothing():
+    # The shipped model carries zoom_gap 1.8; graf 1-3 is a viewpoint change
+    # (no zoom). With a resize, the zoom resizes first (as RCM and RCM-Lite
+    # would themselves, to their stride), so the matches are the same bits.
+    for method in ("rcm", "rcm-lite"):
+        kw = dict(method=method, resize=320, threads=2)
+        off = rcm.Matcher(**kw, zoom_gap=0).match(GRAF1, GRAF3)
+        never = rcm.Matcher(**kw, zoom_gap=50).match(GRAF1, GRAF3)
+        assert len(off) > 20
+        np.testing.assert_array_equal(off.points0, never.points0)
+        np.testing.assert_array_equal(off.points1, never.points1)
+        np.testing.assert_array_equal(off.keypoints, never.keypoints)
+    assert rcm.Matcher().zoom_gap is None  # the weights' own setting
+
+
+@needs_samples
 def test_max_fine_std_keeps_the_surer_matches(tmp_path):
     # The shipped model (models/): the filter keeps a subset of the matches, the
     # same as the CLI's, and rejects a negative bound. 0 keeps every match, also
@@ -198,6 +214,8 @@ def test_scale_search_equals_the_cli(tmp_path):
     m = rcm.Matcher(**kw, scale_search_below=100)
     assert m.scale_search == [2.0] and m.scale_search_below == 100
     assert rcm.Matcher(method="sift").scale_search == []
+    assert rcm.Matcher(method="sift").zoom_gap is None
+    assert rcm.Matcher(method="sift", zoom_gap=2).zoom_gap == 2.0
 
 
 def test_bad_arguments_raise_value_error():
@@ -207,6 +225,8 @@ def test_bad_arguments_raise_value_error():
         rcm.Matcher(method="sift", scale_search_below=100)
     with pytest.raises(ValueError, match="below_matches must be >= 0"):
         rcm.Matcher(method="sift", scale_search="2", scale_search_below=-1)
+    with pytest.raises(ValueError, match=r"zoom_gap \(--zoom-gap\) must be 0 \(off\) or > 1"):
+        rcm.Matcher(method="sift", zoom_gap=0.5)
     with pytest.raises(ValueError, match="unknown matcher method"):
         rcm.Matcher(method="surf")
     with pytest.raises(ValueError, match="takes no weights"):
@@ -370,6 +390,8 @@ def test_eval_homography_returns_the_cli_json(tmp_path):
 def test_eval_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="no_such_folder"):
         rcm.eval_homography([str(tmp_path / "no_such_folder")], methods=["sift"])
+    with pytest.raises(ValueError, match=r"zoom_gap \(--zoom-gap\) must be 0 \(off\) or > 1"):
+        rcm.Matcher(method="sift", zoom_gap=0.5)
     with pytest.raises(ValueError, match="unknown matcher method"):
         rcm.eval_homography([str(tmp_path)], methods=["surf"])
     with pytest.raises(FileNotFoundError, match="pairs file"):

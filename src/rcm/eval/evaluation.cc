@@ -177,6 +177,8 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     if (!row.options.scale_search.empty() && row.options.scale_search_below > 0) {
       s << " scale_search_below=" << row.options.scale_search_below;
     }
+    // Only when set (unset: the weights' own setting, which the weights name).
+    if (row.options.zoom_gap) s << " zoom_gap=" << *row.options.zoom_gap;
     row.settings = s.str();
     rows.push_back(row);
   }

@@ -9,13 +9,15 @@ endif()
 # The factory and the classical baselines (SIFT, ORB, AKAZE + ratio test).
 if(RCM_WITH_OPENCV)
   target_sources(rcm_cv PRIVATE matcher.cc feature_matcher.cc image_set_matcher.cc learned_matchers.cc
-                                scale_search.cc match_refinement.cc)
+                                scale_search.cc overlap_zoom.cc multi_pass.cc
+                                match_refinement.cc)
   # Where DefaultWeightsPath looks first for models/rcm.safetensors.
   set_source_files_properties(matcher.cc TARGET_DIRECTORY rcm_cv PROPERTIES
                               COMPILE_DEFINITIONS "RCM_MODELS_DIR=\"${PROJECT_SOURCE_DIR}/models\"")
   rcm_add_test(matching matcher SOURCES matcher_test.cc LIBS rcm_cv)
   rcm_add_test(matching feature_matcher SOURCES feature_matcher_test.cc LIBS rcm_cv)
   rcm_add_test(matching scale_search SOURCES scale_search_test.cc LIBS rcm_cv)
+  rcm_add_test(matching overlap_zoom SOURCES overlap_zoom_test.cc LIBS rcm_cv)
   rcm_add_test(matching match_refinement SOURCES match_refinement_test.cc LIBS rcm_cv)
 endif()
 if(RCM_WITH_OPENCV)

@@ -13,6 +13,7 @@
 
 #include "rcm/matching/image_set_matcher.h"
 #include "rcm/matching/matcher.h"
+#include "rcm/model/model_metadata.h"
 
 namespace rcm {
 
@@ -23,6 +24,10 @@ struct LearnedMatcherFactories {
   // The same for a set of images (CreateImageSetMatcher).
   std::unique_ptr<ImageSetMatcher> (*create_image_set_matcher)(
       const std::vector<std::string>& paths, const ImageSetMatcherOptions& options);
+  // What an RCM weights file's metadata says it was calibrated for
+  // (ReadCalibration; its header is read, not its tensors): CreateMatcher
+  // takes the overlap zoom from it.
+  Calibration (*read_calibration)(const std::string& weights);
 };
 
 // rcm_learned's file name and the C function it exports that returns its

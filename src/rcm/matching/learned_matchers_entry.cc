@@ -22,11 +22,14 @@ std::unique_ptr<ImageSetMatcher> CreateLearnedImageSetMatcher(
   return CreateAlikeImageSetMatcher(paths, options);
 }
 
+Calibration ReadWeightsCalibration(const std::string& weights) { return ReadCalibration(weights); }
+
 }  // namespace
 }  // namespace rcm
 
 extern "C" const rcm::LearnedMatcherFactories* rcm_learned_matcher_factories() {
   static const rcm::LearnedMatcherFactories factories{&rcm::CreateLearnedMatcher,
-                                                      &rcm::CreateLearnedImageSetMatcher};
+                                                      &rcm::CreateLearnedImageSetMatcher,
+                                                      &rcm::ReadWeightsCalibration};
   return &factories;
 }

@@ -8,6 +8,7 @@
 #include "rcm/io/image.h"
 #include "rcm/matching/feature_matcher.h"
 #include "rcm/matching/learned_matchers.h"
+#include "rcm/matching/overlap_zoom.h"
 #include "rcm/matching/scale_search.h"
 #include "rcm/util/check.h"
 
@@ -110,6 +111,9 @@ void MatcherOptions::Check() const {
     RCM_THROW("MatcherOptions.resize_long_side must be 0 (keep the size) or >= 32, got ",
               resize_long_side);
   }
+  if (zoom_gap && !(*zoom_gap == 0.f || (std::isfinite(*zoom_gap) && *zoom_gap > 1.f))) {
+    RCM_THROW("MatcherOptions.zoom_gap (--zoom-gap) must be 0 (off) or > 1, got ", *zoom_gap);
+  }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
   // The search's own check, so that a bad factor fails here, before a model loads.
   ScaleSearchOf(*this).Check();
@@ -168,12 +172,28 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   options.Check();
   MatcherOptions o = options;
   if (TakesWeights(o.method) && o.weights.empty()) o.weights = DefaultWeightsPath(o.method);
-  const ScaleSearchOptions search = ScaleSearchOf(o);
-  if (!search.factors.empty()) o.resize_long_side = 0;  // the search resizes (ScaleSearchOf)
+  OverlapZoomOptions zoom;
+  // Unset: what the weights were validated with (RCM; the others have no such metadata).
+  zoom.gap = o.zoom_gap ? *o.zoom_gap
+             : IsRcm(o.method) ? LearnedMatchers().read_calibration(o.weights).zoom_gap.value_or(0.f)
+                               : 0.0;
+  ScaleSearchOptions search = ScaleSearchOf(o);
+  // The outermost multi-pass matcher resizes (so that its shrunk or enlarged
+  // images keep their size); the ones inside it must not.
+  if (zoom.gap > 0) {
+    zoom.resize_long_side = o.resize_long_side;
+    if (IsRcm(o.method)) {
+      const Variant v = o.method == MatcherMethod::kRcmLite ? Variant::kRcmLite : Variant::kRcm;
+      zoom.resize_stride = ModelConfig(v).size_multiple();
+    }
+    search.resize_long_side = 0;
+  }
+  if (zoom.gap > 0 || !search.factors.empty()) o.resize_long_side = 0;
   std::unique_ptr<Matcher> matcher =
       TakesWeights(o.method) ? LearnedMatchers().create_matcher(o) : CreateFeatureMatcher(o);
-  if (search.factors.empty()) return matcher;
-  return CreateScaleSearchMatcher(std::move(matcher), search);
+  if (!search.factors.empty()) matcher = CreateScaleSearchMatcher(std::move(matcher), search);
+  if (zoom.gap > 0) matcher = CreateOverlapZoomMatcher(std::move(matcher), zoom);
+  return matcher;
 }
 
 }  // namespace rcm

@@ -91,6 +91,13 @@ struct MatcherOptions {
   // With scale_search: search only when the plain pass keeps fewer matches
   // than this (0: always); ScaleSearchOptions::below_matches.
   int scale_search_below = 0;
+  // Overlap zoom (rcm/matching/overlap_zoom.h): when the first pass's
+  // inliers show a scale gap of at least this (> 1) between the source and
+  // the target, match again with the target cropped to them and enlarged,
+  // and keep that pass if it holds (about 2x the time on such pairs). 0:
+  // off. Unset: the weights' own setting (their metadata, "zoom_gap"), else
+  // off. Every method (RCM: the source is the view switcher's pick).
+  std::optional<float> zoom_gap;
 
   // --- SIFT / ORB / AKAZE (OpenCV), ALIKE ---
   // Most features per image (SIFT, ORB, ALIKE; AKAZE keeps what it finds).

@@ -8,6 +8,7 @@
 
 #include "rcm/io/image.h"
 #include "rcm/matching/image_set_matcher.h"
+#include "rcm/matching/multi_pass.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/util/check.h"
@@ -22,18 +23,8 @@ NetworkImage PrepareImage(const cv::Mat& image, int stride, int resize_long_side
   cv::Mat gray = ToGray(image);
   NetworkImage out;
   if (resize_long_side > 0) {
-    const double s = static_cast<double>(resize_long_side) / std::max(gray.rows, gray.cols);
-    auto side = [&](int n) {
-      return std::max(stride, static_cast<int>(std::lround(n * s / stride)) * stride);
-    };
-    const int w = side(gray.cols), h = side(gray.rows);
-    if (w != gray.cols || h != gray.rows) {
-      cv::Mat resized;
-      cv::resize(gray, resized, cv::Size(w, h), 0, 0, s < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
-      out.scale_x = static_cast<double>(gray.cols) / w;
-      out.scale_y = static_cast<double>(gray.rows) / h;
-      gray = resized;
-    }
+    // The multi-pass matchers resize with the same function (overlap_zoom.cc).
+    gray = ResizeLongSide(gray, resize_long_side, stride, &out.scale_x, &out.scale_y);
   }
   out.valid_height = gray.rows;
   out.valid_width = gray.cols;

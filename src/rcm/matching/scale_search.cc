@@ -4,51 +4,11 @@
 #include <sstream>
 #include <utility>
 
-#include <opencv2/imgproc.hpp>
-
-#include "rcm/geometry/epipolar.h"
-#include "rcm/matching/match_points.h"
+#include "rcm/matching/multi_pass.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
 namespace {
-
-// Fundamental-matrix inliers of `m` (finite points only); 0 below 8 points.
-int EpipolarInliers(const Matches& m, double threshold) {
-  const MatchPoints p = FiniteMatchPoints(m);
-  if (p.points0.size() < 8) return 0;
-  FundamentalOptions o;
-  o.ransac.threshold = threshold;
-  const FundamentalResult f = EstimateFundamental(p.points0, p.points1, o);
-  return f.success ? f.num_inliers : 0;
-}
-
-// Resizes `image` by 1 / `factor` (area interpolation when shrinking,
-// bilinear when enlarging); *scale_x, *scale_y receive the per-axis factors
-// that map its pixels back: x = (x' + 0.5)·s − 0.5.
-cv::Mat Shrink(const cv::Mat& image, double factor, double* scale_x, double* scale_y) {
-  const int w = std::max(1, static_cast<int>(std::lround(image.cols / factor)));
-  const int h = std::max(1, static_cast<int>(std::lround(image.rows / factor)));
-  *scale_x = static_cast<double>(image.cols) / w;
-  *scale_y = static_cast<double>(image.rows) / h;
-  if (w == image.cols && h == image.rows) return image;
-  cv::Mat out;
-  cv::resize(image, out, cv::Size(w, h), 0, 0, factor > 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
-  return out;
-}
-
-// The factor that brings the long side of `image` to `long_side` (1: kept).
-double ResizeFactor(const cv::Mat& image, int long_side) {
-  if (long_side <= 0) return 1.0;
-  return static_cast<double>(std::max(image.cols, image.rows)) / long_side;
-}
-
-void MapBack(std::vector<Point2f>& points, double sx, double sy) {
-  for (Point2f& p : points) {
-    p.x = static_cast<float>((p.x + 0.5) * sx - 0.5);
-    p.y = static_cast<float>((p.y + 0.5) * sy - 0.5);
-  }
-}
 
 class ScaleSearchMatcher : public Matcher {
  public:
@@ -109,14 +69,14 @@ Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& image0, const cv::
   if (options.resize_long_side > 0) {
     // Resize here, search on the resized images, map the answer back.
     double sx0 = 1, sy0 = 1, sx1 = 1, sy1 = 1;
-    const cv::Mat r0 = Shrink(image0, ResizeFactor(image0, options.resize_long_side), &sx0, &sy0);
-    const cv::Mat r1 = Shrink(image1, ResizeFactor(image1, options.resize_long_side), &sx1, &sy1);
+    const cv::Mat r0 = ResizeByFactor(image0, LongSideFactor(image0, options.resize_long_side), &sx0, &sy0);
+    const cv::Mat r1 = ResizeByFactor(image1, LongSideFactor(image1, options.resize_long_side), &sx1, &sy1);
     ScaleSearchOptions inner = options;
     inner.resize_long_side = 0;
     Matches m = MatchWithScaleSearch(matcher, r0, r1, inner, tries);
-    MapBack(m.points0, sx0, sy0);
-    MapBack(m.points1, sx1, sy1);
-    m.switched ? MapBack(m.source_keypoints, sx1, sy1) : MapBack(m.source_keypoints, sx0, sy0);
+    MapPointsBack(m.points0, sx0, sy0);
+    MapPointsBack(m.points1, sx1, sy1);
+    m.switched ? MapPointsBack(m.source_keypoints, sx1, sy1) : MapPointsBack(m.source_keypoints, sx0, sy0);
     return m;
   }
   Matches best = matcher.Match(image0, image1);
@@ -137,10 +97,10 @@ Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& image0, const cv::
   for (const int image : shrink) {
     for (const double factor : options.factors) {
       double sx = 1, sy = 1;
-      const cv::Mat small = Shrink(image == 0 ? image0 : image1, factor, &sx, &sy);
+      const cv::Mat small = ResizeByFactor(image == 0 ? image0 : image1, factor, &sx, &sy);
       Matches m = image == 0 ? matcher.Match(small, image1) : matcher.Match(image0, small);
-      MapBack(image == 0 ? m.points0 : m.points1, sx, sy);
-      if ((image == 0) != m.switched) MapBack(m.source_keypoints, sx, sy);
+      MapPointsBack(image == 0 ? m.points0 : m.points1, sx, sy);
+      if ((image == 0) != m.switched) MapPointsBack(m.source_keypoints, sx, sy);
       const int inliers = EpipolarInliers(m, options.inlier_threshold);
       if (tries != nullptr) {
         tries->push_back({factor, image, static_cast<int>(m.size()), inliers});

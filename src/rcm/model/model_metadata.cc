@@ -45,9 +45,17 @@ std::optional<float> CalibratedMaxFineStd(const std::map<std::string, std::strin
       "a finite number >= 0", source);
 }
 
+std::optional<float> CalibratedZoomGap(const std::map<std::string, std::string>& metadata,
+                                       const std::string& source) {
+  return MetadataNumber(
+      metadata, kZoomGapKey, [](float g) { return g == 0.f || (std::isfinite(g) && g > 1.f); },
+      "0 (off) or a finite number > 1", source);
+}
+
 Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
                             const std::string& source) {
-  return {CalibratedMatchThreshold(metadata, source), CalibratedMaxFineStd(metadata, source)};
+  return {CalibratedMatchThreshold(metadata, source), CalibratedMaxFineStd(metadata, source),
+          CalibratedZoomGap(metadata, source)};
 }
 
 Calibration ReadCalibration(const std::string& path) {
