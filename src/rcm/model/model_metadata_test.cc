@@ -39,16 +39,33 @@ TEST(ModelMetadataTest, CalibratedMaxFineStdIsReadAndChecked) {
   }
 }
 
+TEST(ModelMetadataTest, CalibratedZoomGapIsReadAndChecked) {
+  EXPECT_FALSE(CalibratedZoomGap({{kMaxFineStdKey, "0.65"}}, "w").has_value());
+  EXPECT_FLOAT_EQ(*CalibratedZoomGap({{kZoomGapKey, "1.8"}}, "w"), 1.8f);
+  EXPECT_FLOAT_EQ(*CalibratedZoomGap({{kZoomGapKey, "0"}}, "w"), 0.f);
+  for (const std::string bad : {"", "x", "1", "0.5", "-2", "nan", "inf"}) {
+    const std::string error = testing::ErrorOf([&] {
+      CalibratedZoomGap({{kZoomGapKey, bad}}, "w.st");
+    });
+    EXPECT_NE(error.find("w.st: metadata \"zoom_gap\" must be 0 (off) or a finite number > 1, "
+                         "got \"" + bad + "\""),
+              std::string::npos)
+        << error;
+  }
+}
+
 TEST(ModelMetadataTest, ReadFromTheWeightsFile) {
   const auto dir = testing::TempDir("model_metadata");
   const auto path = (dir / "w.safetensors").string();
   WriteSafetensors(path, {{"a", torch::zeros({2})}},
-                   {{kMatchThresholdKey, "0.15"}, {kMaxFineStdKey, "0.7"}});
+                   {{kMatchThresholdKey, "0.15"}, {kMaxFineStdKey, "0.7"}, {kZoomGapKey, "2"}});
   EXPECT_FLOAT_EQ(*ReadCalibration(path).match_threshold, 0.15f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).max_fine_std, 0.7f);
+  EXPECT_FLOAT_EQ(*ReadCalibration(path).zoom_gap, 2.f);
   WriteSafetensors(path, {{"a", torch::zeros({2})}});
   EXPECT_FALSE(ReadCalibration(path).match_threshold.has_value());
   EXPECT_FALSE(ReadCalibration(path).max_fine_std.has_value());
+  EXPECT_FALSE(ReadCalibration(path).zoom_gap.has_value());
   testing::ExpectError([&] { ReadCalibration((dir / "no.safetensors").string()); },
                        "no.safetensors");
   std::filesystem::remove_all(dir);
