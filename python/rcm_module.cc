@@ -114,6 +114,7 @@ struct PyMatches {
   py::array_t<float> points0, points1, confidence, keypoints;
   bool switched = false;
   float switch_probability = 0.f;
+  double zoom = 1.0;
 };
 
 PyMatches ToPython(const Matches& m) {
@@ -125,6 +126,7 @@ PyMatches ToPython(const Matches& m) {
   p.keypoints = PointsArray(m.source_keypoints);
   p.switched = m.switched;
   p.switch_probability = m.switch_probability;
+  p.zoom = m.zoom;
   return p;
 }
 
@@ -501,6 +503,9 @@ PYBIND11_MODULE(_rcm, m) {
       .def_readonly("switched", &PyMatches::switched,
                     "RCM: whether the view switcher made image 1 the source")
       .def_readonly("switch_probability", &PyMatches::switch_probability)
+      .def_readonly("zoom", &PyMatches::zoom,
+                    "The overlap zoom's enlargement of the target crop the matches come from "
+                    "(zoom_gap); 1.0: the images as given")
       .def("__len__", [](const PyMatches& p) { return p.points0.shape(0); })
       .def("__repr__", [](const PyMatches& p) {
         return "<rcm.Matches " + std::to_string(p.points0.shape(0)) + " matches, " +

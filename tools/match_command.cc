@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <iomanip>
 #include <iostream>
 #include <limits>
 #include <memory>
@@ -202,7 +203,10 @@ void RunMatch(MatchCommandOptions o) {
                 "%s: %zu matches, %zu source keypoints, %.3f s, switched: %s",
                 matcher->Name().c_str(), matches.size(), matches.source_keypoints.size(), seconds,
                 matches.switched ? "yes" : "no");
-  std::cout << summary << std::endl;
+  std::cout << summary;
+  // The overlap zoom's second pass was kept (--zoom-gap; the shipped model's default).
+  if (matches.zoom != 1.0) std::cout << ", zoomed: " << std::setprecision(3) << matches.zoom << "x";
+  std::cout << std::endl;
 
   if (!o.output.empty()) {
     MatchFileInfo info;

@@ -107,7 +107,38 @@ def test_a_zoom_that_does_not_run_changes_nothing():
         np.testing.assert_array_equal(off.points0, never.points0)
         np.testing.assert_array_equal(off.points1, never.points1)
         np.testing.assert_array_equal(off.keypoints, never.keypoints)
+        assert off.zoom == never.zoom == 1.0
     assert rcm.Matcher().zoom_gap is None  # the weights' own setting
+
+
+@needs_samples
+def test_the_shipped_zoom_sharpens_a_3x_zoom_as_the_cli_does(tmp_path):
+    # graf 1 against its central third enlarged 3x: the first pass's target
+    # points are in the small-scale image; the shipped model's zoom (1.8)
+    # matches again on the enlarged overlap. Errors in the zoomed image's pixels.
+    import cv2
+    g = gray(GRAF1)
+    h, w = g.shape
+    cw, ch = w // 3, h // 3
+    x0, y0 = (w - cw) // 2, (h - ch) // 2
+    zoomed = cv2.resize(g[y0:y0 + ch, x0:x0 + cw], (w, h), interpolation=cv2.INTER_LINEAR)
+
+    def median_error(m):
+        truth = np.stack([(m.points0[:, 0] - x0 + 0.5) * (w / cw) - 0.5,
+                          (m.points0[:, 1] - y0 + 0.5) * (h / ch) - 0.5], axis=1)
+        return np.median(np.linalg.norm(truth - m.points1, axis=1))
+
+    m = rcm.Matcher(threads=2).match(g, zoomed)
+    off = rcm.Matcher(threads=2, zoom_gap=0).match(g, zoomed)
+    assert m.zoom > 1.5 and off.zoom == 1.0
+    assert len(m) > 50 and median_error(m) < 0.8 * median_error(off)
+    path = tmp_path / "zoomed.png"
+    cv2.imwrite(str(path), zoomed)
+    run = subprocess.run([CLI, "match", str(GRAF1), str(path), "--threads", "2", "--output",
+                          str(tmp_path / "m.txt")], check=True, capture_output=True, text=True)
+    assert f"zoomed: {m.zoom:.3g}x" in run.stdout
+    cli = np.loadtxt(tmp_path / "m.txt", ndmin=2).astype(np.float32)
+    np.testing.assert_array_equal(m.points1, cli[:, 2:4])
 
 
 @needs_samples

@@ -26,6 +26,9 @@ struct Matches {
   // Keypoints detected in the source image (image 1 if switched, else image 0),
   // in that image's caller pixels. Classical matchers: keypoints of image 0.
   std::vector<Point2f> source_keypoints;
+  // The overlap zoom's enlargement of the target crop these matches come
+  // from (rcm/matching/overlap_zoom.h); 1: the images as given.
+  double zoom = 1.0;
 
   std::size_t size() const { return points0.size(); }
   bool empty() const { return points0.empty(); }

@@ -133,6 +133,7 @@ Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::
   t.zoom_inliers = EpipolarInliers(zoomed, options.inlier_threshold);
   t.kept = t.zoom_inliers >= options.min_inliers &&
            t.zoom_inliers >= options.min_inlier_share * t.first_inliers;
+  zoomed.zoom = t.zoom;
   return done(t.kept ? std::move(zoomed) : std::move(first));
 }
 

@@ -133,6 +133,7 @@ TEST(OverlapZoom, EnlargesTheTargetsOverlapAndMapsThePointsBack) {
     ASSERT_EQ(m.size(), first.size());
     EXPECT_LT(MaxTargetError(m, source), 0.5 / trace.zoom + 0.02);
     EXPECT_EQ(m.switched, source == 1);
+    EXPECT_DOUBLE_EQ(m.zoom, trace.zoom);
     ASSERT_EQ(m.source_keypoints.size(), m.size());
   }
 }
@@ -159,6 +160,7 @@ TEST(OverlapZoom, KeepsTheFirstPassBelowTheGapOrWhenTheZoomFails) {
   EXPECT_FALSE(trace.kept);
   EXPECT_LT(trace.zoom_inliers, 20);
   EXPECT_LT(MaxTargetError(m, 1), 0.51);  // the first pass, whole original pixels
+  EXPECT_EQ(m.zoom, 1.0);
 }
 
 TEST(OverlapZoom, ResizesFirstAndMapsBackToTheGivenImages) {
