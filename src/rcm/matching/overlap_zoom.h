@@ -54,7 +54,7 @@ struct OverlapZoomTrace {
   int first_inliers = 0;  // of the first pass
   bool zoomed = false;    // the zoom pass ran
   double zoom = 1.0;      // the crop's enlargement
-  cv::Rect crop;          // in the target image
+  cv::Rect crop;          // in the target image (as resized by resize_long_side)
   int zoom_matches = 0;
   int zoom_inliers = 0;
   bool kept = false;      // the zoom pass's matches were returned
