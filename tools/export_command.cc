@@ -114,8 +114,9 @@ void RunExport(const ExportOptions& o) {
                 metadata["interpolated_from"];
   std::cout << "rcm export: " << VariantName(model->config.variant) << " weights (step " << step
             << mix << named(kMatchThresholdKey, "match threshold")
-            << named(kMaxFineStdKey, "max fine std") << named(kZoomGapKey, "zoom gap") << ") written to " << o.output << " (F16, "
-            << fs::file_size(o.output) / 1000000 << " MB)" << std::endl;
+            << named(kMaxFineStdKey, "max fine std") << named(kZoomGapKey, "zoom gap")
+            << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
+            << " MB)" << std::endl;
 }
 
 }  // namespace

@@ -132,6 +132,11 @@ bool IsRcm(MatcherMethod method) {
   return method == MatcherMethod::kRcm || method == MatcherMethod::kRcmLite;
 }
 
+Variant RcmVariant(MatcherMethod method) {
+  RCM_CHECK(IsRcm(method), MatcherMethodName(method), " is not an RCM method");
+  return method == MatcherMethod::kRcmLite ? Variant::kRcmLite : Variant::kRcm;
+}
+
 bool IsAlike(MatcherMethod method) {
   return method == MatcherMethod::kAlikeN || method == MatcherMethod::kAlikeL;
 }
@@ -175,17 +180,15 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   OverlapZoomOptions zoom;
   // Unset: what the weights were validated with (RCM; the others have no such metadata).
   zoom.gap = o.zoom_gap ? *o.zoom_gap
-             : IsRcm(o.method) ? LearnedMatchers().read_calibration(o.weights).zoom_gap.value_or(0.f)
-                               : 0.0;
+             : IsRcm(o.method)
+                 ? LearnedMatchers().read_calibration(o.weights).zoom_gap.value_or(0.f)
+                 : 0.0;
   ScaleSearchOptions search = ScaleSearchOf(o);
   // The outermost multi-pass matcher resizes (so that its shrunk or enlarged
   // images keep their size); the ones inside it must not.
   if (zoom.gap > 0) {
     zoom.resize_long_side = o.resize_long_side;
-    if (IsRcm(o.method)) {
-      const Variant v = o.method == MatcherMethod::kRcmLite ? Variant::kRcmLite : Variant::kRcm;
-      zoom.resize_stride = ModelConfig(v).size_multiple();
-    }
+    if (IsRcm(o.method)) zoom.resize_stride = ModelConfig(RcmVariant(o.method)).size_multiple();
     search.resize_long_side = 0;
   }
   if (zoom.gap > 0 || !search.factors.empty()) o.resize_long_side = 0;

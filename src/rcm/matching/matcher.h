@@ -21,6 +21,9 @@ MatcherMethod ParseMatcherMethod(const std::string& name);
 std::string MatcherMethodName(MatcherMethod method);
 // kRcm or kRcmLite: RCM's own networks.
 bool IsRcm(MatcherMethod method);
+// The network variant of kRcm (Variant::kRcm) or kRcmLite (kRcmLite); throws
+// rcm::Error for the other methods.
+Variant RcmVariant(MatcherMethod method);
 // kAlikeN or kAlikeL: ALIKE keypoints and descriptors with mutual nearest
 // neighbours (rcm/matching/alike_matcher.h).
 bool IsAlike(MatcherMethod method);

@@ -47,6 +47,13 @@ void MapPointsBack(std::vector<Point2f>& points, double sx, double sy, double dx
   }
 }
 
+void MapMatchesBack(Matches& m, double sx0, double sy0, double sx1, double sy1) {
+  MapPointsBack(m.points0, sx0, sy0);
+  MapPointsBack(m.points1, sx1, sy1);
+  m.switched ? MapPointsBack(m.source_keypoints, sx1, sy1)
+             : MapPointsBack(m.source_keypoints, sx0, sy0);
+}
+
 MatchPoints EpipolarInlierPoints(const Matches& m, double threshold) {
   const MatchPoints p = FiniteMatchPoints(m);
   MatchPoints out;

@@ -32,6 +32,10 @@ cv::Mat ResizeLongSide(const cv::Mat& image, int long_side, int stride, double* 
 void MapPointsBack(std::vector<Point2f>& points, double sx, double sy, double dx = 0.0,
                    double dy = 0.0);
 
+// All of `m`'s points (points0, points1, and the source keypoints, in image 1
+// when m.switched) mapped back from images resized by (sx0, sy0) and (sx1, sy1).
+void MapMatchesBack(Matches& m, double sx0, double sy0, double sx1, double sy1);
+
 // The finite matches of `m` that are inliers of one fundamental matrix
 // (RANSAC, `threshold` px); empty below 8 finite matches or without a model.
 MatchPoints EpipolarInlierPoints(const Matches& m, double threshold);

@@ -77,10 +77,7 @@ Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::
     OverlapZoomOptions inner = options;
     inner.resize_long_side = 0;
     Matches m = MatchWithOverlapZoom(matcher, r0, r1, inner, trace);
-    MapPointsBack(m.points0, sx0, sy0);
-    MapPointsBack(m.points1, sx1, sy1);
-    m.switched ? MapPointsBack(m.source_keypoints, sx1, sy1)
-               : MapPointsBack(m.source_keypoints, sx0, sy0);
+    MapMatchesBack(m, sx0, sy0, sx1, sy1);
     return m;
   }
   OverlapZoomTrace t;

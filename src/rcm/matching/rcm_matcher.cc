@@ -112,8 +112,7 @@ class RcmMatcher : public Matcher {
       calibrated = ReadCalibration(options.weights);
       // A file of the other variant would run without a word as that
       // variant: refuse it, naming both.
-      const Variant asked =
-          options.method == MatcherMethod::kRcmLite ? Variant::kRcmLite : Variant::kRcm;
+      const Variant asked = RcmVariant(options.method);
       RCM_CHECK(model_->config.variant == asked, "method ", MatcherMethodName(options.method),
                 " was asked for, but ", options.weights, " holds ",
                 VariantName(model_->config.variant), " weights (use method ",

@@ -63,20 +63,21 @@ std::vector<double> ParseScaleFactors(const std::string& value) {
 }
 
 Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& image0, const cv::Mat& image1,
-                             const ScaleSearchOptions& options, std::vector<ScaleSearchTry>* tries) {
+                             const ScaleSearchOptions& options,
+                             std::vector<ScaleSearchTry>* tries) {
   options.Check();
   RCM_CHECK(!image0.empty() && !image1.empty(), "scale search: an image is empty");
   if (options.resize_long_side > 0) {
     // Resize here, search on the resized images, map the answer back.
     double sx0 = 1, sy0 = 1, sx1 = 1, sy1 = 1;
-    const cv::Mat r0 = ResizeByFactor(image0, LongSideFactor(image0, options.resize_long_side), &sx0, &sy0);
-    const cv::Mat r1 = ResizeByFactor(image1, LongSideFactor(image1, options.resize_long_side), &sx1, &sy1);
+    const cv::Mat r0 =
+        ResizeByFactor(image0, LongSideFactor(image0, options.resize_long_side), &sx0, &sy0);
+    const cv::Mat r1 =
+        ResizeByFactor(image1, LongSideFactor(image1, options.resize_long_side), &sx1, &sy1);
     ScaleSearchOptions inner = options;
     inner.resize_long_side = 0;
     Matches m = MatchWithScaleSearch(matcher, r0, r1, inner, tries);
-    MapPointsBack(m.points0, sx0, sy0);
-    MapPointsBack(m.points1, sx1, sy1);
-    m.switched ? MapPointsBack(m.source_keypoints, sx1, sy1) : MapPointsBack(m.source_keypoints, sx0, sy0);
+    MapMatchesBack(m, sx0, sy0, sx1, sy1);
     return m;
   }
   Matches best = matcher.Match(image0, image1);
