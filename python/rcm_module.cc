@@ -10,6 +10,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <iostream>
@@ -138,10 +139,12 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
                            std::optional<float> max_fine_std = std::nullopt,
                            std::optional<std::string> scale_search = std::nullopt,
                            int scale_search_below = 0,
-                           std::optional<float> zoom_gap = std::nullopt) {
+                           std::optional<float> zoom_gap = std::nullopt,
+                           std::optional<std::array<float, 2>> source_offset = std::nullopt) {
   MatcherOptions o;
   o.max_fine_std = max_fine_std;
   o.zoom_gap = zoom_gap;
+  o.source_offset = source_offset;
   if (scale_search) {
     o.scale_search = AsValueError([&] { return ParseScaleFactors(*scale_search); });
   }
@@ -528,17 +531,19 @@ PYBIND11_MODULE(_rcm, m) {
                        const std::string& device, std::optional<int> threads,
                        const std::string& method, const std::string& precision,
                        std::optional<float> max_fine_std, std::optional<std::string> scale_search,
-                       int scale_search_below, std::optional<float> zoom_gap) {
+                       int scale_search_below, std::optional<float> zoom_gap,
+                       std::optional<std::array<float, 2>> source_offset) {
              return std::make_unique<PyMatcher>(MakeOptions(
                  method, weights, max_keypoints, match_threshold, resize, device, threads,
-                 precision, max_fine_std, scale_search, scale_search_below, zoom_gap));
+                 precision, max_fine_std, scale_search, scale_search_below, zoom_gap,
+                 source_offset));
            }),
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
            py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
            py::arg("device") = "cpu", py::arg("threads") = py::none(), py::arg("method") = "rcm",
            py::arg("precision") = "fp32", py::arg("max_fine_std") = py::none(),
            py::arg("scale_search") = py::none(), py::arg("scale_search_below") = 0,
-           py::arg("zoom_gap") = py::none())
+           py::arg("zoom_gap") = py::none(), py::arg("source_offset") = py::none())
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
@@ -561,6 +566,10 @@ PYBIND11_MODULE(_rcm, m) {
           "zoom_gap", [](const PyMatcher& p) { return p.options().zoom_gap; },
           "The overlap zoom's scale gap given (zoom_gap=2 as rcm match --zoom-gap; 0: off), "
           "or None: the weights' own setting")
+      .def_property_readonly(
+          "source_offset", [](const PyMatcher& p) { return p.options().source_offset; },
+          "The source offset given, (even, odd) px (source_offset=(0, 0): the points as "
+          "detected, as rcm match --source-offset none), or None: the weights' own")
       .def("__repr__", [](const PyMatcher& p) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
                (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";

@@ -2,6 +2,7 @@
 // the app with its options and callback; tools/rcm.cc calls them in turn.
 #pragma once
 
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -28,6 +29,11 @@ void AddMatchThresholdOption(CLI::App* cmd, std::optional<float>* threshold);
 // weights' own calibrated bound, else keeps every match. Shared by `rcm
 // match`, `rcm eval` and `rcm sfm` (defined in tools/match_command.cc).
 void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std);
+
+// Adds `--source-offset EVEN,ODD|none` to `cmd`, writing *source_offset
+// (RCM's MatcherOptions::source_offset; none: 0,0); left out, RCM uses the
+// weights' own. Shared with --max-fine-std (defined in tools/match_command.cc).
+void AddSourceOffsetOption(CLI::App* cmd, std::optional<std::array<float, 2>>* source_offset);
 
 // Adds `--scale-search none|F1,F2,...`, `--scale-search-below N` and
 // `--zoom-gap G` to `cmd`, writing matcher->scale_search,

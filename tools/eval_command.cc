@@ -104,6 +104,7 @@ void AddCommonOptions(CLI::App* cmd, EvalCommonFlags& flags, const char* thresho
       ->capture_default_str();
   AddMatchThresholdOption(cmd, &o.matcher.match_threshold);
   AddMaxFineStdOption(cmd, &o.matcher.max_fine_std);
+  AddSourceOffsetOption(cmd, &o.matcher.source_offset);
   AddPrecisionOption(cmd, &o.matcher.precision);
   AddScaleSearchOption(cmd, &o.matcher);
   cmd->add_option("--max-features", o.matcher.max_features, "SIFT/ORB/ALIKE: features per image")

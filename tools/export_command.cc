@@ -5,6 +5,7 @@
 // BASE --alpha A it writes (1 - A) * BASE + A * WEIGHTS instead (WiSE-FT's
 // weight-space interpolation, rcm/train/weight_interpolation.h).
 #include <CLI/CLI.hpp>
+#include <array>
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -39,6 +40,10 @@ struct ExportOptions {
   // match` and `rcm eval` run with these weights unless told otherwise
   // (MatcherOptions::zoom_gap). Unset: as match_threshold.
   std::optional<float> zoom_gap;
+  // Stored as the metadata's source_offset (kSourceOffsetKey), "EVEN,ODD":
+  // the source offset every RCM matcher applies with these weights unless
+  // told otherwise (MatcherOptions::source_offset). Unset: as match_threshold.
+  std::string source_offset;
   // Weights of the same variant to interpolate from (usually the model
   // --weights was fine-tuned from); empty: export --weights as it is.
   std::string interpolate_from;
@@ -100,6 +105,16 @@ void RunExport(const ExportOptions& o) {
   store(kMatchThresholdKey, o.match_threshold);
   store(kMaxFineStdKey, o.max_fine_std);
   store(kZoomGapKey, o.zoom_gap);
+  if (!o.source_offset.empty()) {
+    const std::optional<std::array<float, 2>> offset = ParseSourceOffset(o.source_offset);
+    if (!offset) {
+      RCM_THROW("--source-offset takes EVEN,ODD (two numbers in [-1, 1], pixels), got '",
+                o.source_offset, "'");
+    }
+    std::ostringstream value;
+    value << (*offset)[0] << "," << (*offset)[1];
+    metadata[kSourceOffsetKey] = value.str();
+  }
   // The calibration the file will carry, including entries kept from an
   // inference file given as input, checked as the matchers check it on load.
   ReadCalibration(metadata, o.output);
@@ -115,6 +130,7 @@ void RunExport(const ExportOptions& o) {
   std::cout << "rcm export: " << VariantName(model->config.variant) << " weights (step " << step
             << mix << named(kMatchThresholdKey, "match threshold")
             << named(kMaxFineStdKey, "max fine std") << named(kZoomGapKey, "zoom gap")
+            << named(kSourceOffsetKey, "source offset")
             << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
             << " MB)" << std::endl;
 }
@@ -143,6 +159,10 @@ void AddExportCommand(CLI::App& app) {
          "their metadata: rcm match and eval (two images) run it unless given --zoom-gap "
          "(0: off; else > 1)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--source-offset", o->source_offset,
+                  "EVEN,ODD: the source offset these weights are calibrated for (rcm match "
+                  "--source-offset; scripts/measure_source_offset.py measures it), stored in "
+                  "their metadata: every RCM matcher applies it unless given --source-offset");
   auto* from = cmd->add_option("--interpolate-from", o->interpolate_from,
                                 "weights of the same variant (usually those --weights was "
                                 "fine-tuned from): write (1 - alpha) * these + alpha * --weights "

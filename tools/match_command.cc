@@ -2,6 +2,7 @@
 // baseline, prints a one-line summary, and optionally writes the matches
 // (--output, .txt or .json, see rcm/io/match_io.h) and a picture (--viz).
 #include <CLI/CLI.hpp>
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -18,6 +19,7 @@
 #include "rcm/io/match_io.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/matching/scale_search.h"
+#include "rcm/model/model_metadata.h"
 #include "rcm/sfm/hloc_export.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
@@ -42,6 +44,25 @@ void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std) {
          "window (default: the weights' calibrated bound, else 0; 0 keeps every match; 0.75 "
          "trades half the matches for pixel accuracy)")
       ->check(CLI::NonNegativeNumber);
+}
+
+void AddSourceOffsetOption(CLI::App* cmd, std::optional<std::array<float, 2>>* source_offset) {
+  cmd->add_option_function<std::string>(
+      "--source-offset",
+      [source_offset](const std::string& v) {
+        if (v == "none") {
+          *source_offset = std::array<float, 2>{0.f, 0.f};
+          return;
+        }
+        *source_offset = ParseSourceOffset(v);
+        if (!*source_offset) {
+          RCM_THROW("--source-offset takes EVEN,ODD (two numbers in [-1, 1], pixels) or 'none', ",
+                    "got '", v, "'");
+        }
+      },
+      "RCM: move each source point by EVEN or ODD px, x and y alike, by the parity of its "
+      "pixel: where the fine stage's estimate belongs (default: the weights' calibrated "
+      "offset, else none; none: the points as detected)");
 }
 
 void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
@@ -82,6 +103,7 @@ void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string
       ->capture_default_str();
   AddMatchThresholdOption(cmd, &matcher->match_threshold);
   AddMaxFineStdOption(cmd, &matcher->max_fine_std);
+  AddSourceOffsetOption(cmd, &matcher->source_offset);
   AddPrecisionOption(cmd, &matcher->precision);
   cmd->add_option("--max-features", matcher->max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
@@ -248,6 +270,7 @@ void AddMatchCommand(CLI::App& app) {
       ->capture_default_str();
   AddMatchThresholdOption(cmd, &o->matcher.match_threshold);
   AddMaxFineStdOption(cmd, &o->matcher.max_fine_std);
+  AddSourceOffsetOption(cmd, &o->matcher.source_offset);
   AddPrecisionOption(cmd, &o->matcher.precision);
   AddScaleSearchOption(cmd, &o->matcher);
   cmd->add_option("--resize", o->resize,

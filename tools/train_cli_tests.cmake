@@ -64,7 +64,7 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                        --max-fine-std 0.7 --force)
   # The overlap zoom travels the same way; a re-export keeps the step.
   rcm_cli_test(export_zoom_gap 0
-               "rcm export: rcm weights \\(step [0-9]+, match threshold 0\\.2, max fine std 0\\.65, zoom gap 2\\.5\\)"
+               "rcm export: rcm weights \\(step [0-9]+, match threshold 0\\.2, max fine std 0\\.65, zoom gap 2\\.5[,)]"
                FILES ${base_out}/zoomed.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/zoomed.safetensors --zoom-gap 2.5 --force)
@@ -72,6 +72,16 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                "rcm: error: .*metadata \"zoom_gap\" must be 0 \\(off\\) or a finite number > 1, got \"0\\.5\""
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/never_zoomed.safetensors --zoom-gap 0.5)
+  # And the source offset (EVEN,ODD px).
+  rcm_cli_test(export_source_offset 0
+               "rcm export: rcm weights \\(step [0-9]+, .*source offset 0\\.25,-0\\.375\\)"
+               FILES ${base_out}/offset.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/offset.safetensors --source-offset 0.25,-0.375 --force)
+  rcm_cli_test(export_bad_source_offset 1
+               "rcm: error: .*--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\), got '0\\.25'"
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/never_offset.safetensors --source-offset 0.25)
   # WiSE-FT interpolation: of the same variant only, alpha in [0, 1].
   rcm_cli_test(export_interpolate 0
                "rcm export: rcm weights \\(step [0-9?]+, 0\\.25 of it and the rest of rcm\\.safetensors, match threshold 0\\.2"

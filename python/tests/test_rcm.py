@@ -112,6 +112,22 @@ def test_a_zoom_that_does_not_run_changes_nothing():
 
 
 @needs_samples
+def test_source_offset_moves_only_the_source_points():
+    # source_offset=(even, odd) moves each source point by the parity of its
+    # (network) pixel, x and y alike; (0, 0) gives the points as detected.
+    kw = dict(threads=2, zoom_gap=0)  # no resize: caller pixels are the network's
+    plain = rcm.Matcher(**kw, source_offset=(0, 0)).match(GRAF1, GRAF3)
+    moved = rcm.Matcher(**kw, source_offset=(0.25, -0.375)).match(GRAF1, GRAF3)
+    assert len(plain) > 20 and len(moved) == len(plain) and not plain.switched
+    np.testing.assert_array_equal(plain.points0, np.round(plain.points0))  # detected: whole px
+    expected = plain.points0 + np.where(plain.points0 % 2 == 0, 0.25, -0.375)
+    np.testing.assert_allclose(moved.points0, expected, atol=1e-5)
+    np.testing.assert_array_equal(moved.points1, plain.points1)
+    assert rcm.Matcher(**kw, source_offset=(0.25, -0.375)).source_offset == [0.25, -0.375]
+    assert rcm.Matcher().source_offset is None  # the weights' own
+
+
+@needs_samples
 def test_the_shipped_zoom_sharpens_a_3x_zoom_as_the_cli_does(tmp_path):
     # graf 1 against its central third enlarged 3x: the first pass's target
     # points are in the small-scale image; the shipped model's zoom (1.8)
@@ -258,6 +274,8 @@ def test_bad_arguments_raise_value_error():
         rcm.Matcher(method="sift", scale_search="2", scale_search_below=-1)
     with pytest.raises(ValueError, match=r"zoom_gap \(--zoom-gap\) must be 0 \(off\) or > 1"):
         rcm.Matcher(method="sift", zoom_gap=0.5)
+    with pytest.raises(ValueError, match=r"source_offset \(--source-offset\) must be two numbers"):
+        rcm.Matcher(method="sift", source_offset=(2, 0))
     with pytest.raises(ValueError, match="unknown matcher method"):
         rcm.Matcher(method="surf")
     with pytest.raises(ValueError, match="takes no weights"):

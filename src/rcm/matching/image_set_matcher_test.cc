@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <filesystem>
 
@@ -74,6 +75,20 @@ TEST(ImageSetMatcher, SiftEqualsThePlainMatcher) {
   MatcherOptions o;
   o.method = MatcherMethod::kSift;
   o.max_features = 1000;
+  CheckAgainstPlain(o);
+}
+
+// With a source offset the cached path moves the same points, and an image's
+// keypoints stay exactly its source points (BuildTracks relies on it).
+TEST(ImageSetMatcher, RcmLiteWithSourceOffsetEqualsThePlainMatcher) {
+  RCM_REQUIRE_SHARED_DIR();
+  if (!fs::exists(kSamples / "box.png")) GTEST_SKIP() << "opencv-doc samples missing";
+  MatcherOptions o;
+  o.method = MatcherMethod::kRcmLite;
+  o.weights = (testing::SharedDir() / "parity" / "rcm_lite_random_weights.safetensors").string();
+  o.resize_long_side = 320;
+  o.max_keypoints = 512;
+  o.source_offset = std::array<float, 2>{0.25f, -0.375f};
   CheckAgainstPlain(o);
 }
 

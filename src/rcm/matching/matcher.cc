@@ -114,6 +114,14 @@ void MatcherOptions::Check() const {
   if (zoom_gap && !(*zoom_gap == 0.f || (std::isfinite(*zoom_gap) && *zoom_gap > 1.f))) {
     RCM_THROW("MatcherOptions.zoom_gap (--zoom-gap) must be 0 (off) or > 1, got ", *zoom_gap);
   }
+  if (source_offset) {
+    for (const float v : *source_offset) {
+      if (!(v >= -1.f && v <= 1.f)) {
+        RCM_THROW("MatcherOptions.source_offset (--source-offset) must be two numbers in [-1, 1], got ",
+                  (*source_offset)[0], ",", (*source_offset)[1]);
+      }
+    }
+  }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
   // The search's own check, so that a bad factor fails here, before a model loads.
   ScaleSearchOf(*this).Check();

@@ -2,6 +2,7 @@
 // AKAZE, ALIKE-N, ALIKE-L), and one factory that builds them from options.
 #pragma once
 
+#include <array>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
@@ -101,6 +102,15 @@ struct MatcherOptions {
   // off. Unset: the weights' own setting (their metadata, "zoom_gap"), else
   // off. Every method (RCM: the source is the view switcher's pick).
   std::optional<float> zoom_gap;
+  // RCM: the source offset {even, odd} in pixels, added to each source
+  // point (and detected keypoint) by the parity of its network pixel, x and
+  // y alike. Why: the fine stage reads the source at its stride-2 cell, so
+  // its target estimate belongs to a point that depends on whether the
+  // keypoint is the cell's even or odd pixel (the fifth model: +0.11 / -0.42
+  // px; models/MODEL_CARD.md, "Source offset"). {0, 0}: the points as
+  // detected (the authors'). Unset: the weights' own ("source_offset"), else
+  // {0, 0}. Given source keypoints (MatchWithSourceKeypoints) stay as given.
+  std::optional<std::array<float, 2>> source_offset;
 
   // --- SIFT / ORB / AKAZE (OpenCV), ALIKE ---
   // Most features per image (SIFT, ORB, ALIKE; AKAZE keeps what it finds).
@@ -121,6 +131,12 @@ class Matcher {
   // calls (its network reuses workspaces), SIFT/ORB/AKAZE and ALIKE keep no
   // state.
   virtual Matches Match(const cv::Mat& image0, const cv::Mat& image1) = 0;
+  // As Match, with image 0 the source where the method chooses one (RCM:
+  // the view switcher overruled, Matches::switched false); methods without
+  // a source/target split match as Match does.
+  virtual Matches MatchWithSource0(const cv::Mat& image0, const cv::Mat& image1) {
+    return Match(image0, image1);
+  }
   virtual std::string Name() const = 0;
 };
 

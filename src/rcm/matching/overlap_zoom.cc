@@ -121,11 +121,15 @@ Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::
 
   double sx = 1, sy = 1;
   const cv::Mat enlarged = ResizeByFactor(image(t.crop), 1.0 / t.zoom, &sx, &sy);
-  Matches zoomed = target0 ? matcher.Match(enlarged, image1) : matcher.Match(image0, enlarged);
+  // The first pass's source stays the source (its switcher, shown the crop
+  // at about the source's scale, would often pick the blurred crop).
+  Matches zoomed = matcher.MatchWithSource0(target0 ? image1 : image0, enlarged);
   t.zoomed = true;
-  MapPointsBack(target0 ? zoomed.points0 : zoomed.points1, sx, sy, x0, y0);
-  // The zoom pass's own switcher may have made the crop its source.
-  if (target0 != zoomed.switched) MapPointsBack(zoomed.source_keypoints, sx, sy, x0, y0);
+  MapPointsBack(zoomed.points1, sx, sy, x0, y0);
+  if (target0) {
+    std::swap(zoomed.points0, zoomed.points1);
+    zoomed.switched = true;
+  }
   t.zoom_matches = static_cast<int>(zoomed.size());
   t.zoom_inliers = EpipolarInliers(zoomed, options.inlier_threshold);
   t.kept = t.zoom_inliers >= options.min_inliers &&

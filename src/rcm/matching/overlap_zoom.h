@@ -8,7 +8,11 @@
 // is `gap` source pixels, and a homography fitted to the small overlap is
 // extrapolated over the whole image (models/MODEL_CARD.md, "Overlap zoom").
 // In the enlarged crop both views have about the same scale and each target
-// pixel is 1/zoom of the original's.
+// pixel is 1/zoom of the original's. The second pass keeps the first pass's
+// source (Matcher::MatchWithSource0): shown the crop at about the source's
+// scale, RCM's switcher often made the blurred crop the source, where the
+// detector finds few keypoints (on the train-split design set, 2-6x acc@3
+// 0.417 -> 0.433 with the source kept).
 #pragma once
 
 #include <memory>
@@ -64,8 +68,8 @@ struct OverlapZoomTrace {
 // at least options.gap, once more with its target cropped and enlarged;
 // returns the first pass or the zoom pass (see OverlapZoomOptions), its points
 // in the given images' pixels. The target is the image that is not the
-// source (Matches::switched). A first pass with fewer than 8 inliers is
-// returned as it is.
+// source (Matches::switched), and stays the source in the zoom pass. A first
+// pass with fewer than 8 inliers is returned as it is.
 Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::Mat& image1,
                              const OverlapZoomOptions& options, OverlapZoomTrace* trace = nullptr);
 

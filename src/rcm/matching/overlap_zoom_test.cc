@@ -74,8 +74,19 @@ class GridMatcher : public Matcher {
     m.source_keypoints = source_ == 0 ? m.points0 : m.points1;
     return m;
   }
+  // The zoom pass keeps the first pass's source: as the real matcher, with
+  // image 0 as the source whatever `source` says.
+  Matches MatchWithSource0(const cv::Mat& image0, const cv::Mat& image1) override {
+    ++source0_calls;
+    const int first = source_;
+    source_ = 0;
+    Matches m = Match(image0, image1);
+    source_ = first;
+    return m;
+  }
   std::string Name() const override { return "fake"; }
   int calls = 0;
+  int source0_calls = 0;
   double last_target_step = 1.0;
 
  private:
@@ -112,6 +123,7 @@ TEST(OverlapZoom, EnlargesTheTargetsOverlapAndMapsThePointsBack) {
     OverlapZoomTrace trace;
     const Matches m = MatchWithOverlapZoom(matcher, kCoordinates, kCoordinates, Gap(1.8), &trace);
     EXPECT_EQ(matcher.calls, 2);
+    EXPECT_EQ(matcher.source0_calls, 1);  // the zoom pass, with the first's source
     EXPECT_NEAR(trace.gap, kZoom, 0.05);
     EXPECT_GE(trace.first_inliers, 150);
     EXPECT_TRUE(trace.zoomed);

@@ -1,6 +1,7 @@
 #include "rcm/matching/rcm_matcher.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <mutex>
 
@@ -68,10 +69,22 @@ std::vector<Point2f> ToCallerPoints(const torch::Tensor& xy, const NetworkImage&
 
 namespace {
 
+using SourceOffset = std::array<float, 2>;
+
+// Source points [N, 2] in network pixels (whole pixels: detected keypoints)
+// moved by the source offset of their parity (MatcherOptions::source_offset).
+torch::Tensor OffsetSourcePoints(const torch::Tensor& xy, const SourceOffset& offset) {
+  if ((offset[0] == 0.f && offset[1] == 0.f) || xy.numel() == 0) return xy;
+  const auto odd = torch::remainder(torch::round(xy), 2).eq(1);
+  return xy + torch::where(odd, torch::full({}, offset[1], xy.options()),
+                           torch::full({}, offset[0], xy.options()));
+}
+
 // The network's output for a pair as Matches in the callers' pixels, without
-// the matches whose fine std exceeds max_fine_std (> 0).
+// the matches whose fine std exceeds max_fine_std (> 0), the source points
+// moved by `source_offset`.
 Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkImage& b,
-                  float max_fine_std) {
+                  float max_fine_std, const SourceOffset& source_offset) {
   Matches m;
   m.switched = out.switched;
   m.switch_probability = out.switch_probs[0].item<float>();
@@ -82,11 +95,14 @@ Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkIma
     points1 = points1.index({keep});
     confidence = confidence.index({keep});
   }
+  (out.switched ? points1 : points0) =
+      OffsetSourcePoints(out.switched ? points1 : points0, source_offset);
   m.points0 = ToCallerPoints(points0, a);
   m.points1 = ToCallerPoints(points1, b);
   const auto conf = confidence.to(torch::kCPU).contiguous();
   m.confidence.assign(conf.data_ptr<float>(), conf.data_ptr<float>() + conf.numel());
-  m.source_keypoints = ToCallerPoints(out.keypoints0, out.switched ? b : a);
+  m.source_keypoints =
+      ToCallerPoints(OffsetSourcePoints(out.keypoints0, source_offset), out.switched ? b : a);
   return m;
 }
 
@@ -122,6 +138,8 @@ class RcmMatcher : public Matcher {
     inference_.match_threshold =
         options.match_threshold.value_or(calibrated.match_threshold.value_or(kPaperMatchThreshold));
     max_fine_std_ = options.max_fine_std.value_or(calibrated.max_fine_std.value_or(0.f));
+    source_offset_ =
+        options.source_offset.value_or(calibrated.source_offset.value_or(SourceOffset{0.f, 0.f}));
     inference_.keypoint_threshold = options.keypoint_threshold;
     inference_.SetPrecision(options.precision);
     RCM_CHECK(options.precision == Precision::kFloat32 || device_.is_cpu(),
@@ -132,23 +150,20 @@ class RcmMatcher : public Matcher {
   std::string Name() const override { return VariantName(model_->config.variant); }
 
   Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
-    // One pair at a time: the network reuses workspaces (attention score
-    // blocks) between calls, so calls from several threads are serialised.
-    std::lock_guard<std::mutex> lock(mutex_);
-    torch::InferenceMode guard;
-    const int stride = model_->config.size_multiple();
-    const auto a = PrepareImage(image0, stride, options_.resize_long_side, device_);
-    const auto b = PrepareImage(image1, stride, options_.resize_long_side, device_);
-    const auto out = model_->MatchPair(a.tensor, b.tensor, inference_,
-                                       {a.valid_height, a.valid_width},
-                                       {b.valid_height, b.valid_width});
-    return ToMatches(out, a, b, max_fine_std_);
+    return MatchPair(image0, image1, inference_);
+  }
+  Matches MatchWithSource0(const cv::Mat& image0, const cv::Mat& image1) override {
+    InferenceOptions inference = inference_;
+    inference.keep_image0_source = true;
+    return MatchPair(image0, image1, inference);
   }
 
   RcmModel model() const { return model_; }
   const InferenceOptions& inference() const { return inference_; }
   // The bound in use: the options', the weights' or 0.
   float max_fine_std() const { return max_fine_std_; }
+  // The source offset in use: the options', the weights' or {0, 0}.
+  const SourceOffset& source_offset() const { return source_offset_; }
   const torch::Device& device() const { return device_; }
 
  private:
@@ -157,7 +172,23 @@ class RcmMatcher : public Matcher {
   RcmModel model_{nullptr};
   InferenceOptions inference_;
   float max_fine_std_ = 0.f;
+  SourceOffset source_offset_{0.f, 0.f};
   std::mutex mutex_;
+
+  Matches MatchPair(const cv::Mat& image0, const cv::Mat& image1,
+                    const InferenceOptions& inference) {
+    // One pair at a time: the network reuses workspaces (attention score
+    // blocks) between calls, so calls from several threads are serialised.
+    std::lock_guard<std::mutex> lock(mutex_);
+    torch::InferenceMode guard;
+    const int stride = model_->config.size_multiple();
+    const auto a = PrepareImage(image0, stride, options_.resize_long_side, device_);
+    const auto b = PrepareImage(image1, stride, options_.resize_long_side, device_);
+    const auto out = model_->MatchPair(a.tensor, b.tensor, inference,
+                                       {a.valid_height, a.valid_width},
+                                       {b.valid_height, b.valid_width});
+    return ToMatches(out, a, b, max_fine_std_, source_offset_);
+  }
 };
 
 // Extraction once per image (LRU), MatchExtracted per pair.
@@ -178,7 +209,7 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     const auto out = matcher_.model()->MatchExtracted(
         a.features, b.features, matcher_.inference(),
         {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
-    return ToMatches(out, a.image, b.image, matcher_.max_fine_std());
+    return ToMatches(out, a.image, b.image, matcher_.max_fine_std(), matcher_.source_offset());
   }
   Matches MatchWithSourceKeypoints(int i, int j,
                                    const std::vector<Point2f>& keypoints_i) override {
@@ -196,14 +227,16 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     const auto out = matcher_.model()->MatchWithKeypoints(
         a.features, b.features, xy.to(matcher_.device()), matcher_.inference(),
         {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
-    return ToMatches(out, a.image, b.image, matcher_.max_fine_std());
+    // The given keypoints are the source points exactly: no offset.
+    return ToMatches(out, a.image, b.image, matcher_.max_fine_std(), SourceOffset{0.f, 0.f});
   }
   std::vector<Point2f> Keypoints(int i) override {
     torch::InferenceMode guard;
     const Entry& e = Get(i);
     const rcm::Keypoints k = SelectKeypoints(e.features.scores[0], e.image.valid_height,
                                         e.image.valid_width, matcher_.inference());
-    return ToCallerPoints(k.xy, e.image);
+    // As the matches' source points are moved, so that they stay these keypoints.
+    return ToCallerPoints(OffsetSourcePoints(k.xy, matcher_.source_offset()), e.image);
   }
   cv::Size Size(int i) override { return Get(i).size; }
   std::string Name() const override { return matcher_.Name(); }

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -160,6 +162,39 @@ TEST_F(RcmMatcherTest, ReproducesFixtureThroughMatcherApi) {
   }
 }
 
+// MatchWithSource0 overrules the view switcher: on a fixture pair the
+// switcher switches, image 0 stays the source; given the switcher's own
+// pick as image 0 it gives Match's matches exactly, image for image.
+TEST_F(RcmMatcherTest, MatchWithSource0KeepsImage0AsTheSource) {
+  const auto fx = ReadSafetensors(ParityPath("rcm_indoor_320x240")).tensors;
+  const cv::Mat a = ToMat(fx.at("in.image0")), b = ToMat(fx.at("in.image1"));
+  auto matcher = Create("rcm_random_weights");
+  const Matches plain = matcher->Match(a, b);
+  ASSERT_TRUE(plain.switched);
+  ASSERT_FALSE(plain.empty());
+
+  const Matches kept = matcher->MatchWithSource0(a, b);
+  EXPECT_FALSE(kept.switched);
+  EXPECT_FLOAT_EQ(kept.switch_probability, plain.switch_probability);
+  ASSERT_FALSE(kept.empty());
+  for (const Point2f& p : kept.points0) {  // image 0's own detected keypoints
+    const bool found = std::any_of(
+        kept.source_keypoints.begin(), kept.source_keypoints.end(),
+        [&](const Point2f& k) { return k.x == p.x && k.y == p.y; });
+    ASSERT_TRUE(found) << p.x << "," << p.y;
+  }
+
+  const Matches same = matcher->MatchWithSource0(b, a);
+  EXPECT_FALSE(same.switched);
+  ASSERT_EQ(same.size(), plain.size());
+  for (size_t i = 0; i < plain.size(); ++i) {
+    EXPECT_EQ(same.points0[i].x, plain.points1[i].x);
+    EXPECT_EQ(same.points0[i].y, plain.points1[i].y);
+    EXPECT_EQ(same.points1[i].x, plain.points0[i].x);
+    EXPECT_EQ(same.points1[i].y, plain.points0[i].y);
+  }
+}
+
 // One matcher shared by four threads gives every thread the matches of a
 // single-threaded call (calls are serialised inside).
 TEST_F(RcmMatcherTest, SharedByThreadsGivesTheSequentialMatches) {
@@ -282,6 +317,51 @@ TEST_F(RcmMatcherTest, FineBoundComesFromTheWeightsUnlessGiven) {
   EXPECT_GT(calibrated.size(), 0u);
   EXPECT_LT(calibrated.size(), all.size());
   EXPECT_TRUE(testing::SameMatches(all, run(path, 0.f)));
+}
+
+// The source offset moves each source point (and detected keypoint) by the
+// offset of its pixel's parity, x and y alike, and nothing else; weights that
+// carry one (rcm export --source-offset) apply it unless the options say.
+TEST_F(RcmMatcherTest, SourceOffsetMovesSourcePointsByParity) {
+  const auto fx = ReadSafetensors(ParityPath("rcm_indoor_320x240")).tensors;
+  const cv::Mat a = ToMat(fx.at("in.image0")), b = ToMat(fx.at("in.image1"));
+  const auto path = (testing::TempDir("calibrated_offset") / "w.safetensors").string();
+  WriteSafetensors(path, ReadSafetensors(ParityPath("rcm_random_weights")).tensors,
+                   {{kSourceOffsetKey, "0.25,-0.375"}});
+  auto run = [&](const std::string& weights, std::optional<std::array<float, 2>> offset) {
+    MatcherOptions o;
+    o.weights = weights;
+    o.source_offset = offset;
+    return CreateRcmMatcher(o)->Match(a, b);
+  };
+  const Matches plain = run(ParityPath("rcm_random_weights"), std::nullopt);
+  const Matches moved = run(path, std::nullopt);
+  ASSERT_TRUE(plain.switched);  // the source is image 1
+  ASSERT_EQ(moved.size(), plain.size());
+  ASSERT_FALSE(plain.empty());
+  // The fixture is matched at its size: caller pixels are network pixels.
+  auto shifted = [](float v) {
+    const long whole = std::lround(v);
+    EXPECT_FLOAT_EQ(v, static_cast<float>(whole));  // detected keypoints are whole pixels
+    return v + (whole % 2 == 0 ? 0.25f : -0.375f);
+  };
+  for (size_t i = 0; i < plain.size(); ++i) {
+    EXPECT_FLOAT_EQ(moved.points1[i].x, shifted(plain.points1[i].x));
+    EXPECT_FLOAT_EQ(moved.points1[i].y, shifted(plain.points1[i].y));
+    EXPECT_EQ(moved.points0[i].x, plain.points0[i].x);  // the target: untouched
+    EXPECT_EQ(moved.points0[i].y, plain.points0[i].y);
+  }
+  ASSERT_EQ(moved.source_keypoints.size(), plain.source_keypoints.size());
+  for (size_t i = 0; i < plain.source_keypoints.size(); ++i) {
+    EXPECT_FLOAT_EQ(moved.source_keypoints[i].x, shifted(plain.source_keypoints[i].x));
+  }
+  EXPECT_TRUE(testing::SameMatches(plain, run(path, std::array<float, 2>{0.f, 0.f})));
+  EXPECT_TRUE(
+      testing::SameMatches(moved, run(ParityPath("rcm_random_weights"),
+                                      std::array<float, 2>{0.25f, -0.375f})));
+  MatcherOptions bad;
+  bad.source_offset = std::array<float, 2>{1.5f, 0.f};
+  testing::ExpectError([&] { bad.Check(); }, "source_offset (--source-offset) must be two numbers");
 }
 
 TEST_F(RcmMatcherTest, BadCalibratedThresholdIsNamed) {

@@ -54,6 +54,12 @@ struct InferenceOptions {
   int remove_borders = 4;
   // Coarse match probability threshold (strict >).
   float match_threshold = 0.2f;
+  // Overrules the view switcher: image 0 is the source (switched is false;
+  // switch_probs still report the switcher). The overlap zoom's second pass
+  // keeps its first pass's source so: the switcher, shown a crop enlarged to
+  // the source's scale, often picks the blurred crop, where the detector
+  // finds few keypoints.
+  bool keep_image0_source = false;
   // Attention is computed in query blocks so that one block's score matrix
   // holds at most this many floats (exact: softmax rows are independent);
   // on the CPU blocks are also at most 128 rows, one per thread at a time.

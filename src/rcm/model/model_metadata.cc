@@ -52,10 +52,20 @@ std::optional<float> CalibratedZoomGap(const std::map<std::string, std::string>&
       "0 (off) or a finite number > 1", source);
 }
 
+std::optional<std::array<float, 2>> CalibratedSourceOffset(
+    const std::map<std::string, std::string>& metadata, const std::string& source) {
+  const auto it = metadata.find(kSourceOffsetKey);
+  if (it == metadata.end()) return std::nullopt;
+  const std::optional<std::array<float, 2>> offset = ParseSourceOffset(it->second);
+  RCM_CHECK(offset.has_value(), source, ": metadata \"", kSourceOffsetKey,
+            "\" must be two numbers in [-1, 1], EVEN,ODD, got \"", it->second, "\"");
+  return offset;
+}
+
 Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
                             const std::string& source) {
   return {CalibratedMatchThreshold(metadata, source), CalibratedMaxFineStd(metadata, source),
-          CalibratedZoomGap(metadata, source)};
+          CalibratedZoomGap(metadata, source), CalibratedSourceOffset(metadata, source)};
 }
 
 Calibration ReadCalibration(const std::string& path) {

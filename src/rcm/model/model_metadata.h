@@ -1,14 +1,20 @@
 // What travels with RCM weights besides their tensors: entries of the
 // safetensors "__metadata__" that change how the weights are used: the coarse
 // match threshold, the fine-stage bound (MatcherOptions::max_fine_std) and the
-// overlap zoom (MatcherOptions::zoom_gap) the weights were calibrated for,
-// written by `rcm export --match-threshold / --max-fine-std / --zoom-gap` and used by the matchers when their options leave them
+// overlap zoom (MatcherOptions::zoom_gap) and the source offset
+// (MatcherOptions::source_offset) the weights were calibrated for, written by
+// `rcm export --match-threshold / --max-fine-std / --zoom-gap /
+// --source-offset` and used by the matchers when their options leave them
 // unset. No LibTorch here.
 #pragma once
 
+#include <array>
+#include <cmath>
 #include <map>
 #include <optional>
 #include <string>
+
+#include "rcm/util/parse.h"
 
 namespace rcm {
 
@@ -21,11 +27,16 @@ inline constexpr char kMaxFineStdKey[] = "max_fine_std";
 // The metadata key of the overlap zoom's scale gap (MatcherOptions::zoom_gap).
 inline constexpr char kZoomGapKey[] = "zoom_gap";
 
+// The metadata key of the source offset (MatcherOptions::source_offset):
+// "EVEN,ODD", pixels.
+inline constexpr char kSourceOffsetKey[] = "source_offset";
+
 // What a weights file was calibrated for; nullopt where it says nothing.
 struct Calibration {
   std::optional<float> match_threshold;  // in [0, 1)
   std::optional<float> max_fine_std;     // >= 0 (0: every match)
   std::optional<float> zoom_gap;         // 0 (off) or > 1
+  std::optional<std::array<float, 2>> source_offset;  // {even, odd}, each in [-1, 1]
 };
 
 // The calibrated threshold in `metadata`, or nullopt when it has none. A
@@ -44,7 +55,24 @@ std::optional<float> CalibratedMaxFineStd(const std::map<std::string, std::strin
 std::optional<float> CalibratedZoomGap(const std::map<std::string, std::string>& metadata,
                                        const std::string& source);
 
-// All three from `metadata` (errors name `source`), or from a weights file's
+// The source offset in `metadata` ("EVEN,ODD"), or nullopt; anything but two
+// comma-separated numbers in [-1, 1] is an rcm::Error naming `source`, the
+// key and the value.
+std::optional<std::array<float, 2>> CalibratedSourceOffset(
+    const std::map<std::string, std::string>& metadata, const std::string& source);
+
+// "EVEN,ODD" (two numbers in [-1, 1]) as {even, odd}; nullopt for anything
+// else. Inline: the tools that parse --source-offset link no LibTorch.
+inline std::optional<std::array<float, 2>> ParseSourceOffset(const std::string& text) {
+  const std::size_t comma = text.find(',');
+  if (comma == std::string::npos) return std::nullopt;
+  const std::optional<double> even = ParseNumber(text.substr(0, comma));
+  const std::optional<double> odd = ParseNumber(text.substr(comma + 1));
+  if (!even || !odd || std::abs(*even) > 1 || std::abs(*odd) > 1) return std::nullopt;
+  return std::array<float, 2>{static_cast<float>(*even), static_cast<float>(*odd)};
+}
+
+// All four from `metadata` (errors name `source`), or from a weights file's
 // header (no tensors are read).
 Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
                             const std::string& source);

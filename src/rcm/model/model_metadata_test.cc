@@ -54,18 +54,41 @@ TEST(ModelMetadataTest, CalibratedZoomGapIsReadAndChecked) {
   }
 }
 
+TEST(ModelMetadataTest, CalibratedSourceOffsetIsReadAndChecked) {
+  EXPECT_FALSE(CalibratedSourceOffset({{kZoomGapKey, "1.8"}}, "w").has_value());
+  const auto offset = CalibratedSourceOffset({{kSourceOffsetKey, "0.11,-0.42"}}, "w");
+  ASSERT_TRUE(offset.has_value());
+  EXPECT_FLOAT_EQ((*offset)[0], 0.11f);
+  EXPECT_FLOAT_EQ((*offset)[1], -0.42f);
+  EXPECT_FLOAT_EQ((*CalibratedSourceOffset({{kSourceOffsetKey, "0,0"}}, "w"))[1], 0.f);
+  for (const std::string bad :
+       {"", "0.1", "0.1,", ",0.1", "0.1;0.2", "0.1,0.2,0.3", "1.5,0", "0,-2", "a,b", "nan,0"}) {
+    const std::string error = testing::ErrorOf([&] {
+      CalibratedSourceOffset({{kSourceOffsetKey, bad}}, "w.st");
+    });
+    EXPECT_NE(error.find("w.st: metadata \"source_offset\" must be two numbers in [-1, 1], "
+                         "EVEN,ODD, got \"" + bad + "\""),
+              std::string::npos)
+        << error;
+  }
+}
+
 TEST(ModelMetadataTest, ReadFromTheWeightsFile) {
   const auto dir = testing::TempDir("model_metadata");
   const auto path = (dir / "w.safetensors").string();
   WriteSafetensors(path, {{"a", torch::zeros({2})}},
-                   {{kMatchThresholdKey, "0.15"}, {kMaxFineStdKey, "0.7"}, {kZoomGapKey, "2"}});
+                   {{kMatchThresholdKey, "0.15"}, {kMaxFineStdKey, "0.7"}, {kZoomGapKey, "2"},
+                    {kSourceOffsetKey, "0.25,-0.5"}});
   EXPECT_FLOAT_EQ(*ReadCalibration(path).match_threshold, 0.15f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).max_fine_std, 0.7f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).zoom_gap, 2.f);
+  EXPECT_FLOAT_EQ((*ReadCalibration(path).source_offset)[0], 0.25f);
+  EXPECT_FLOAT_EQ((*ReadCalibration(path).source_offset)[1], -0.5f);
   WriteSafetensors(path, {{"a", torch::zeros({2})}});
   EXPECT_FALSE(ReadCalibration(path).match_threshold.has_value());
   EXPECT_FALSE(ReadCalibration(path).max_fine_std.has_value());
   EXPECT_FALSE(ReadCalibration(path).zoom_gap.has_value());
+  EXPECT_FALSE(ReadCalibration(path).source_offset.has_value());
   testing::ExpectError([&] { ReadCalibration((dir / "no.safetensors").string()); },
                        "no.safetensors");
   std::filesystem::remove_all(dir);

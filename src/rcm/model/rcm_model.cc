@@ -73,7 +73,8 @@ PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatu
                                        const torch::Tensor& given0) {
   PairOutput out;
   out.switch_probs = switch_probs;
-  out.switched = !given0.defined() && switch_probs[0].item<float>() > 0.5f;
+  out.switched = !given0.defined() && !options.keep_image0_source &&
+                 switch_probs[0].item<float>() > 0.5f;
   const ImageFeatures& src = out.switched ? f1 : f0;
   const ImageFeatures& tgt = out.switched ? f0 : f1;
   const ImageSize valid_s = out.switched ? valid1 : valid0;

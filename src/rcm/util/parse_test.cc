@@ -14,5 +14,15 @@ TEST(ParseWholeNumber, TakesDecimalWholeNumbersOnly) {
   }
 }
 
+TEST(ParseNumber, TakesFiniteNumbersOnly) {
+  EXPECT_DOUBLE_EQ(*ParseNumber("0.11"), 0.11);
+  EXPECT_DOUBLE_EQ(*ParseNumber("-.42"), -0.42);
+  EXPECT_DOUBLE_EQ(*ParseNumber("1e-1"), 0.1);
+  EXPECT_DOUBLE_EQ(*ParseNumber("3"), 3.0);
+  for (const char* bad : {"", " 1", "1 ", "0.1x", "x", "nan", "inf", "1e999"}) {
+    EXPECT_FALSE(ParseNumber(bad).has_value()) << "'" << bad << "'";
+  }
+}
+
 }  // namespace
 }  // namespace rcm
