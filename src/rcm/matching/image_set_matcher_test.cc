@@ -106,13 +106,17 @@ TEST(ImageSetMatcher, RcmLiteEqualsThePlainMatcher) {
 // RCM's semi-sparse form with given source keypoints: given the image's own
 // detected keypoints, it is the plain matching of an unswitched pair; every
 // match's source point is one of the given keypoints; a pair the switcher
-// would switch keeps image 0 as the source; SIFT has no such form.
+// would switch keeps image 0 as the source; SIFT has no such form. The
+// keypoints as detected (no source offset): an offset would move the
+// detected keypoints, and the network given the moved points sees other
+// positions than its detector's.
 TEST(ImageSetMatcher, RcmWithGivenSourceKeypoints) {
   if (!fs::exists(kSamples / "box.png")) GTEST_SKIP() << "opencv-doc samples missing";
   MatcherOptions o;
   o.method = MatcherMethod::kRcm;
   o.resize_long_side = 320;
   o.max_keypoints = 512;
+  o.source_offset = std::array<float, 2>{0.f, 0.f};
   ImageSetMatcherOptions so;
   so.matcher = o;
   auto set = CreateImageSetMatcher(SampleSet(), so);
