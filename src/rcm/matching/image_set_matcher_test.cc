@@ -78,28 +78,29 @@ TEST(ImageSetMatcher, SiftEqualsThePlainMatcher) {
   CheckAgainstPlain(o);
 }
 
-// With a source offset the cached path moves the same points, and an image's
-// keypoints stay exactly its source points (BuildTracks relies on it).
-TEST(ImageSetMatcher, RcmLiteWithSourceOffsetEqualsThePlainMatcher) {
-  RCM_REQUIRE_SHARED_DIR();
-  if (!fs::exists(kSamples / "box.png")) GTEST_SKIP() << "opencv-doc samples missing";
+// RCM-Lite on the parity fixture's random weights, small enough to be quick.
+MatcherOptions LiteRandomWeights() {
   MatcherOptions o;
   o.method = MatcherMethod::kRcmLite;
   o.weights = (testing::SharedDir() / "parity" / "rcm_lite_random_weights.safetensors").string();
   o.resize_long_side = 320;
   o.max_keypoints = 512;
-  o.source_offset = std::array<float, 2>{0.25f, -0.375f};
-  CheckAgainstPlain(o);
+  return o;
 }
 
 TEST(ImageSetMatcher, RcmLiteEqualsThePlainMatcher) {
   RCM_REQUIRE_SHARED_DIR();
   if (!fs::exists(kSamples / "box.png")) GTEST_SKIP() << "opencv-doc samples missing";
-  MatcherOptions o;
-  o.method = MatcherMethod::kRcmLite;
-  o.weights = (testing::SharedDir() / "parity" / "rcm_lite_random_weights.safetensors").string();
-  o.resize_long_side = 320;
-  o.max_keypoints = 512;
+  CheckAgainstPlain(LiteRandomWeights());
+}
+
+// With a source offset the cached path moves the same points, and an image's
+// keypoints stay exactly its source points (BuildTracks relies on it).
+TEST(ImageSetMatcher, RcmLiteWithSourceOffsetEqualsThePlainMatcher) {
+  RCM_REQUIRE_SHARED_DIR();
+  if (!fs::exists(kSamples / "box.png")) GTEST_SKIP() << "opencv-doc samples missing";
+  MatcherOptions o = LiteRandomWeights();
+  o.source_offset = std::array<float, 2>{0.25f, -0.375f};
   CheckAgainstPlain(o);
 }
 
