@@ -12,7 +12,9 @@
 // source (Matcher::MatchWithSource0): shown the crop at about the source's
 // scale, RCM's switcher often made the blurred crop the source, where the
 // detector finds few keypoints (on the train-split design set, 2-6x acc@3
-// 0.417 -> 0.433 with the source kept).
+// 0.417 -> 0.433 with the source kept). A scale search inside the zoom
+// (both flags) still picks its own passes' sources: it has no fixed-source
+// form.
 #pragma once
 
 #include <memory>
