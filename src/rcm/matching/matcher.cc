@@ -10,6 +10,7 @@
 #include "rcm/matching/learned_matchers.h"
 #include "rcm/matching/overlap_zoom.h"
 #include "rcm/matching/scale_search.h"
+#include "rcm/model/model_metadata.h"
 #include "rcm/util/check.h"
 
 #ifndef RCM_MODELS_DIR
@@ -114,13 +115,9 @@ void MatcherOptions::Check() const {
   if (zoom_gap && !(*zoom_gap == 0.f || (std::isfinite(*zoom_gap) && *zoom_gap > 1.f))) {
     RCM_THROW("MatcherOptions.zoom_gap (--zoom-gap) must be 0 (off) or > 1, got ", *zoom_gap);
   }
-  if (source_offset) {
-    for (const float v : *source_offset) {
-      if (!(v >= -1.f && v <= 1.f)) {
-        RCM_THROW("MatcherOptions.source_offset (--source-offset) must be two numbers in [-1, 1], got ",
-                  (*source_offset)[0], ",", (*source_offset)[1]);
-      }
-    }
+  if (source_offset && !IsSourceOffset(*source_offset)) {
+    RCM_THROW("MatcherOptions.source_offset (--source-offset) must be two numbers in [-1, 1], got ",
+              (*source_offset)[0], ",", (*source_offset)[1]);
   }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
   // The search's own check, so that a bad factor fails here, before a model loads.

@@ -95,8 +95,8 @@ Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkIma
     points1 = points1.index({keep});
     confidence = confidence.index({keep});
   }
-  (out.switched ? points1 : points0) =
-      OffsetSourcePoints(out.switched ? points1 : points0, source_offset);
+  torch::Tensor& source = out.switched ? points1 : points0;
+  source = OffsetSourcePoints(source, source_offset);
   m.points0 = ToCallerPoints(points0, a);
   m.points1 = ToCallerPoints(points1, b);
   const auto conf = confidence.to(torch::kCPU).contiguous();

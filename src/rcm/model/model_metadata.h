@@ -9,7 +9,6 @@
 #pragma once
 
 #include <array>
-#include <cmath>
 #include <map>
 #include <optional>
 #include <string>
@@ -61,6 +60,12 @@ std::optional<float> CalibratedZoomGap(const std::map<std::string, std::string>&
 std::optional<std::array<float, 2>> CalibratedSourceOffset(
     const std::map<std::string, std::string>& metadata, const std::string& source);
 
+// Whether a source offset {even, odd} is one: both in [-1, 1] px (NaN is not).
+// MatcherOptions::Check and ParseSourceOffset both ask this.
+inline bool IsSourceOffset(const std::array<float, 2>& offset) {
+  return offset[0] >= -1.f && offset[0] <= 1.f && offset[1] >= -1.f && offset[1] <= 1.f;
+}
+
 // "EVEN,ODD" (two numbers in [-1, 1]) as {even, odd}; nullopt for anything
 // else. Inline: the tools that parse --source-offset link no LibTorch.
 inline std::optional<std::array<float, 2>> ParseSourceOffset(const std::string& text) {
@@ -68,8 +73,10 @@ inline std::optional<std::array<float, 2>> ParseSourceOffset(const std::string& 
   if (comma == std::string::npos) return std::nullopt;
   const std::optional<double> even = ParseNumber(text.substr(0, comma));
   const std::optional<double> odd = ParseNumber(text.substr(comma + 1));
-  if (!even || !odd || std::abs(*even) > 1 || std::abs(*odd) > 1) return std::nullopt;
-  return std::array<float, 2>{static_cast<float>(*even), static_cast<float>(*odd)};
+  if (!even || !odd) return std::nullopt;
+  const std::array<float, 2> offset{static_cast<float>(*even), static_cast<float>(*odd)};
+  if (!IsSourceOffset(offset)) return std::nullopt;
+  return offset;
 }
 
 // All four from `metadata` (errors name `source`), or from a weights file's
