@@ -33,6 +33,8 @@ py::dict QueryDict(const QueryLocalization& q) {
   d["correspondences"] = q.correspondences;
   d["refined"] = q.refined;
   d["inliers"] = q.inliers;
+  d["refinement_views"] = q.refinement_views;
+  d["refinement_pairs"] = q.refinement_pairs;
   d["seconds"] = q.seconds;
   return d;
 }
@@ -48,7 +50,8 @@ void DefLocalizeFunctions(py::module_& m) {
          const std::string& retrieval_descriptor,
          const std::string& method, std::optional<std::string> weights, std::optional<int> resize,
          const std::string& correspondences, double snap_radius, const std::string& refine,
-         double max_error, int min_inliers, uint64_t seed, int threads,
+         const std::string& pose_refinement, const std::string& view_pairs, double max_error,
+         int min_inliers, uint64_t seed, int threads,
          bool resume, bool overwrite, bool progress) {
         LocalizeOptions o;
         CheckFileExists(map, "map folder");
@@ -72,6 +75,8 @@ void DefLocalizeFunctions(py::module_& m) {
         o.correspondences = correspondences;
         o.snap_radius = snap_radius;
         o.refine = refine;
+        o.pose_refinement = pose_refinement;
+        o.view_pairs = view_pairs;
         o.pose.max_reprojection_error = max_error;
         o.pose.min_inliers = min_inliers;
         o.pose.seed = seed;
@@ -105,7 +110,9 @@ void DefLocalizeFunctions(py::module_& m) {
       py::arg("retrieval_descriptor") = "vlad", py::arg("method") = "rcm",
       py::arg("weights") = py::none(), py::arg("resize") = py::none(),
       py::arg("correspondences") = "snap", py::arg("snap_radius") = 3.0,
-      py::arg("refine") = "auto", py::arg("max_error") = 4.0, py::arg("min_inliers") = 12,
+      py::arg("refine") = "auto", py::arg("pose_refinement") = LocalizeOptions().pose_refinement,
+      py::arg("view_pairs") = LocalizeOptions().view_pairs,
+      py::arg("max_error") = 4.0, py::arg("min_inliers") = 12,
       py::arg("seed") = 0, py::arg("threads") = 0, py::arg("resume") = false,
       py::arg("overwrite") = false, py::arg("progress") = false,
       "`rcm localize`: locates query photos in a map (an rcm sfm output); writes hloc's results "

@@ -3,7 +3,8 @@
 
     python3 scripts/localize_scene.py IMAGES CAMERAS --work DIR \
         [--split loo|alternate] [--method sift --method rcm ...] \
-        [--maps known,reconstructed] [--resize 640] [--retrieval K] [--max-error PX] [--rcm build/tools/rcm]
+        [--maps known,reconstructed] [--resize 640] [--retrieval K] [--max-error PX] [--pose-refinement views]
+        [--rcm build/tools/rcm]
 
 For each fold of the split (loo: each view once the query, the others the
 map; alternate: even views the map, odd ones the queries) and each method and
@@ -80,6 +81,10 @@ def main():
                    help="rcm localize --correspondences (snap, keypoints; default: its own)")
     p.add_argument("--refine", default=None,
                    help="rcm localize --refine (lk, none; default: its own)")
+    p.add_argument("--pose-refinement", default=None,
+                   help="rcm localize --pose-refinement (views, none; default: its own)")
+    p.add_argument("--view-pairs", default=None,
+                   help="rcm localize --view-pairs (correspondences, matches; default: its own)")
     a = p.parse_args()
     methods = a.method or ["sift"]
     kinds = a.maps.split(",")
@@ -124,7 +129,9 @@ def main():
                         continue
                 tag = (f"k{a.retrieval}" + (f"_e{a.max_error}" if a.max_error else "") +
                        (f"_c{a.correspondences}" if a.correspondences else "") +
-                       (f"_r{a.refine}" if a.refine else ""))
+                       (f"_r{a.refine}" if a.refine else "") +
+                       (f"_p{a.pose_refinement}" if a.pose_refinement else "") +
+                       (f"_v{a.view_pairs}" if a.view_pairs else ""))
                 results = os.path.join(d, f"results_{tag}.txt")
                 if not os.path.exists(results):
                     run([a.rcm, "localize", sfm, "--map-images", views, "--queries", qlist,
@@ -132,7 +139,9 @@ def main():
                          "--resize", a.resize, "--threads", a.threads, "--retrieval", a.retrieval,
                          "--overwrite"] + (["--max-error", a.max_error] if a.max_error else []) +
                         (["--correspondences", a.correspondences] if a.correspondences else []) +
-                        (["--refine", a.refine] if a.refine else []),
+                        (["--refine", a.refine] if a.refine else []) +
+                        (["--pose-refinement", a.pose_refinement] if a.pose_refinement else []) +
+                        (["--view-pairs", a.view_pairs] if a.view_pairs else []),
                         results + ".stdout")
                 ev = results + ".eval.json"
                 cmd = [a.rcm, "eval", "localize", results, a.cameras, "--json", ev]

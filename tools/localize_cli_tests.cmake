@@ -44,6 +44,12 @@ rcm_cli_test(localize_keypoints_need_rcm 1
 rcm_cli_test(localize_bad_correspondences nonzero "--correspondences"
              COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
                      --correspondences nearest --output ${loc}/r7.txt)
+rcm_cli_test(localize_bad_pose_refinement nonzero "--pose-refinement"
+             COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
+                     --pose-refinement bundle --output ${loc}/r8.txt)
+rcm_cli_test(localize_bad_refinement_max_error 1 "rcm: error: .*max_error must be > 0, got -1"
+             COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
+                     --refinement-max-error -1 --output ${loc}/r9.txt)
 rcm_cli_test(eval_localize_missing 1 "rcm: error: .*results file .*no_results\\.txt does not exist"
              COMMAND eval localize ${loc}/no_results.txt ${loc}/queries.txt)
 rcm_cli_test(eval_localize_bad_line 1

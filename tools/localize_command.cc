@@ -171,6 +171,21 @@ void AddLocalizeCommand(CLI::App& app) {
   cmd->add_option("--min-inliers", o.pose.min_inliers, "inliers a pose needs")
       ->capture_default_str();
   cmd->add_option("--seed", o.pose.seed, "RANSAC seed")->capture_default_str();
+  cmd->add_option("--pose-refinement", o.pose_refinement,
+                  "after PnP: views (the pose refined on its inliers and on the map images' "
+                  "cameras through 2D-2D pairs), none, or auto (views for a map of given "
+                  "poses, rcm sfm --poses)")
+      ->check(CLI::IsMember({"auto", "views", "none"}))
+      ->capture_default_str();
+  cmd->add_option("--view-pairs", o.view_pairs,
+                  "the 2D-2D pairs of --pose-refinement views: correspondences (the matches "
+                  "with a 3-D point) or matches (every match)")
+      ->check(CLI::IsMember({"correspondences", "matches"}))
+      ->capture_default_str();
+  cmd->add_option("--refinement-max-error", o.view_refinement.max_error,
+                  "px: with --pose-refinement views, the epipolar distance a correspondence "
+                  "may have")
+      ->capture_default_str();
   AddImageSetMatcherFlags(cmd, &o.matcher, &c->resize);
   cmd->add_option("--cache-images", o.cache_images, "images whose matcher results are kept")
       ->capture_default_str();

@@ -524,6 +524,8 @@ def test_localize_and_eval_localize_match_the_cli(tmp_path):
                      resize=640)
     assert r["localized"] == 1 and r["queries"][0]["name"] == cams[4][0]
     assert r["queries"][0]["inliers"] >= 50
+    # A map of given poses: the pose is refined on the map's cameras (auto).
+    assert r["queries"][0]["refinement_views"] >= 2
     subprocess.run([CLI, "localize", str(tmp_path / "map"), "--map-images", str(views),
                     "--queries", str(qlist), "--query-images", str(queries), "--output",
                     str(tmp_path / "cli.txt"), "--method", "sift", "--resize", "640"],
@@ -537,6 +539,10 @@ def test_localize_and_eval_localize_match_the_cli(tmp_path):
     with pytest.raises(ValueError, match="retrieval must be >= 0"):
         rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
                      query_images=str(queries), output=str(tmp_path / "x.txt"), retrieval=-1)
+    with pytest.raises(ValueError, match="pose refinement must be auto, views or none"):
+        rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
+                     query_images=str(queries), output=str(tmp_path / "z.txt"),
+                     pose_refinement="bundle")
     with pytest.raises(FileNotFoundError):
         rcm.localize(str(tmp_path / "nomap"), map_images=str(views), queries=str(qlist),
                      output=str(tmp_path / "y.txt"))

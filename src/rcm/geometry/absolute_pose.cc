@@ -7,6 +7,7 @@
 
 #include <opencv2/calib3d.hpp>
 
+#include "rcm/geometry/internal.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -116,19 +117,8 @@ AbsolutePoseResult EstimateAbsolutePose(const std::vector<cv::Point2d>& points2d
                                         const PinholeIntrinsics& k,
                                         const AbsolutePoseOptions& options) {
   options.Check();
-  RCM_CHECK(points2d.size() == points3d.size(), "absolute pose: ", points2d.size(),
-            " image points but ", points3d.size(), " 3-D points");
-  RCM_CHECK(k.fx > 0 && k.fy > 0 && std::isfinite(k.fx) && std::isfinite(k.fy) &&
-                std::isfinite(k.cx) && std::isfinite(k.cy),
-            "absolute pose: intrinsics need positive finite focal lengths, got fx ", k.fx, " fy ",
-            k.fy, " cx ", k.cx, " cy ", k.cy);
-  for (size_t i = 0; i < points2d.size(); ++i) {
-    const auto& a = points2d[i];
-    const auto& b = points3d[i];
-    RCM_CHECK(std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(b.x) &&
-                  std::isfinite(b.y) && std::isfinite(b.z),
-              "absolute pose: correspondence ", i, " is not finite");
-  }
+  internal::CheckCorrespondences2D3D(points2d, points3d, "absolute pose:");
+  internal::CheckPinholeIntrinsics(k, "absolute pose:");
   AbsolutePoseResult result;
   const int n = static_cast<int>(points2d.size());
   if (n < options.min_inliers) {

@@ -11,6 +11,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "rcm/geometry/absolute_pose.h"
 #include "rcm/util/check.h"
 
 namespace rcm::internal {
@@ -25,6 +26,31 @@ inline void CheckCorrespondences(const std::vector<cv::Point2d>& points0,
                   std::isfinite(points1[i].x) && std::isfinite(points1[i].y),
               where, ": correspondence ", i, " is not finite");
   }
+}
+
+// Throws rcm::Error, `where` first ("absolute pose:"), when the lists differ
+// in length or a 2D-3D correspondence is not finite.
+inline void CheckCorrespondences2D3D(const std::vector<cv::Point2d>& points2d,
+                                     const std::vector<cv::Point3d>& points3d,
+                                     const std::string& where) {
+  RCM_CHECK(points2d.size() == points3d.size(), where, " ", points2d.size(),
+            " image points but ", points3d.size(), " 3-D points");
+  for (std::size_t i = 0; i < points2d.size(); ++i) {
+    const auto& a = points2d[i];
+    const auto& b = points3d[i];
+    RCM_CHECK(std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(b.x) &&
+                  std::isfinite(b.y) && std::isfinite(b.z),
+              where, " correspondence ", i, " is not finite");
+  }
+}
+
+// Throws rcm::Error, `where` first, unless the focal lengths are positive and
+// every value is finite.
+inline void CheckPinholeIntrinsics(const PinholeIntrinsics& k, const std::string& where) {
+  RCM_CHECK(k.fx > 0 && k.fy > 0 && std::isfinite(k.fx) && std::isfinite(k.fy) &&
+                std::isfinite(k.cx) && std::isfinite(k.cy),
+            where, " intrinsics need positive finite focal lengths, got fx ", k.fx, " fy ", k.fy,
+            " cx ", k.cx, " cy ", k.cy);
 }
 
 // An OpenCV N x 1 (or 1 x N) uint8 mask as a vector of 0/1; all ones when the

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <map>
 
+#include "rcm/sfm/sfm_shards.h"
 #include "rcm/util/check.h"
 
 namespace rcm {
@@ -52,6 +53,7 @@ LocalizationMap LoadLocalizationMap(const fs::path& map, const fs::path& images,
   LocalizationMap m;
   m.model_dir = dir;
   m.points = static_cast<int64_t>(model.points.size());
+  m.poses_given = dir != map && fs::exists(map / kSfmKnownPosesDir / "images.txt", ec);
   RCM_CHECK(m.points > 0, "map ", dir.string(), " has no 3-D points (points3D.txt is empty)");
   std::map<int64_t, const ColmapPoint*> points;
   for (const auto& p : model.points) points[p.id] = &p;
@@ -59,6 +61,8 @@ LocalizationMap LoadLocalizationMap(const fs::path& map, const fs::path& images,
     LocalizationMapImage im;
     im.name = image.name;
     im.path = (images / image.name).string();
+    im.pose = image.pose;
+    im.camera = model.cameras.at(image.camera_id);  // ReadColmapTextModel checked it is there
     RCM_CHECK(fs::is_regular_file(im.path, ec), "map image ", image.name, " (in ",
               (dir / "images.txt").string(), ") is not in ", images.string());
     for (const ColmapPoint2D& k : image.points2d) {

@@ -17,6 +17,8 @@ namespace rcm {
 struct LocalizationMapImage {
   std::string name;  // the model's image name
   std::string path;  // the photo
+  CameraPose pose;             // world to camera, the model's
+  ColmapModelCamera camera;    // the model's camera of the image
   // Its keypoints that have a 3-D point, in rcm's pixels (centre of the
   // top-left pixel at (0, 0)), and those points.
   std::vector<Point2f> keypoints;
@@ -32,6 +34,9 @@ struct LocalizationMap {
   std::filesystem::path model_dir;
   std::vector<LocalizationMapImage> images;  // the model's registered images
   int64_t points = 0;                        // 3-D points of the model
+  // The map is an rcm sfm --poses output: its poses were given (fixed while
+  // its points were triangulated), not estimated with them.
+  bool poses_given = false;
 };
 
 // Reads the model in `map` (its sparse/ when it is an rcm sfm output) and

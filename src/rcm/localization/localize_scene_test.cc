@@ -100,6 +100,12 @@ TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
     // far view (entry-P10_0009) has the fewest: 16 with the fifth shipped
     // model, just above 20 with the fourth; SIFT's fewest are above 50.
     EXPECT_GT(q.inliers, rcm ? 12 : 50) << q.name;
+    // pose refinement auto: on the map's cameras where they were given.
+    if (known_poses) {
+      EXPECT_GT(q.refinement_views, 1) << q.name;
+    } else {
+      EXPECT_EQ(q.refinement_views, 0) << q.name;
+    }
     // refine auto: RCM's query points aligned to the map keypoints, SIFT's kept.
     if (rcm) {
       EXPECT_GT(q.refined, 0) << q.name;

@@ -51,6 +51,11 @@ void LocalizeOptions::Check() const {
   m.method = ParseMatcherMethod(method);
   m.Check();
   pose.Check();
+  RCM_CHECK(pose_refinement == "auto" || pose_refinement == "views" || pose_refinement == "none",
+            "pose refinement must be auto, views or none, got '", pose_refinement, "'");
+  if (pose_refinement != "none") view_refinement.Check();
+  RCM_CHECK(view_pairs == "correspondences" || view_pairs == "matches",
+            "view pairs must be correspondences or matches, got '", view_pairs, "'");
 }
 
 namespace {
@@ -140,6 +145,9 @@ Json ToJson(const QueryLocalization& r) {
             {"refined", r.refined},
             {"inliers", r.inliers},
             {"seconds", r.seconds}};
+  if (r.refinement_views > 0) {
+    j["refinement"] = {{"views", r.refinement_views}, {"pairs", r.refinement_pairs}};
+  }
   if (r.localized) {
     j.update(PoseJson(r.pose));
   } else {
@@ -158,6 +166,10 @@ QueryLocalization FromJson(const std::string& name, const Json& j) {
   r.refined = j.value("refined", int64_t{0});
   r.inliers = j.at("inliers");
   r.seconds = j.at("seconds");
+  if (j.contains("refinement")) {
+    r.refinement_views = j["refinement"].at("views");
+    r.refinement_pairs = j["refinement"].at("pairs");
+  }
   if (r.localized) {
     r.pose = PoseFromJson(j);
   } else {
@@ -241,6 +253,11 @@ class QueryLocalizer {
     }
     std::vector<Point2f> image_points;
     std::vector<cv::Point3d> world_points;
+    // With the refinement on the map's cameras: per map image, its 2D-2D
+    // pairs (map point, query point), the correspondences' and with
+    // view_pairs "matches" every other match's too.
+    const bool on_views = o_.pose_refinement == "views";
+    std::vector<ViewPairs> view_pairs;
     const bool refine = RefinesQueryPoints(o_);
     cv::Mat query_image;
     if (refine) query_image = ReadGrayImage(query.path);
@@ -254,11 +271,18 @@ class QueryLocalizer {
                 : matcher_->Match(m, qi);
       const double radius = given ? 0.01 : o_.snap_radius;
       r->matches += static_cast<int64_t>(matches.size());
-      std::vector<Point2f> keypoints;  // with refine: the map keypoint of each point
+      std::vector<Point2f> keypoints;  // the map point of each correspondence
+      std::vector<Point2f> others0, others1;  // the matches without a 3-D point
       const size_t first = image_points.size();
       for (size_t k = 0; k < matches.size(); ++k) {
         const int p = NearestPoint(map_.images[m], matches.points0[k], radius);
-        if (p < 0) continue;
+        if (p < 0) {
+          if (on_views && o_.view_pairs == "matches") {
+            others0.push_back(matches.points0[k]);
+            others1.push_back(matches.points1[k]);
+          }
+          continue;
+        }
         if (refine) {
           // The match moved by the snap, so that the query point starts where
           // the keypoint (not the matched point) would be.
@@ -267,6 +291,7 @@ class QueryLocalizer {
           image_points.push_back({matches.points1[k].x + (kp.x - matches.points0[k].x),
                                   matches.points1[k].y + (kp.y - matches.points0[k].y)});
         } else {
+          keypoints.push_back(matches.points0[k]);
           image_points.push_back(matches.points1[k]);
         }
         const Vec3& X = map_.images[m].points[p];
@@ -279,6 +304,14 @@ class QueryLocalizer {
         std::copy(refined.points1.begin(), refined.points1.end(), image_points.begin() + first);
         r->refined += refined.num_refined;
       }
+      if (!on_views) continue;
+      ViewPairs vp{m, keypoints, {image_points.begin() + first, image_points.end()}};
+      if (refine && !others0.empty()) {
+        others1 = RefineMatches(MapPhoto(m), query_image, others0, others1, o_.refinement).points1;
+      }
+      vp.map_points.insert(vp.map_points.end(), others0.begin(), others0.end());
+      vp.query_points.insert(vp.query_points.end(), others1.begin(), others1.end());
+      view_pairs.push_back(std::move(vp));
     }
     r->correspondences = static_cast<int64_t>(image_points.size());
     PinholeIntrinsics k;
@@ -290,13 +323,62 @@ class QueryLocalizer {
       return;
     }
     r->localized = true;
+    cv::Matx33d R = pose.R;
+    cv::Vec3d t = pose.t;
+    if (on_views) {
+      const KnownViewRefinementResult refined =
+          RefineOnMapViews(pose, pinhole, world_points, camera, k, view_pairs);
+      if (refined.success) {
+        R = refined.R, t = refined.t;
+        r->refinement_views = refined.views;
+        r->refinement_pairs = refined.pairs;
+      }
+    }
     for (int i = 0; i < 3; ++i) {
-      for (int j = 0; j < 3; ++j) r->pose.R[i][j] = pose.R(i, j);
-      r->pose.t[i] = pose.t[i];
+      for (int j = 0; j < 3; ++j) r->pose.R[i][j] = R(i, j);
+      r->pose.t[i] = t[i];
     }
   }
 
  private:
+  // One map image's 2D-2D pairs with the query, rcm's pixels of each photo.
+  struct ViewPairs {
+    int image;
+    std::vector<Point2f> map_points, query_points;
+  };
+
+  // PnP's pose refined on its inliers and on the map images' cameras with
+  // the 2D-2D pairs: the refinement chooses its pairs by their epipolar
+  // distance.
+  KnownViewRefinementResult RefineOnMapViews(const AbsolutePoseResult& pose,
+                                             const std::vector<cv::Point2d>& query_pinhole,
+                                             const std::vector<cv::Point3d>& world_points,
+                                             const ColmapModelCamera& query_camera,
+                                             const PinholeIntrinsics& query_intrinsics,
+                                             const std::vector<ViewPairs>& pairs) {
+    std::vector<cv::Point2d> x;
+    std::vector<cv::Point3d> X;
+    for (size_t i = 0; i < query_pinhole.size(); ++i) {
+      if (pose.inliers[i]) x.push_back(query_pinhole[i]), X.push_back(world_points[i]);
+    }
+    std::vector<KnownView> views;
+    for (const ViewPairs& vp : pairs) {
+      if (vp.map_points.empty()) continue;
+      const LocalizationMapImage& im = map_.images[vp.image];
+      KnownView v;
+      v.view_points = UndistortToPinhole(im.camera, vp.map_points, &v.intrinsics);
+      PinholeIntrinsics k;
+      v.query_points = UndistortToPinhole(query_camera, vp.query_points, &k);
+      for (int a = 0; a < 3; ++a) {
+        for (int b = 0; b < 3; ++b) v.R(a, b) = im.pose.R[a][b];
+        v.t[a] = im.pose.t[a];
+      }
+      views.push_back(std::move(v));
+    }
+    return RefinePoseWithKnownViews(pose.R, pose.t, query_intrinsics, x, X, views,
+                                    o_.view_refinement);
+  }
+
   // Map image m's grey photo, decoded once while it stays among the
   // cache_images most recently used (retrieval and refinement read them).
   const cv::Mat& MapPhoto(int m) {
@@ -323,6 +405,7 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   }
   // Everything is read and checked before a file is written.
   const LocalizationMap map = LoadLocalizationMap(o.map, o.map_images, o.snap_radius);
+  if (o.pose_refinement == "auto") o.pose_refinement = map.poses_given ? "views" : "none";
   const std::vector<Query> queries = ListQueries(o);
   std::map<std::string, std::vector<int>> pairs;
   if (!o.pairs.empty()) pairs = ReadLocalizationPairs(o.pairs, queries, map);
@@ -366,6 +449,15 @@ LocalizeResult Localize(const LocalizeOptions& options) {
                       {"min_inliers", o.pose.min_inliers},
                       {"max_iterations", o.pose.max_iterations},
                       {"seed", o.pose.seed}};
+  settings["pose_refinement"] = o.pose_refinement;
+  if (o.pose_refinement == "views") {
+    const KnownViewRefinementOptions& sp = o.view_refinement;
+    settings["view_refinement"] = {{"pairs", o.view_pairs},
+                                   {"max_error", sp.max_error},
+                                   {"loss_scale", sp.loss_scale},
+                                   {"min_view_pairs", sp.min_view_pairs},
+                                   {"max_iterations", sp.max_iterations}};
+  }
   const std::string settings_key = settings.dump();
   ResultsLog log(log_path, o.resume);
 

@@ -10,7 +10,10 @@
 //      map-side point lies within `snap_radius` of a triangulated keypoint
 //      takes that keypoint's 3-D point: the 2D–3D correspondences;
 //   4. the pose by P3P in LO-RANSAC (geometry/absolute_pose.h), intrinsics
-//      fixed, the query's pixels undistorted first.
+//      fixed, the query's pixels undistorted first;
+//   5. for a map of given poses, that pose refined on its inliers and on
+//      the map images' cameras, every match an epipolar constraint
+//      (geometry/pose_refinement.h).
 // RESULTS is hloc's results file (NAME QW QX QY QZ TX TY TZ, world to
 // camera); RESULTS.log.jsonl holds one record per query (retrieved images,
 // matches, correspondences, inliers, time, or the reason it failed) and is
@@ -24,6 +27,7 @@
 #include <vector>
 
 #include "rcm/geometry/absolute_pose.h"
+#include "rcm/geometry/pose_refinement.h"
 #include "rcm/localization/retrieval.h"
 #include "rcm/matching/match_refinement.h"
 #include "rcm/matching/matcher.h"
@@ -74,6 +78,22 @@ struct LocalizeOptions {
   MatchRefinementOptions refinement;
   // The pose solver.
   AbsolutePoseOptions pose;
+  // After PnP: "views", the pose refined on PnP's inliers and on the map
+  // images' own cameras (geometry/pose_refinement.h) through 2D-2D pairs (a
+  // map point, its query point as refined above) that must lie on their
+  // epipolar lines; "none", PnP's pose; or "auto": views when the map's
+  // poses were given (an rcm sfm --poses output), none when they were
+  // estimated with its points. entry-P10 leave-one-out at 640 px
+  // (docs/localization.md), the median position error: known poses, RCM
+  // 3.3 -> 1.4 cm, SIFT 1.1 -> 0.7; reconstructed maps, RCM 6.0 -> 4.3, SIFT
+  // 6.3 -> 7.3. PnP's pose is kept when no map image has enough pairs near
+  // their lines.
+  std::string pose_refinement = "auto";
+  KnownViewRefinementOptions view_refinement;
+  // Its 2D-2D pairs: "matches", every match with each map image, or
+  // "correspondences", only those that took a 3-D point (RCM 2.4 cm, SIFT
+  // 0.8 with known poses: most of RCM's matches land on no map point).
+  std::string view_pairs = "matches";
   // Per-image matcher results kept (map images and the query).
   int cache_images = 16;
   // hloc's results file; its log goes beside it (RESULTS.log.jsonl).
@@ -97,6 +117,9 @@ struct QueryLocalization {
   std::vector<std::string> retrieved;
   int64_t matches = 0, correspondences = 0, refined = 0;
   int inliers = 0;
+  // With pose_refinement "views": the map images and 2D-2D pairs the
+  // refinement used (0 when it kept PnP's pose).
+  int refinement_views = 0, refinement_pairs = 0;
   double seconds = 0;
   bool resumed = false;  // taken from the log of an earlier run
 };

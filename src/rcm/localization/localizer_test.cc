@@ -62,6 +62,17 @@ TEST_F(LocalizationMapTest, KeepsTriangulatedKeypointsInRcmPixels) {
   EXPECT_EQ(NearestPoint(a, {30.f, 40.f}, 3.0), -1);  // untriangulated
   EXPECT_EQ(NearestPoint(a, {14.f, 20.f}, 3.0), -1);  // too far
   EXPECT_EQ(NearestPoint(m.images[1], {0.f, 0.f}, 3.0), -1);
+  // Each image's pose and camera, for the refinement on the map's cameras.
+  EXPECT_EQ(m.images[1].pose.t, (Vec3{1, 0, 0}));
+  EXPECT_EQ(m.images[1].pose.R[1][1], 1);
+  EXPECT_EQ(a.camera.model, "PINHOLE");
+  EXPECT_EQ(a.camera.params, (std::vector<double>{50, 50, 32, 24}));
+  // An rcm sfm --poses output keeps the given cameras beside its model.
+  EXPECT_FALSE(m.poses_given);
+  fs::create_directories(Dir("map/known_poses"));
+  std::ofstream(Dir("map/known_poses/images.txt")) << "# given\n";
+  EXPECT_TRUE(LoadLocalizationMap(Dir("map"), Dir("photos"), 3.0).poses_given);
+  EXPECT_FALSE(LoadLocalizationMap(Dir("map/sparse"), Dir("photos"), 3.0).poses_given);
 }
 
 TEST_F(LocalizationMapTest, BadMapsAreRefused) {
@@ -104,6 +115,12 @@ TEST_F(LocalizationMapTest, LocalizeRefusesBadInputBeforeWriting) {
   ExpectError([&] { Localize(o); }, "refinement window must be odd and >= 5, got 4");
   o.refine = "auto";
   o.refinement = {};
+  o.pose_refinement = "bundle";
+  ExpectError([&] { Localize(o); }, "pose refinement must be auto, views or none, got 'bundle'");
+  o.pose_refinement = "views";
+  o.view_refinement.max_error = 0;
+  ExpectError([&] { Localize(o); }, "max_error must be > 0, got 0");
+  o.view_refinement = {};
   std::ofstream(Dir("queries.txt")) << "q.png PINHOLE 64 48 50 50 32 240\n";
   o.pairs.clear();
   ExpectError([&] { Localize(o); }, "line 1: principal point (32, 240) is outside");

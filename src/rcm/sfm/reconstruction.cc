@@ -32,7 +32,7 @@ namespace {
 // What rcm sfm writes into its output folder (and --overwrite removes).
 const char* const kOutputs[] = {"database.db",    "matches",  "keypoints", "mapper", "sparse",
                                 "logs",           "pairs.txt", "image_list.txt", "run.json",
-                                "failed.txt",     "known_poses"};
+                                "failed.txt",     kSfmKnownPosesDir};
 
 bool IsColmapSift(const SfmOptions& o) { return o.method == "colmap-sift"; }
 
@@ -66,7 +66,7 @@ void PrepareOutput(const SfmOptions& o, const Json& settings) {
   fs::create_directories(out / kSfmMatchesDir);
   fs::create_directories(out / kSfmKeypointsDir);
   fs::create_directories(out / "logs");
-  for (const char* stale : {"database.db", "mapper", "sparse", "known_poses"}) fs::remove_all(out / stale, ec);
+  for (const char* stale : {"database.db", "mapper", "sparse", kSfmKnownPosesDir}) fs::remove_all(out / stale, ec);
 }
 
 // COLMAP, logging into OUTPUT/logs; throws rcm::Error when it is missing.
@@ -490,7 +490,7 @@ SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
   r.verified_matches = ColmapDatabase::Open(db_path).VerifiedMatches();
   if (!plan.known_cameras.empty()) {
     // Known poses: points triangulated with the cameras fixed.
-    const fs::path input = out / "known_poses";
+    const fs::path input = out / kSfmKnownPosesDir;
     WriteKnownPoseModel(input, plan, ids, camera_ids);
     Say(o, std::to_string(r.verified_matches) +
                " verified matches; colmap point_triangulator (poses and intrinsics fixed)");

@@ -60,6 +60,8 @@ struct SfmShardResult {
 // The folder names in the output folder.
 constexpr char kSfmMatchesDir[] = "matches";
 constexpr char kSfmKeypointsDir[] = "keypoints";
+// With --poses: the given cameras as a COLMAP model, the points' triangulation's input.
+constexpr char kSfmKnownPosesDir[] = "known_poses";
 
 // The file in keypoints/ that holds image `name`'s detected keypoints:
 // SafeFileName(name) + ".txt".
