@@ -183,8 +183,8 @@ void AddLocalizeCommand(CLI::App& app) {
       ->check(CLI::IsMember({"correspondences", "matches"}))
       ->capture_default_str();
   cmd->add_option("--refinement-max-error", o.view_refinement.max_error,
-                  "px: with --pose-refinement views, the epipolar distance a correspondence "
-                  "may have")
+                  "px: with --pose-refinement views, the epipolar distance a 2D-2D pair may "
+                  "have")
       ->capture_default_str();
   AddImageSetMatcherFlags(cmd, &o.matcher, &c->resize);
   cmd->add_option("--cache-images", o.cache_images, "images whose matcher results are kept")

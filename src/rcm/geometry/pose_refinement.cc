@@ -234,8 +234,9 @@ KnownViewRefinementResult RefinePoseWithKnownViews(
     return Median(r);
   };
   result.initial_median_error = pair_median(used);
-  // The pairs chosen again at each result until the choice stays: a start
-  // that is off leaves out true pairs, and a fit to the rest leans to it.
+  // The pairs chosen again at each result until the choice stays (as many
+  // pairs in as many views): a start that is off leaves out true pairs, and
+  // a fit to the rest leans to it.
   for (int round = 0; round < 5; ++round) {
     const Cost cost{Kq, query_intrinsics, points2d, points3d, used};
     result.iterations += Minimise(cost, options.loss_scale, options.max_iterations, &R, &t);
