@@ -297,18 +297,23 @@ class QueryLocalizer {
         const Vec3& X = map_.images[m].points[p];
         world_points.emplace_back(X[0], X[1], X[2]);
       }
-      if (refine && !keypoints.empty()) {
-        const std::vector<Point2f> start(image_points.begin() + first, image_points.end());
+      const size_t n = keypoints.size();
+      if (refine && n + others0.size() > 0) {
+        // One alignment (one pair of pyramids) for the correspondences and
+        // the other matches: each point is aligned on its own.
+        std::vector<Point2f> points0 = keypoints, start(image_points.begin() + first,
+                                                        image_points.end());
+        points0.insert(points0.end(), others0.begin(), others0.end());
+        start.insert(start.end(), others1.begin(), others1.end());
         const MatchRefinementResult refined =
-            RefineMatches(MapPhoto(m), query_image, keypoints, start, o_.refinement);
-        std::copy(refined.points1.begin(), refined.points1.end(), image_points.begin() + first);
-        r->refined += refined.num_refined;
+            RefineMatches(MapPhoto(m), query_image, points0, start, o_.refinement);
+        std::copy(refined.points1.begin(), refined.points1.begin() + n,
+                  image_points.begin() + first);
+        others1.assign(refined.points1.begin() + n, refined.points1.end());
+        r->refined += std::count(refined.refined.begin(), refined.refined.begin() + n, true);
       }
       if (!on_views) continue;
       ViewPairs vp{m, keypoints, {image_points.begin() + first, image_points.end()}};
-      if (refine && !others0.empty()) {
-        others1 = RefineMatches(MapPhoto(m), query_image, others0, others1, o_.refinement).points1;
-      }
       vp.map_points.insert(vp.map_points.end(), others0.begin(), others0.end());
       vp.query_points.insert(vp.query_points.end(), others1.begin(), others1.end());
       view_pairs.push_back(std::move(vp));
