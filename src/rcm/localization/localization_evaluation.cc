@@ -62,9 +62,13 @@ LocalizationEvaluation EvaluateLocalization(const fs::path& results_path,
   // The similarity from the results' frame to the ground truth's.
   Similarity align;
   if (!o.map.empty()) {
-    const std::vector<GroundTruthCamera> map = ReadKnownCameras(o.map);
+    // Only the map's poses: its cameras may have any model (rcm sfm's own
+    // reconstructions are SIMPLE_RADIAL unless --camera fixed them).
+    std::error_code ec;
+    RCM_CHECK(fs::is_directory(o.map, ec), "map ", o.map,
+              " is not a folder (an rcm sfm output or a COLMAP text model)");
     std::vector<CameraPose> src, dst;
-    for (const auto& m : map) {
+    for (const ColmapImage& m : ReadColmapTextModel(ColmapModelFolder(o.map)).images) {
       const auto it = gt_by_name.find(m.name);
       if (it == gt_by_name.end()) continue;
       src.push_back(m.pose);

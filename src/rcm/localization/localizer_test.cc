@@ -242,7 +242,9 @@ TEST_F(ResultsTest, AReconstructedMapIsAlignedFirst) {
     return out;
   };
   fs::create_directories(Dir("map/sparse"));
-  std::ofstream(Dir("map/sparse/cameras.txt")) << "1 PINHOLE 64 48 50 50 32 24\n";
+  // As rcm sfm's mapper leaves its cameras without --camera: only the poses
+  // align, whatever the camera model.
+  std::ofstream(Dir("map/sparse/cameras.txt")) << "1 SIMPLE_RADIAL 64 48 50 32 24 0.01\n";
   std::ofstream(Dir("map/sparse/points3D.txt")) << "";
   {
     std::ofstream images(Dir("map/sparse/images.txt"));
@@ -273,6 +275,9 @@ TEST_F(ResultsTest, AReconstructedMapIsAlignedFirst) {
   // Unaligned, the same results are far off.
   const LocalizationEvaluation raw = EvaluateLocalization(Dir("r.txt"), gt);
   EXPECT_GT(raw.per_query[0].position_error_m, 1.0);
+  // A map that is no model folder is named.
+  o.map = gt;
+  ExpectError([&] { EvaluateLocalization(Dir("r.txt"), gt, o); }, "gt.txt");
 }
 
 TEST(Retrieval, NearestByTinyImages) {
