@@ -2,9 +2,9 @@
 """Visual localisation on a scene with ground-truth cameras (issue 32).
 
     python3 scripts/localize_scene.py IMAGES CAMERAS --work DIR \
-        [--split loo|alternate] [--method sift --method rcm ...] \
+        [--split loo|alternate|every:N] [--sfm-pairs neighbours:K] [--method sift --method rcm ...] \
         [--maps known,reconstructed] [--resize 640] [--retrieval K] [--max-error PX] [--pose-refinement views]
-        [--rcm build/tools/rcm]
+        [--localize-args "--max-fine-std 0"] [--rcm build/tools/rcm]
 
 For each fold of the split (loo: each view once the query, the others the
 map; alternate: even views the map, odd ones the queries) and each method and
@@ -15,7 +15,10 @@ map kind, it runs
 and prints one table, the queries of all folds pooled: recall at
 (0.25 m, 2°) / (0.5 m, 5°) / (1 m, 10°) / (1 cm, 1°) / (5 cm, 2°) / (10 cm, 5°),
 median errors (a failed query counts as infinitely wrong) and the time per
-query. Folders under --work are kept (a rerun reuses finished steps).
+query. Folders under --work are kept (a rerun reuses finished steps; a map
+folder holding an rcm sfm run is resumed, so copying FOLD/sfm/{matches,
+keypoints,run.json} from another work folder rebuilds its map without
+matching again).
 """
 import argparse
 import json
@@ -37,14 +40,39 @@ def read_cameras(path):
         if len(line) != 14:
             sys.exit(f"{path}: expected 14 fields, got {len(line)}")
         cams.append({"name": line[0], "w": int(line[1]), "h": int(line[2]),
-                     "k": [float(v) for v in line[3:7]]})
+                     "k": [float(v) for v in line[3:7]], "q": [float(v) for v in line[7:11]]})
     return cams
+
+
+def optical_axis(q):
+    """The camera's viewing direction in the world (third row of R, world to camera)."""
+    w, x, y, z = q
+    return (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y))
+
+
+def neighbour_pairs(cams, names, k, path):
+    """Each map view with its k nearest by optical axis among `names`: rcm sfm's pairs
+    file. The poses are given for the known-pose maps; the reconstructed maps use the
+    same pairs so that both share their matches (hloc builds Aachen's from its model)."""
+    axis = {c["name"]: optical_axis(c["q"]) for c in cams}
+    pairs = set()
+    for a in names:
+        near = sorted((n for n in names if n != a),
+                      key=lambda n: -sum(u * v for u, v in zip(axis[a], axis[n])))[:k]
+        pairs.update(tuple(sorted((a, n))) for n in near)
+    with open(path, "w") as f:
+        for a, b in sorted(pairs):
+            f.write(f"{a} {b}\n")
 
 
 def folds(cams, split):
     names = [c["name"] for c in cams]
     if split == "alternate":
         return [("alternate", names[0::2], names[1::2])]
+    if split.startswith("every:"):
+        n = int(split.split(":")[1])
+        queries = names[n - 1::n]
+        return [(f"every_{n}", [m for m in names if m not in queries], queries)]
     return [(f"loo_{i:02d}", names[:i] + names[i + 1:], [names[i]]) for i in range(len(names))]
 
 
@@ -69,7 +97,11 @@ def main():
     p.add_argument("images")
     p.add_argument("cameras")
     p.add_argument("--work", required=True)
-    p.add_argument("--split", choices=["loo", "alternate"], default="loo")
+    p.add_argument("--split", default="loo",
+                   help="loo, alternate, or every:N (the N-th, 2N-th, ... views the queries)")
+    p.add_argument("--sfm-pairs", default="exhaustive",
+                   help="rcm sfm --pairs (exhaustive, sequential:K), or neighbours:K (a pairs "
+                        "file of each map view's K nearest by optical axis)")
     p.add_argument("--method", action="append")
     p.add_argument("--maps", default="known,reconstructed")
     p.add_argument("--resize", default="640")
@@ -85,7 +117,11 @@ def main():
                    help="rcm localize --pose-refinement (views, none; default: its own)")
     p.add_argument("--view-pairs", default=None,
                    help="rcm localize --view-pairs (correspondences, matches; default: its own)")
+    p.add_argument("--localize-args", default="",
+                   help="more rcm localize flags, one string (e.g. \"--max-fine-std 0\"); they name the results file")
     a = p.parse_args()
+    if not (a.split in ("loo", "alternate") or a.split.startswith("every:")):
+        sys.exit(f"--split: {a.split} (loo, alternate, every:N)")
     methods = a.method or ["sift"]
     kinds = a.maps.split(",")
     for k in kinds:
@@ -110,8 +146,16 @@ def main():
                         f.write(f"{n} PINHOLE {c['w']} {c['h']} " + " ".join(map(str, c["k"])) + "\n")
                 sfm = os.path.join(d, "sfm")
                 if not os.path.exists(os.path.join(sfm, "sparse", "points3D.txt")):
+                    # A folder with an rcm sfm run in it (cut short, or its matches
+                    # copied from another work folder) is resumed: only the
+                    # pairs without a match file are matched.
+                    again = "--resume" if os.path.exists(os.path.join(sfm, "run.json")) else "--overwrite"
+                    pairs = a.sfm_pairs
+                    if pairs.startswith("neighbours:"):
+                        pairs = os.path.join(d, "sfm_pairs.txt")
+                        neighbour_pairs(cams, map_names, int(a.sfm_pairs.split(":")[1]), pairs)
                     cmd = [a.rcm, "sfm", views, "--output", sfm, "--method", method,
-                           "--resize", a.resize, "--threads", a.threads, "--overwrite"]
+                           "--resize", a.resize, "--threads", a.threads, again, "--pairs", pairs]
                     if kind == "known":
                         cmd += ["--poses", a.cameras]
                     elif len(ks) == 1:
@@ -131,7 +175,9 @@ def main():
                        (f"_c{a.correspondences}" if a.correspondences else "") +
                        (f"_r{a.refine}" if a.refine else "") +
                        (f"_p{a.pose_refinement}" if a.pose_refinement else "") +
-                       (f"_v{a.view_pairs}" if a.view_pairs else ""))
+                       (f"_v{a.view_pairs}" if a.view_pairs else "") +
+                       ("_x" + "".join(c if c.isalnum() or c in ".-" else "_" for c in a.localize_args)
+                        if a.localize_args else ""))
                 results = os.path.join(d, f"results_{tag}.txt")
                 if not os.path.exists(results):
                     run([a.rcm, "localize", sfm, "--map-images", views, "--queries", qlist,
@@ -141,8 +187,13 @@ def main():
                         (["--correspondences", a.correspondences] if a.correspondences else []) +
                         (["--refine", a.refine] if a.refine else []) +
                         (["--pose-refinement", a.pose_refinement] if a.pose_refinement else []) +
-                        (["--view-pairs", a.view_pairs] if a.view_pairs else []),
-                        results + ".stdout")
+                        (["--view-pairs", a.view_pairs] if a.view_pairs else []) +
+                        a.localize_args.split(),
+                        results + ".stdout", fatal=False)
+                    # Exit status 1 with its results and log written: no query localised,
+                    # which the evaluation scores; anything else is an error.
+                    if not os.path.exists(results + ".log.jsonl"):
+                        sys.exit(f"rcm localize failed: see {results}.stdout")
                 ev = results + ".eval.json"
                 cmd = [a.rcm, "eval", "localize", results, a.cameras, "--json", ev]
                 if kind == "reconstructed":
