@@ -318,6 +318,9 @@ SfmResult RunSfm(const SfmOptions& options) {
     auto matcher = CreateImageSetMatcher(plan.paths, so);
     SfmShard shard;
     for (const int p : plan.todo) shard.pairs.push_back(plan.pairs[p]);
+    // Matched in an order that reuses the cached images (the files are the
+    // same in any order); the database keeps the plan's.
+    shard.pairs = OrderPairsForCache(shard.pairs, o.cache_images);
     Progress progress("sfm " + o.method, static_cast<int>(plan.pairs.size()), o.progress);
     for (size_t i = plan.todo.size(); i < plan.pairs.size(); ++i) progress.Step(false, true);
     const auto sink = [&](const SfmShardFile& file) {

@@ -1,7 +1,9 @@
 #include "rcm/sfm/sfm_shards.h"
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <list>
 #include <map>
 #include <set>
 
@@ -39,6 +41,106 @@ int64_t ShardImageVisits(const std::vector<SfmShard>& shards) {
     visits += static_cast<int64_t>(images.size());
   }
   return visits;
+}
+
+namespace {
+
+// An LRU of image indices, as ImageSetMatcher's cache.
+class ImageLruSimulation {
+ public:
+  explicit ImageLruSimulation(int capacity) : capacity_(capacity) {}
+  // Uses image i; true on a miss.
+  bool Use(int i) {
+    const auto it = std::find(order_.begin(), order_.end(), i);
+    if (it != order_.end()) {
+      order_.erase(it);
+      order_.push_front(i);
+      return false;
+    }
+    order_.push_front(i);
+    if (static_cast<int>(order_.size()) > capacity_) order_.pop_back();
+    return true;
+  }
+  bool Has(int i) const { return std::find(order_.begin(), order_.end(), i) != order_.end(); }
+  const std::list<int>& images() const { return order_; }  // most recent first
+
+ private:
+  int capacity_;
+  std::list<int> order_;
+};
+
+}  // namespace
+
+std::vector<ImagePair> OrderPairsForCache(const std::vector<ImagePair>& pairs, int cache_images) {
+  RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+  int n = 0;
+  for (const ImagePair& p : pairs) {
+    RCM_CHECK(p.first >= 0 && p.second >= 0, "pair (", p.first, ", ", p.second,
+              ") has a negative image index");
+    n = std::max({n, p.first + 1, p.second + 1});
+  }
+  // Each image's pairs still to order.
+  std::vector<std::set<size_t>> left(n);
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    left[pairs[k].first].insert(k);
+    left[pairs[k].second].insert(k);
+  }
+  std::vector<bool> done(pairs.size(), false);
+  size_t first_left = 0;
+  ImageLruSimulation cache(cache_images);
+  std::vector<ImagePair> out;
+  out.reserve(pairs.size());
+  const auto other = [&](size_t k, int i) {
+    return pairs[k].first == i ? pairs[k].second : pairs[k].first;
+  };
+  while (out.size() < pairs.size()) {
+    size_t pick = pairs.size();
+    // Both images cached (the most recent image's pairs first).
+    for (const int a : cache.images()) {
+      for (const size_t k : left[a]) {
+        if (cache.Has(other(k, a))) {
+          pick = k;
+          break;
+        }
+      }
+      if (pick < pairs.size()) break;
+    }
+    if (pick == pairs.size()) {
+      // One image cached: bring in the image with the most pairs to the cached ones.
+      std::map<int, std::pair<int, size_t>> gain;  // image -> (pairs to the cache, one of them)
+      for (const int a : cache.images()) {
+        for (const size_t k : left[a]) {
+          auto& g = gain.try_emplace(other(k, a), 0, k).first->second;
+          ++g.first;
+          g.second = std::min(g.second, k);
+        }
+      }
+      int best = 0;
+      for (const auto& [image, g] : gain) {
+        if (g.first > best) best = g.first, pick = g.second;
+      }
+    }
+    if (pick == pairs.size()) {
+      while (done[first_left]) ++first_left;
+      pick = first_left;
+    }
+    done[pick] = true;
+    const auto [i, j] = pairs[pick];
+    left[i].erase(pick);
+    left[j].erase(pick);
+    cache.Use(i);
+    cache.Use(j);
+    out.push_back(pairs[pick]);
+  }
+  return out;
+}
+
+int64_t CacheMisses(const std::vector<ImagePair>& pairs, int cache_images) {
+  RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+  ImageLruSimulation cache(cache_images);
+  int64_t misses = 0;
+  for (const auto& [i, j] : pairs) misses += cache.Use(i) + cache.Use(j);
+  return misses;
 }
 
 SfmShardResult MatchSfmShard(const SfmShard& shard, const std::vector<std::string>& names,

@@ -41,6 +41,17 @@ std::vector<SfmShard> ShardSfmPairs(const std::vector<ImagePair>& pairs, int blo
 // cache), against the number of distinct images one process needs.
 int64_t ShardImageVisits(const std::vector<SfmShard>& shards);
 
+// The pairs in an order that reuses a matcher's per-image cache of
+// `cache_images` (least recently used out first, as ImageSetMatcher's, each
+// pair reading its first image, then its second): next a pair whose two
+// images are cached; else one that brings in the image with the most pairs
+// left to the cached ones; else the first left in the given order. Each pair
+// once, as given (i, j). Throws rcm::Error when cache_images < 1.
+std::vector<ImagePair> OrderPairsForCache(const std::vector<ImagePair>& pairs, int cache_images);
+
+// The images such a cache computes for `pairs` in their order (its misses).
+int64_t CacheMisses(const std::vector<ImagePair>& pairs, int cache_images);
+
 // One output file of a shard: its path relative to the output folder
 // ("matches/A__B.txt", "keypoints/A.txt") and its bytes.
 struct SfmShardFile {

@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <random>
 #include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -45,6 +46,52 @@ TEST(SfmShards, PairsGoToTheShardOfTheirImageBlocks) {
   EXPECT_EQ(ShardImageVisits(ShardSfmPairs(pairs, 5)), 5);  // one shard: each image once
   EXPECT_TRUE(ShardSfmPairs({}, 3).empty());
   testing::ExpectError([&] { ShardSfmPairs(pairs, 0); }, "block_images must be >= 1");
+}
+
+TEST(SfmShards, CacheMissesCountALeastRecentlyUsedCache) {
+  // Cache of 2: 0 and 1 in; 2 in, 0 out; 0 in, 1 out; 2 still in.
+  EXPECT_EQ(CacheMisses({{0, 1}, {1, 2}, {0, 2}}, 2), 4);
+  EXPECT_EQ(CacheMisses({{0, 1}, {1, 2}, {0, 2}}, 3), 3);
+  EXPECT_EQ(CacheMisses({}, 1), 0);
+  testing::ExpectError([&] { CacheMisses({{0, 1}}, 0); }, "cache_images must be >= 1");
+}
+
+// Each pair once, as given; fewer images computed than in the given order.
+void ExpectReordered(const std::vector<ImagePair>& pairs, int cache, double max_share) {
+  const std::vector<ImagePair> ordered = OrderPairsForCache(pairs, cache);
+  std::vector<ImagePair> a = pairs, b = ordered;
+  std::sort(a.begin(), a.end());
+  std::sort(b.begin(), b.end());
+  EXPECT_EQ(a, b);
+  EXPECT_LE(CacheMisses(ordered, cache), max_share * CacheMisses(pairs, cache))
+      << CacheMisses(ordered, cache) << " against " << CacheMisses(pairs, cache);
+}
+
+TEST(SfmShards, PairsAreOrderedToReuseTheCache) {
+  std::vector<ImagePair> exhaustive;
+  for (int i = 0; i < 12; ++i) {
+    for (int j = i + 1; j < 12; ++j) exhaustive.push_back({i, j});
+  }
+  ExpectReordered(exhaustive, 4, 0.6);  // 37 against 71
+  // Retrieval-like pairs: 54 images, each with 10 others at random, in a
+  // random order (the buddha benchmark's shape: 239 images computed for 54
+  // with a 16-image cache in name order).
+  std::mt19937 rng(5);
+  std::set<ImagePair> chosen;
+  for (int i = 0; i < 54; ++i) {
+    for (int k = 0; k < 10; ++k) {
+      const int j = static_cast<int>(rng() % 54);
+      if (j != i) chosen.insert({std::min(i, j), std::max(i, j)});
+    }
+  }
+  std::vector<ImagePair> retrieval(chosen.begin(), chosen.end());
+  std::shuffle(retrieval.begin(), retrieval.end(), rng);
+  ExpectReordered(retrieval, 16, 0.3);  // 129 against 663
+  // A cache that holds every image computes each once, in any order.
+  EXPECT_EQ(CacheMisses(OrderPairsForCache(retrieval, 54), 54), 54);
+  EXPECT_TRUE(OrderPairsForCache({}, 3).empty());
+  testing::ExpectError([&] { OrderPairsForCache(exhaustive, 0); }, "cache_images must be >= 1");
+  testing::ExpectError([&] { OrderPairsForCache({{0, -1}}, 2); }, "negative image index");
 }
 
 class SfmShardMatchingTest : public testing::TempDirTest {
