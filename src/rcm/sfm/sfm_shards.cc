@@ -45,40 +45,50 @@ int64_t ShardImageVisits(const std::vector<SfmShard>& shards) {
 
 namespace {
 
-// An LRU of image indices, as ImageSetMatcher's cache.
+// An LRU of image indices in [0, images), as ImageSetMatcher's cache.
 class ImageLruSimulation {
  public:
-  explicit ImageLruSimulation(int capacity) : capacity_(capacity) {}
+  ImageLruSimulation(int capacity, int images) : capacity_(capacity), cached_(images, 0) {}
   // Uses image i; true on a miss.
   bool Use(int i) {
-    const auto it = std::find(order_.begin(), order_.end(), i);
-    if (it != order_.end()) {
-      order_.erase(it);
+    if (cached_[i]) {
+      order_.erase(std::find(order_.begin(), order_.end(), i));
       order_.push_front(i);
       return false;
     }
     order_.push_front(i);
-    if (static_cast<int>(order_.size()) > capacity_) order_.pop_back();
+    cached_[i] = 1;
+    if (static_cast<int>(order_.size()) > capacity_) {
+      cached_[order_.back()] = 0;
+      order_.pop_back();
+    }
     return true;
   }
-  bool Has(int i) const { return std::find(order_.begin(), order_.end(), i) != order_.end(); }
+  bool Has(int i) const { return cached_[i] != 0; }
   const std::list<int>& images() const { return order_; }  // most recent first
 
  private:
   int capacity_;
   std::list<int> order_;
+  std::vector<char> cached_;
 };
 
-}  // namespace
-
-std::vector<ImagePair> OrderPairsForCache(const std::vector<ImagePair>& pairs, int cache_images) {
-  RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+// One more than the largest image index; throws on a negative one.
+int ImageCount(const std::vector<ImagePair>& pairs) {
   int n = 0;
   for (const ImagePair& p : pairs) {
     RCM_CHECK(p.first >= 0 && p.second >= 0, "pair (", p.first, ", ", p.second,
               ") has a negative image index");
     n = std::max({n, p.first + 1, p.second + 1});
   }
+  return n;
+}
+
+}  // namespace
+
+std::vector<ImagePair> OrderPairsForCache(const std::vector<ImagePair>& pairs, int cache_images) {
+  RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+  const int n = ImageCount(pairs);
   // Each image's pairs still to order.
   std::vector<std::set<size_t>> left(n);
   for (size_t k = 0; k < pairs.size(); ++k) {
@@ -87,7 +97,9 @@ std::vector<ImagePair> OrderPairsForCache(const std::vector<ImagePair>& pairs, i
   }
   std::vector<bool> done(pairs.size(), false);
   size_t first_left = 0;
-  ImageLruSimulation cache(cache_images);
+  std::vector<int> gain(n, 0), touched;  // per image: its pairs to the cached images
+  std::vector<size_t> gain_pair(n, 0);
+  ImageLruSimulation cache(cache_images, n);
   std::vector<ImagePair> out;
   out.reserve(pairs.size());
   const auto other = [&](size_t k, int i) {
@@ -106,18 +118,22 @@ std::vector<ImagePair> OrderPairsForCache(const std::vector<ImagePair>& pairs, i
       if (pick < pairs.size()) break;
     }
     if (pick == pairs.size()) {
-      // One image cached: bring in the image with the most pairs to the cached ones.
-      std::map<int, std::pair<int, size_t>> gain;  // image -> (pairs to the cache, one of them)
+      // One image cached: bring in the image with the most pairs to the
+      // cached ones (the lowest index of equals; its first such pair).
+      touched.clear();
       for (const int a : cache.images()) {
         for (const size_t k : left[a]) {
-          auto& g = gain.try_emplace(other(k, a), 0, k).first->second;
-          ++g.first;
-          g.second = std::min(g.second, k);
+          const int b = other(k, a);
+          if (gain[b] == 0) touched.push_back(b), gain_pair[b] = k;
+          ++gain[b];
+          gain_pair[b] = std::min(gain_pair[b], k);
         }
       }
+      std::sort(touched.begin(), touched.end());
       int best = 0;
-      for (const auto& [image, g] : gain) {
-        if (g.first > best) best = g.first, pick = g.second;
+      for (const int b : touched) {
+        if (gain[b] > best) best = gain[b], pick = gain_pair[b];
+        gain[b] = 0;
       }
     }
     if (pick == pairs.size()) {
@@ -137,7 +153,7 @@ std::vector<ImagePair> OrderPairsForCache(const std::vector<ImagePair>& pairs, i
 
 int64_t CacheMisses(const std::vector<ImagePair>& pairs, int cache_images) {
   RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
-  ImageLruSimulation cache(cache_images);
+  ImageLruSimulation cache(cache_images, ImageCount(pairs));
   int64_t misses = 0;
   for (const auto& [i, j] : pairs) misses += cache.Use(i) + cache.Use(j);
   return misses;
