@@ -126,7 +126,7 @@ AbsolutePoseResult EstimateAbsolutePose(const std::vector<cv::Point2d>& points2d
                      std::to_string(options.min_inliers) + ")";
     return result;
   }
-  const cv::Mat K = (cv::Mat_<double>(3, 3) << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1);
+  const cv::Mat K(internal::CameraMatrix(k));
   const double threshold2 = options.max_reprojection_error * options.max_reprojection_error;
   std::mt19937_64 rng(options.seed);
   std::uniform_int_distribution<int> pick(0, n - 1);

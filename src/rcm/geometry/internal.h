@@ -44,6 +44,11 @@ inline void CheckCorrespondences2D3D(const std::vector<cv::Point2d>& points2d,
   }
 }
 
+// The camera matrix K of pinhole intrinsics.
+inline cv::Matx33d CameraMatrix(const PinholeIntrinsics& k) {
+  return {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
+}
+
 // Throws rcm::Error, `where` first, unless the focal lengths are positive and
 // every value is finite.
 inline void CheckPinholeIntrinsics(const PinholeIntrinsics& k, const std::string& where) {

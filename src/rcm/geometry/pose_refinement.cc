@@ -26,10 +26,6 @@ void KnownViewRefinementOptions::Check() const {
 
 namespace {
 
-cv::Matx33d CameraMatrix(const PinholeIntrinsics& k) {
-  return {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
-}
-
 cv::Matx33d Exp(const cv::Vec3d& w) {
   cv::Matx33d R;
   cv::Rodrigues(w, R);
@@ -66,7 +62,6 @@ void SampsonDistances(const cv::Matx33d& R, const cv::Vec3d& t, const cv::Matx33
 // points' reprojection errors in x and y.
 struct Cost {
   const cv::Matx33d& Kq;
-  const PinholeIntrinsics& k;
   const std::vector<cv::Point2d>& x;
   const std::vector<cv::Point3d>& X;
   const std::vector<View>& views;
@@ -79,8 +74,8 @@ struct Cost {
       const cv::Vec3d c = R * cv::Vec3d(X[i].x, X[i].y, X[i].z) + t;
       // Behind the camera: a large residual rather than a division by ~0.
       const double z = std::max(c[2], 1e-9);
-      r.push_back(k.fx * c[0] / z + k.cx - x[i].x);
-      r.push_back(k.fy * c[1] / z + k.cy - x[i].y);
+      r.push_back(Kq(0, 0) * c[0] / z + Kq(0, 2) - x[i].x);
+      r.push_back(Kq(1, 1) * c[1] / z + Kq(1, 2) - x[i].y);
     }
     return r;
   }
@@ -195,7 +190,7 @@ KnownViewRefinementResult RefinePoseWithKnownViews(
   options.Check();
   internal::CheckPinholeIntrinsics(query_intrinsics, "pose refinement: the query's");
   internal::CheckCorrespondences2D3D(points2d, points3d, "pose refinement: 2D-3D");
-  const cv::Matx33d Kq = CameraMatrix(query_intrinsics);
+  const cv::Matx33d Kq = internal::CameraMatrix(query_intrinsics);
   KnownViewRefinementResult result;
   result.R = R0;
   result.t = t0;
@@ -205,7 +200,7 @@ KnownViewRefinementResult RefinePoseWithKnownViews(
     const std::string where = "pose refinement: view " + std::to_string(j);
     internal::CheckCorrespondences(kv.query_points, kv.view_points, where.c_str());
     internal::CheckPinholeIntrinsics(kv.intrinsics, where + "'s");
-    View v{kv.R, kv.t, CameraMatrix(kv.intrinsics), {}, {}};
+    View v{kv.R, kv.t, internal::CameraMatrix(kv.intrinsics), {}, {}};
     for (size_t i = 0; i < kv.query_points.size(); ++i) {
       v.xq.emplace_back(kv.query_points[i].x, kv.query_points[i].y, 1.0);
       v.xv.emplace_back(kv.view_points[i].x, kv.view_points[i].y, 1.0);
@@ -228,17 +223,18 @@ KnownViewRefinementResult RefinePoseWithKnownViews(
                      std::to_string(options.max_error) + " px of their epipolar lines";
     return result;
   }
+  // The pairs' distances alone (the points' reprojection errors not computed).
   const auto pair_median = [&](const std::vector<View>& u) {
-    std::vector<double> r = Cost{Kq, query_intrinsics, points2d, points3d, u}.Residuals(R, t);
-    r.resize(Count(u));
-    return Median(r);
+    std::vector<double> d;
+    for (const View& v : u) SampsonDistances(R, t, Kq, v, &d);
+    return Median(d);
   };
   result.initial_median_error = pair_median(used);
   // The pairs chosen again at each result until the choice stays (as many
   // pairs in as many views): a start that is off leaves out true pairs, and
   // a fit to the rest leans to it.
   for (int round = 0; round < 5; ++round) {
-    const Cost cost{Kq, query_intrinsics, points2d, points3d, used};
+    const Cost cost{Kq, points2d, points3d, used};
     result.iterations += Minimise(cost, options.loss_scale, options.max_iterations, &R, &t);
     std::vector<View> next = select(R, t);
     if (next.size() < needed) break;  // keep the last fit
