@@ -351,6 +351,7 @@ py::dict SfmResultDict(const SfmResult& r) {
   d["pairs_resumed"] = r.pairs_resumed;
   d["matching_seconds"] = r.matching_seconds;
   d["extractions"] = r.extractions;
+  d["zoomed"] = r.zoomed;
   d["verified_matches"] = r.verified_matches;
   d["registered"] = r.registered;
   d["models"] = r.models;
@@ -465,6 +466,7 @@ class PySfmShardMatcher {
     d["errors"] = r.errors;
     d["extractions"] = r.stats.extractions;
     d["cache_hits"] = r.stats.cache_hits;
+    d["zoomed"] = r.stats.zoomed;
     d["seconds"] = r.seconds;
     return d;
   }
@@ -671,11 +673,12 @@ PYBIND11_MODULE(_rcm, m) {
   m.def(
       "finish_sfm",
       [](const SfmPlan& plan, int pairs_matched, double seconds, int64_t extractions,
-         const std::vector<std::string>& errors) {
+         const std::vector<std::string>& errors, int64_t zoomed) {
         SfmMatchingReport report;
         report.pairs_matched = pairs_matched;
         report.seconds = seconds;
         report.extractions = extractions;
+        report.zoomed = zoomed;
         report.errors = errors;
         SfmResult r;
         {
@@ -686,6 +689,7 @@ PYBIND11_MODULE(_rcm, m) {
       },
       py::arg("plan"), py::kw_only(), py::arg("pairs_matched") = 0, py::arg("seconds") = 0.0,
       py::arg("extractions") = 0, py::arg("errors") = std::vector<std::string>{},
+      py::arg("zoomed") = 0,
       "rcm sfm's steps 4-6 over the match files in OUTPUT: tracks, database, COLMAP's "
       "verification and mapper; returns rcm.sfm's dict. Raises RuntimeError listing failed "
       "pairs when `errors` is not empty.");

@@ -78,7 +78,7 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
                COMMAND match --method sift --zoom-gap 0.5 a.png b.png)
   rcm_cli_test(bad_source_offset nonzero "--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\) or 'none', got '2,0'"
                COMMAND match --method sift --source-offset 2,0 a.png b.png)
-  rcm_cli_test(zoom_gap_with_pairs 1 "rcm: error: .*--zoom-gap matches two images"
+  rcm_cli_test(zoom_gap_with_pairs 1 "rcm: error: .*--zoom-gap with --pairs runs with rcm and rcm-lite only, not sift"
                COMMAND match --method sift --zoom-gap 2 --pairs p.txt --images . --output-dir x)
 
   set(RCM_SAMPLES /usr/share/doc/opencv-doc/examples/data)

@@ -43,6 +43,10 @@ void AddSourceOffsetOption(CLI::App* cmd, std::optional<std::array<float, 2>>* s
 struct MatcherOptions;
 void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher);
 
+// Adds `--zoom-gap G` alone (matcher->zoom_gap): AddScaleSearchOption's and
+// AddImageSetMatcherFlags' (defined in tools/match_command.cc).
+void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher);
+
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
 // MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`
 // (defined in tools/match_command.cc).
@@ -52,7 +56,7 @@ void AddPrecisionOption(CLI::App* cmd, Precision* precision);
 // Adds the matcher flags of the commands that match image sets (`rcm sfm`,
 // `rcm localize`): --weights, --resize (written to *resize, parsed by the
 // caller with ParseResize), --max-keypoints, --match-threshold,
-// --max-fine-std, --precision and --max-features, into *matcher (defined in
+// --max-fine-std, --precision, --zoom-gap and --max-features, into *matcher (defined in
 // tools/match_command.cc).
 void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string* resize);
 

@@ -41,6 +41,10 @@ rcm_cli_test(localize_keypoints_need_rcm 1
              "rcm: error: .*correspondences 'keypoints' \\(given source keypoints\\) needs method rcm or rcm-lite, not sift"
              COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
                      --correspondences keypoints --output ${loc}/r6.txt)
+rcm_cli_test(localize_zoom_needs_rcm 1
+             "rcm: error: .*overlap zoom \\(zoom_gap, --zoom-gap\\) over a set of images runs with rcm and rcm-lite only, not sift"
+             COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
+                     --zoom-gap 2 --output ${loc}/r6z.txt)
 rcm_cli_test(localize_bad_correspondences nonzero "--correspondences"
              COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt
                      --correspondences nearest --output ${loc}/r7.txt)

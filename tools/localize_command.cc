@@ -34,15 +34,17 @@ void RunLocalizeCommand(LocalizeCommandOptions c) {
   const LocalizeResult r = Localize(o);
   int resumed = 0;
   double seconds = 0;
-  int timed = 0;
+  int timed = 0, zoomed = 0;
   for (const auto& q : r.queries) {
     resumed += q.resumed;
+    zoomed += q.zoomed;
     if (!q.resumed) seconds += q.seconds, ++timed;
   }
   std::cout << "map: " << r.map_images << " images, " << r.map_points << " points\n"
             << "localised: " << r.localized << " of " << r.queries.size() << " queries";
   if (resumed) std::cout << " (" << resumed << " from an earlier run)";
   if (timed) std::cout << ", " << std::fixed << std::setprecision(2) << seconds / timed << " s per query";
+  if (zoomed) std::cout << "; overlap zoom kept for " << zoomed << " query-map pairs";
   std::cout << "\n";
   for (const auto& q : r.queries) {
     if (!q.localized) std::cout << "  not localised: " << q.name << ": " << q.failure << "\n";

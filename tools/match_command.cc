@@ -77,6 +77,10 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
                   "than this (0: always)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  AddZoomGapOption(cmd, matcher);
+}
+
+void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher) {
   cmd->add_option_function<float>(
          "--zoom-gap", [matcher](float g) { matcher->zoom_gap = g; },
          "Overlap zoom: when the first pass's inliers show the source at this many times the "
@@ -105,6 +109,7 @@ void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string
   AddMaxFineStdOption(cmd, &matcher->max_fine_std);
   AddSourceOffsetOption(cmd, &matcher->source_offset);
   AddPrecisionOption(cmd, &matcher->precision);
+  AddZoomGapOption(cmd, matcher);
   cmd->add_option("--max-features", matcher->max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
 }
@@ -200,8 +205,9 @@ void RunMatch(MatchCommandOptions o) {
   o.matcher.Check();
   RCM_CHECK(o.pairs.empty() || o.matcher.scale_search.empty(),
             "--scale-search matches two images; it does not apply to --pairs yet");
-  RCM_CHECK(o.pairs.empty() || !o.matcher.zoom_gap || *o.matcher.zoom_gap == 0.f,
-            "--zoom-gap matches two images; it does not apply to --pairs yet");
+  RCM_CHECK(o.pairs.empty() || IsRcm(o.matcher.method) || !o.matcher.zoom_gap ||
+                *o.matcher.zoom_gap == 0.f,
+            "--zoom-gap with --pairs runs with rcm and rcm-lite only, not ", o.method);
   if (!o.pairs.empty()) return RunMatchPairs(o);
   RCM_CHECK(!o.image0.empty() && !o.image1.empty(),
             "give two images (rcm match IMAGE0 IMAGE1) or a pairs list (--pairs FILE)");

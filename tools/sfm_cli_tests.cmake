@@ -9,6 +9,9 @@ rcm_cli_test(sfm_missing_folder 1 "rcm: error: .*image folder .*no_such_folder d
              COMMAND sfm ${sfm_out}/no_such_folder --output ${sfm_out}/out_a --method sift)
 rcm_cli_test(sfm_bad_method nonzero "unknown method 'surf'"
              COMMAND sfm ${sfm_out} --output ${sfm_out}/out_b --method surf)
+rcm_cli_test(sfm_zoom_needs_rcm 1
+             "rcm: error: .*overlap zoom \\(zoom_gap, --zoom-gap\\) over a set of images runs with rcm and rcm-lite only, not sift"
+             COMMAND sfm ${sfm_out} --output ${sfm_out}/out_z --method sift --zoom-gap 2)
 if(EXISTS ${RCM_SAMPLES}/graf1.png AND EXISTS ${RCM_SAMPLES}/graf3.png)
   set(imgs ${sfm_out}/images)
   configure_file(${RCM_SAMPLES}/graf1.png ${imgs}/graf1.png COPYONLY)

@@ -50,7 +50,9 @@ void RunSfmCommand(SfmCommandOptions c) {
   std::cout << ")\n";
   if (r.pairs_matched > 0) {
     std::cout << "per-image work: " << r.extractions << " extractions for " << r.images.size()
-              << " images\n";
+              << " images";
+    if (r.zoomed > 0) std::cout << "; " << r.zoomed << " pairs zoomed (overlap zoom kept)";
+    std::cout << "\n";
   }
   if (!r.track_reports.empty()) {
     std::cout << "tracks (before verification):\n  merging    matches   kept    tracks  mean length\n";

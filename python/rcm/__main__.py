@@ -87,6 +87,8 @@ def main(argv=None):
         e, n = r["extractions"], len(r["images"])
         print("per-image work: %d extractions for %d images (%.0f%% of it repeated work; one "
               "process with all images cached: %d)" % (e, n, 100.0 * max(e - n, 0) / max(e, 1), n))
+        if r.get("zoomed"):
+            print("overlap zoom kept for %d pairs" % r["zoomed"])
     print("verified matches: %d" % r["verified_matches"])
     print("registered: %d of %d images (%d models)"
           % (r["registered"], len(r["images"]), r["models"]))

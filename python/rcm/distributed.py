@@ -137,7 +137,7 @@ def sfm(images, output, *, client, ship_images=False, block_images=8, progress=F
             "settings": plan.matcher_settings, "threads": threads, "ship_images": ship_images}
     pair_index = {"%s %s" % (names[i], names[j]): k for k, (i, j) in enumerate(plan.pairs)}
     meter = _Progress(len(plan.pairs), len(plan.pairs) - len(plan.todo), progress)
-    errors, matched, extractions, task_seconds, visits = [], 0, 0, 0.0, 0
+    errors, matched, extractions, zoomed, task_seconds, visits = [], 0, 0, 0, 0.0, 0
     start = time.monotonic()
     futures = {}
     try:
@@ -175,6 +175,7 @@ def sfm(images, output, *, client, ship_images=False, block_images=8, progress=F
             matched += r["pairs_matched"]
             errors += r["errors"]
             extractions += r["extractions"]
+            zoomed += r["zoomed"]
             task_seconds += r["seconds"]
             meter.step(r["pairs_matched"] + len(r["errors"]))
         meter.step(0, final=True)
@@ -185,7 +186,7 @@ def sfm(images, output, *, client, ship_images=False, block_images=8, progress=F
     # Failures in the pairs' order, as one process lists them.
     errors.sort(key=lambda e: _pair_of(e, pair_index))
     result = _rcm.finish_sfm(plan, pairs_matched=matched, seconds=seconds,
-                             extractions=extractions, errors=errors)
+                             extractions=extractions, errors=errors, zoomed=zoomed)
     result.update(shards=len(shards), workers=workers, task_seconds=task_seconds,
                   image_visits=visits)
     return result

@@ -47,9 +47,11 @@ void LocalizeOptions::Check() const {
             "refine must be auto, lk or none, got '", refine, "'");
   if (refine != "none") refinement.Check();
   RCM_CHECK(!(resume && overwrite), "--resume and --overwrite exclude each other");
-  MatcherOptions m = matcher;
-  m.method = ParseMatcherMethod(method);
-  m.Check();
+  ImageSetMatcherOptions set;  // the matcher's options, and what a set matcher does not run
+  set.matcher = matcher;
+  set.matcher.method = ParseMatcherMethod(method);
+  set.cache_images = cache_images;
+  set.Check();
   pose.Check();
   RCM_CHECK(pose_refinement == "auto" || pose_refinement == "views" || pose_refinement == "none",
             "pose refinement must be auto, views or none, got '", pose_refinement, "'");
@@ -148,6 +150,7 @@ Json ToJson(const QueryLocalization& r) {
   if (r.refinement_views > 0) {
     j["refinement"] = {{"views", r.refinement_views}, {"pairs", r.refinement_pairs}};
   }
+  if (r.zoomed > 0) j["zoomed"] = r.zoomed;
   if (r.localized) {
     j.update(PoseJson(r.pose));
   } else {
@@ -164,6 +167,7 @@ QueryLocalization FromJson(const std::string& name, const Json& j) {
   r.matches = j.at("matches");
   r.correspondences = j.at("correspondences");
   r.refined = j.value("refined", int64_t{0});
+  r.zoomed = j.value("zoomed", 0);
   r.inliers = j.at("inliers");
   r.seconds = j.at("seconds");
   if (j.contains("refinement")) {
@@ -269,6 +273,7 @@ class QueryLocalizer {
       const Matches matches =
           given ? matcher_->MatchWithSourceKeypoints(m, qi, map_.images[m].keypoints)
                 : matcher_->Match(m, qi);
+      if (matches.zoom != 1.0) ++r->zoomed;
       const double radius = given ? 0.01 : o_.snap_radius;
       r->matches += static_cast<int64_t>(matches.size());
       std::vector<Point2f> keypoints;  // the map point of each correspondence

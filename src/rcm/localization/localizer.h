@@ -61,8 +61,10 @@ struct LocalizeOptions {
   // How matches become 2D-3D correspondences:
   //   keypoints  RCM's semi-sparse form: the map image is the source with its
   //              triangulated keypoints as the source keypoints, the query
-  //              the dense target, so every match lands on a 3-D point;
-  //   snap       match as usual; a match's map-side point takes the 3-D point
+  //              the dense target, so every match lands on a 3-D point
+  //              (no overlap zoom: the source keypoints are given);
+  //   snap       match as usual (RCM with the weights' overlap zoom, as
+  //              rcm match); a match's map-side point takes the 3-D point
   //              of the nearest triangulated keypoint within snap_radius.
   // snap is the default: on entry-P10 (docs/localization.md) keypoints gave
   // RCM as many inliers and no better poses (its map keypoints are matched
@@ -120,6 +122,8 @@ struct QueryLocalization {
   // With pose_refinement "views": the map images and 2D-2D pairs the
   // refinement used (0 when it kept PnP's pose).
   int refinement_views = 0, refinement_pairs = 0;
+  // Retrieved map images whose match with the query kept the overlap zoom's pass.
+  int zoomed = 0;
   double seconds = 0;
   bool resumed = false;  // taken from the log of an earlier run
 };

@@ -37,6 +37,7 @@ struct ImageSetMatcherStats {
   int64_t pairs = 0;        // Match calls
   int64_t extractions = 0;  // per-image computations (cache misses)
   int64_t cache_hits = 0;
+  int64_t zoomed = 0;  // pairs whose overlap zoom pass was kept (RCM)
 };
 
 class ImageSetMatcher {
@@ -44,10 +45,14 @@ class ImageSetMatcher {
   virtual ~ImageSetMatcher() = default;
   // Matches image i with image j of the set (indices into the paths given).
   // Throws rcm::Error on a bad index or an image that cannot be read.
+  // RCM runs the overlap zoom (overlap_zoom.h; MatcherOptions::zoom_gap,
+  // else the weights' setting) as the plain Matcher does: its first pass from
+  // the cache, and for a pair that zooms both photos read again for the
+  // zoom pass (not cached).
   virtual Matches Match(int i, int j) = 0;
   // RCM's semi-sparse form with image i's keypoints given (in its pixels)
   // instead of detected: image i is the source, every match's points0 is one
-  // of `keypoints_i` (those outside the image dropped). Other methods have
+  // of `keypoints_i` (those outside the image dropped); no overlap zoom. Other methods have
   // no such form: throws rcm::Error naming the method.
   virtual Matches MatchWithSourceKeypoints(int i, int j, const std::vector<Point2f>& keypoints_i);
   // The image's own detected keypoints, in its pixels: for RCM the keypoints

@@ -7,6 +7,10 @@
 #include <array>
 #include <cmath>
 #include <filesystem>
+#include <map>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "rcm/io/image.h"
 #include "rcm/util/testing.h"
@@ -152,6 +156,61 @@ TEST(ImageSetMatcher, RcmWithGivenSourceKeypoints) {
   auto sift_set = CreateImageSetMatcher(SampleSet(), so);
   testing::ExpectError([&] { sift_set->MatchWithSourceKeypoints(0, 1, {{1.f, 1.f}}); },
                        "sift has no matching with given source keypoints");
+}
+
+// The overlap zoom (the shipped RCM model's zoom_gap, 1.8) over a set: a
+// pair whose first pass shows a 2.7x scale gap is zoomed (1.8x at 320 px) and gives the plain
+// matcher's matches, from the cache and from scratch; with the gap 0 neither
+// zooms. SIFT's set matcher has no zoom and refuses one, and no set matcher
+// takes a scale search.
+TEST(ImageSetMatcher, RcmZoomsAsThePlainMatcher) {
+  if (!fs::exists(kSamples / "graf1.png")) GTEST_SKIP() << "opencv-doc samples missing";
+  const fs::path dir = testing::TempDir("image_set_zoom");
+  const cv::Mat whole = ReadGrayImage((kSamples / "graf1.png").string());
+  cv::Mat zoomed;  // the middle 300x240 enlarged to the whole image's 800x640
+  cv::resize(whole(cv::Rect(250, 200, 300, 240)), zoomed, whole.size(), 0, 0, cv::INTER_LINEAR);
+  const std::vector<std::string> paths = {(kSamples / "graf1.png").string(),
+                                          (dir / "graf1_zoomed.png").string()};
+  ASSERT_TRUE(cv::imwrite(paths[1], zoomed));
+  MatcherOptions o;
+  o.method = MatcherMethod::kRcm;
+  o.resize_long_side = 320;
+  auto plain = CreateMatcher(o);
+  std::map<std::pair<int, int>, Matches> expected;
+  for (const auto& [i, j] : {std::pair<int, int>{0, 1}, {1, 0}}) {
+    const Matches e = plain->Match(ReadGrayImage(paths[i]), ReadGrayImage(paths[j]));
+    EXPECT_GT(e.zoom, 1.5) << "the pair was expected to zoom";
+    expected[std::make_pair(i, j)] = e;
+  }
+  for (const bool reuse : {true, false}) {
+    ImageSetMatcherOptions so;
+    so.matcher = o;
+    so.reuse = reuse;
+    auto set = CreateImageSetMatcher(paths, so);
+    for (const auto& [pair, e] : expected) {
+      const Matches m = set->Match(pair.first, pair.second);
+      EXPECT_EQ(m.zoom, e.zoom);
+      ExpectSame(m, e, "zoomed pair " + std::to_string(pair.first) + "/" +
+                           std::to_string(pair.second) + (reuse ? ", cached" : ", from scratch"));
+      if (!reuse) break;  // from scratch is the plain matcher: one pair shows it
+    }
+  }
+  o.zoom_gap = 0.f;
+  ImageSetMatcherOptions so;
+  so.matcher = o;
+  auto unzoomed = CreateImageSetMatcher(paths, so);
+  const Matches m = unzoomed->Match(0, 1);
+  EXPECT_EQ(m.zoom, 1.0);
+  ExpectSame(m, CreateMatcher(o)->Match(whole, zoomed), "gap 0");
+
+  so.matcher.method = MatcherMethod::kSift;
+  so.matcher.zoom_gap = 2.f;
+  testing::ExpectError([&] { CreateImageSetMatcher(paths, so); },
+                       "runs with rcm and rcm-lite only, not sift");
+  so.matcher.zoom_gap.reset();
+  so.matcher.scale_search = {2.0};
+  testing::ExpectError([&] { CreateImageSetMatcher(paths, so); },
+                       "an image set matcher has none");
 }
 
 TEST(ImageSetMatcher, UnreadableImageIsAnError) {

@@ -82,25 +82,33 @@ Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::
   }
   OverlapZoomTrace t;
   Matches first = matcher.Match(image0, image1);
-  const auto done = [&](Matches m) {
+  const cv::Size target_size = first.switched ? image0.size() : image1.size();
+  if (!PlanOverlapZoom(first, target_size, options, &t)) {
     if (trace != nullptr) *trace = t;
-    return m;
-  };
-  if (options.gap <= 0) return done(std::move(first));
+    return first;
+  }
+  return RunOverlapZoom(matcher, image0, image1, std::move(first), options, t, trace);
+}
+
+bool PlanOverlapZoom(const Matches& first, cv::Size target_size, const OverlapZoomOptions& options,
+                     OverlapZoomTrace* trace) {
+  RCM_CHECK(trace != nullptr, "PlanOverlapZoom needs a trace");
+  OverlapZoomTrace& t = *trace;
+  t = OverlapZoomTrace();
+  if (options.gap <= 0) return false;
   const MatchPoints inliers = EpipolarInlierPoints(first, options.inlier_threshold);
   t.first_inliers = static_cast<int>(inliers.points0.size());
-  if (t.first_inliers < 8) return done(std::move(first));
+  if (t.first_inliers < 8) return false;
 
   // The target is the image that is not the source (RCM: the view switcher's pick).
   const bool target0 = first.switched;
   const std::vector<cv::Point2d>& source = target0 ? inliers.points1 : inliers.points0;
   const std::vector<cv::Point2d>& target = target0 ? inliers.points0 : inliers.points1;
   const double ds = SpreadDeterminant(source), dt = SpreadDeterminant(target);
-  if (!(ds > 0 && dt > 0)) return done(std::move(first));
+  if (!(ds > 0 && dt > 0)) return false;
   t.gap = std::pow(ds / dt, 0.25);
-  if (!(t.gap >= options.gap)) return done(std::move(first));
+  if (!(t.gap >= options.gap)) return false;
 
-  const cv::Mat& image = target0 ? image0 : image1;
   double x_min = target[0].x, x_max = x_min, y_min = target[0].y, y_max = y_min;
   for (const cv::Point2d& p : target) {
     x_min = std::min(x_min, p.x), x_max = std::max(x_max, p.x);
@@ -110,22 +118,33 @@ Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::
   const double gy = options.margin * (y_max - y_min) + options.margin_px;
   const int x0 = std::max(0, static_cast<int>(std::floor(x_min - gx)));
   const int y0 = std::max(0, static_cast<int>(std::floor(y_min - gy)));
-  const int x1 = std::min(image.cols, static_cast<int>(std::ceil(x_max + gx)) + 1);
-  const int y1 = std::min(image.rows, static_cast<int>(std::ceil(y_max + gy)) + 1);
-  if (x1 - x0 < kMinCropSide || y1 - y0 < kMinCropSide) return done(std::move(first));
+  const int x1 = std::min(target_size.width, static_cast<int>(std::ceil(x_max + gx)) + 1);
+  const int y1 = std::min(target_size.height, static_cast<int>(std::ceil(y_max + gy)) + 1);
+  if (x1 - x0 < kMinCropSide || y1 - y0 < kMinCropSide) return false;
   t.crop = cv::Rect(x0, y0, x1 - x0, y1 - y0);
   // Towards the source's scale, but never past the target's own size.
-  t.zoom = std::min({t.gap, static_cast<double>(image.cols) / t.crop.width,
-                     static_cast<double>(image.rows) / t.crop.height});
-  if (t.zoom < kMinZoom) return done(std::move(first));
+  t.zoom = std::min({t.gap, static_cast<double>(target_size.width) / t.crop.width,
+                     static_cast<double>(target_size.height) / t.crop.height});
+  return t.zoom >= kMinZoom;
+}
 
+Matches RunOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::Mat& image1,
+                       Matches first, const OverlapZoomOptions& options,
+                       const OverlapZoomTrace& plan, OverlapZoomTrace* trace) {
+  OverlapZoomTrace t = plan;
+  const bool target0 = first.switched;
+  const cv::Mat& image = target0 ? image0 : image1;
+  RCM_CHECK(!image0.empty() && !image1.empty(), "overlap zoom: an image is empty");
+  RCM_CHECK((t.crop & cv::Rect(0, 0, image.cols, image.rows)) == t.crop && t.crop.area() > 0,
+            "overlap zoom: the crop ", t.crop, " does not lie in the target of ", image.cols, "x",
+            image.rows);
   double sx = 1, sy = 1;
   const cv::Mat enlarged = ResizeByFactor(image(t.crop), 1.0 / t.zoom, &sx, &sy);
   // The first pass's source stays the source (its switcher, shown the crop
   // at about the source's scale, would often pick the blurred crop).
   Matches zoomed = matcher.MatchWithSource0(target0 ? image1 : image0, enlarged);
   t.zoomed = true;
-  MapPointsBack(zoomed.points1, sx, sy, x0, y0);
+  MapPointsBack(zoomed.points1, sx, sy, t.crop.x, t.crop.y);
   if (target0) {
     std::swap(zoomed.points0, zoomed.points1);
     zoomed.switched = true;
@@ -135,7 +154,8 @@ Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::
   t.kept = t.zoom_inliers >= options.min_inliers &&
            t.zoom_inliers >= options.min_inlier_share * t.first_inliers;
   zoomed.zoom = t.zoom;
-  return done(t.kept ? std::move(zoomed) : std::move(first));
+  if (trace != nullptr) *trace = t;
+  return t.kept ? std::move(zoomed) : std::move(first);
 }
 
 std::unique_ptr<Matcher> CreateOverlapZoomMatcher(std::unique_ptr<Matcher> inner,

@@ -75,6 +75,21 @@ struct OverlapZoomTrace {
 Matches MatchWithOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::Mat& image1,
                              const OverlapZoomOptions& options, OverlapZoomTrace* trace = nullptr);
 
+// MatchWithOverlapZoom in two steps, for a matcher that computes the first
+// pass its own way (ImageSetMatcher: from its cached per-image features) and
+// reads the images only for a pair that zooms. Both take the images as the
+// matcher sees them (options.resize_long_side is not applied here).
+// PlanOverlapZoom: from the first pass's matches and the target's size (the
+// image that is not the source), whether the zoom pass runs; *trace receives
+// the gap, the first pass's inliers, the crop and the enlargement.
+bool PlanOverlapZoom(const Matches& first, cv::Size target_size, const OverlapZoomOptions& options,
+                     OverlapZoomTrace* trace);
+// RunOverlapZoom: the zoom pass that `plan` (PlanOverlapZoom's true trace)
+// describes; returns it or `first`, as MatchWithOverlapZoom does.
+Matches RunOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::Mat& image1,
+                       Matches first, const OverlapZoomOptions& options,
+                       const OverlapZoomTrace& plan, OverlapZoomTrace* trace = nullptr);
+
 // `inner` behind the Matcher interface with the zoom above.
 std::unique_ptr<Matcher> CreateOverlapZoomMatcher(std::unique_ptr<Matcher> inner,
                                                   OverlapZoomOptions options);

@@ -200,6 +200,37 @@ TEST(OverlapZoom, ResizesToTheStrideAsRcmDoes) {
   EXPECT_EQ(ResizeLongSide(same, 640, 8, &sx, &sy).data, same.data);
 }
 
+// The two steps an image-set matcher uses (its first pass from its cache):
+// the plan from the first pass's matches and the target's size alone, then
+// the zoom pass, together what MatchWithOverlapZoom returns; a crop that does
+// not lie in the target given is refused.
+TEST(OverlapZoom, PlanThenRunIsTheOnePassCall) {
+  GridMatcher matcher(1);
+  const Matches first = matcher.Match(kCoordinates, kCoordinates);
+  OverlapZoomTrace plan;
+  EXPECT_FALSE(PlanOverlapZoom(first, kCoordinates.size(), Gap(3.5), &plan));
+  EXPECT_NEAR(plan.gap, kZoom, 0.05);
+  ASSERT_TRUE(PlanOverlapZoom(first, kCoordinates.size(), Gap(1.8), &plan));
+  EXPECT_FALSE(plan.zoomed);
+  EXPECT_GT(plan.zoom, 2.0);
+  OverlapZoomTrace run, whole;
+  const Matches m = RunOverlapZoom(matcher, kCoordinates, kCoordinates, first, Gap(1.8), plan, &run);
+  const Matches expected = MatchWithOverlapZoom(matcher, kCoordinates, kCoordinates, Gap(1.8), &whole);
+  EXPECT_TRUE(run.zoomed && run.kept);
+  EXPECT_EQ(run.crop, whole.crop);
+  ASSERT_EQ(m.size(), expected.size());
+  for (size_t k = 0; k < m.size(); ++k) {
+    ASSERT_EQ(m.points0[k].x, expected.points0[k].x);
+    ASSERT_EQ(m.points1[k].y, expected.points1[k].y);
+  }
+  OverlapZoomTrace outside = plan;
+  outside.crop.x = kCoordinates.cols - outside.crop.width / 2;
+  EXPECT_NE(ErrorOf([&] {
+              RunOverlapZoom(matcher, kCoordinates, kCoordinates, first, Gap(1.8), outside);
+            }).find("does not lie in the target"),
+            std::string::npos);
+}
+
 TEST(OverlapZoom, RefusesBadOptions) {
   EXPECT_NE(ErrorOf([] { Gap(0.5).Check(); }).find("gap must be 0 (off) or > 1, got 0.5"),
             std::string::npos);

@@ -10,6 +10,7 @@
 #include "rcm/io/image.h"
 #include "rcm/matching/image_set_matcher.h"
 #include "rcm/matching/multi_pass.h"
+#include "rcm/matching/overlap_zoom.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/util/check.h"
@@ -196,11 +197,35 @@ class RcmImageSetMatcher : public ImageSetMatcher {
  public:
   RcmImageSetMatcher(std::vector<std::string> paths, const ImageSetMatcherOptions& options)
       : paths_(std::move(paths)), options_(options), matcher_(options.matcher),
-        cache_(options.cache_images) {}
+        cache_(options.cache_images) {
+    // The overlap zoom as CreateMatcher sets it up: the options' gap, else
+    // the weights'. Its passes run on the images as the network sees them
+    // (resized here), through a matcher of the same model and settings that
+    // does not resize.
+    zoom_.gap = options.matcher.zoom_gap ? *options.matcher.zoom_gap
+                                         : ReadCalibration(options.matcher.weights)
+                                               .zoom_gap.value_or(0.f);
+    if (zoom_.gap > 0) {
+      zoom_.resize_long_side = options.matcher.resize_long_side;
+      zoom_.resize_stride = matcher_.model()->config.size_multiple();
+      MatcherOptions plain = options.matcher;
+      plain.resize_long_side = 0;
+      plain.match_threshold = matcher_.inference().match_threshold;
+      plain.max_fine_std = matcher_.max_fine_std();
+      plain.source_offset = matcher_.source_offset();
+      zoom_matcher_ = std::make_unique<RcmMatcher>(plain, matcher_.model());
+    }
+  }
 
   Matches Match(int i, int j) override {
     ++stats_.pairs;
-    if (!options_.reuse) return matcher_.Match(ReadGrayImage(At(i)), ReadGrayImage(At(j)));
+    if (!options_.reuse) {  // every pair from scratch: the baseline
+      const cv::Mat image_i = ReadGrayImage(At(i)), image_j = ReadGrayImage(At(j));
+      if (!zoom_matcher_) return matcher_.Match(image_i, image_j);
+      Matches m = MatchWithOverlapZoom(*zoom_matcher_, image_i, image_j, zoom_);
+      if (m.zoom != 1.0) ++stats_.zoomed;
+      return m;
+    }
     torch::InferenceMode guard;
     // Copies of the cache entries (tensors share their storage): Get(j) may
     // drop image i from a small cache.
@@ -209,6 +234,24 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     const auto out = matcher_.model()->MatchExtracted(
         a.features, b.features, matcher_.inference(),
         {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
+    if (zoom_matcher_) {
+      // The zoom's plan on the first pass in the network's pixels (the
+      // images as resized); the photos are read again only for a pair that zooms.
+      NetworkImage na = a.image, nb = b.image;
+      na.scale_x = na.scale_y = nb.scale_x = nb.scale_y = 1.0;
+      Matches first = ToMatches(out, na, nb, matcher_.max_fine_std(), matcher_.source_offset());
+      const NetworkImage& target = first.switched ? a.image : b.image;
+      OverlapZoomTrace plan;
+      const cv::Size target_size(static_cast<int>(target.valid_width),
+                                 static_cast<int>(target.valid_height));
+      if (PlanOverlapZoom(first, target_size, zoom_, &plan)) {
+        Matches m = RunOverlapZoom(*zoom_matcher_, AsNetworkSees(i), AsNetworkSees(j),
+                                   std::move(first), zoom_, plan);
+        MapMatchesBack(m, a.image.scale_x, a.image.scale_y, b.image.scale_x, b.image.scale_y);
+        if (m.zoom != 1.0) ++stats_.zoomed;
+        return m;
+      }
+    }
     return ToMatches(out, a.image, b.image, matcher_.max_fine_std(), matcher_.source_offset());
   }
   Matches MatchWithSourceKeypoints(int i, int j,
@@ -248,6 +291,14 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     cv::Size size;
   };
   const std::string& At(int i) const { return ImagePath(paths_, i); }
+  // Image i as PrepareImage resizes it (before its padding).
+  cv::Mat AsNetworkSees(int i) const {
+    const cv::Mat gray = ReadGrayImage(At(i));
+    if (options_.matcher.resize_long_side <= 0) return gray;
+    double sx = 1, sy = 1;
+    return ResizeLongSide(gray, options_.matcher.resize_long_side,
+                          matcher_.model()->config.size_multiple(), &sx, &sy);
+  }
   const Entry& Get(int i) {
     return cache_.Get(i, stats_, [&] {
       torch::InferenceMode guard;
@@ -266,6 +317,9 @@ class RcmImageSetMatcher : public ImageSetMatcher {
   ImageSetMatcherOptions options_;
   RcmMatcher matcher_;
   ImageLru<Entry> cache_;
+  // The overlap zoom (gap 0: off) and its passes' matcher (null when off).
+  OverlapZoomOptions zoom_;
+  std::unique_ptr<RcmMatcher> zoom_matcher_;
 };
 
 }  // namespace

@@ -239,9 +239,11 @@ void SfmOptions::Check() const {
   RCM_CHECK(poses.empty() || camera.empty(),
             "--poses gives each image its intrinsics; --camera cannot be given with it");
   if (!IsColmapSift(*this)) {
-    MatcherOptions m = matcher;
-    m.method = ParseMatcherMethod(method);
-    m.Check();
+    ImageSetMatcherOptions set;  // the matcher's options, and what a set matcher does not run
+    set.matcher = matcher;
+    set.matcher.method = ParseMatcherMethod(method);
+    set.cache_images = cache_images;
+    set.Check();
   }
 }
 
@@ -336,6 +338,7 @@ SfmResult RunSfm(const SfmOptions& options) {
     matching.pairs_matched = r.pairs_matched;
     matching.seconds = r.seconds;
     matching.extractions = r.stats.extractions;
+    matching.zoomed = r.stats.zoomed;
     matching.errors = std::move(r.errors);
   }
   return FinishSfm(plan, matching);
@@ -351,6 +354,7 @@ SfmResult FinishSfm(const SfmPlan& plan, const SfmMatchingReport& matching) {
   r.pairs_resumed = static_cast<int>(plan.pairs.size() - plan.todo.size());
   r.matching_seconds = matching.seconds;
   r.extractions = matching.extractions;
+  r.zoomed = matching.zoomed;
   const fs::path out(o.output);
   std::error_code ec;
   if (!matching.errors.empty()) {

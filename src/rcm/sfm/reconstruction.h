@@ -88,6 +88,8 @@ struct SfmResult {
   // Per-image computations of the matching (cache misses over all matchers):
   // one per image at best; more when a cache or the shards repeat work.
   int64_t extractions = 0;
+  // Pairs whose overlap zoom pass was kept (RCM; ImageSetMatcherStats::zoomed).
+  int64_t zoomed = 0;
   // The three merging modes side by side (not for colmap-sift).
   std::vector<TrackReport> track_reports;
   int64_t verified_matches = 0;  // inliers of COLMAP's verification
@@ -136,6 +138,7 @@ struct SfmMatchingReport {
   int pairs_matched = 0;            // matched by this run
   double seconds = 0;               // matching's wall time
   int64_t extractions = 0;          // per-image computations, over all matchers
+  int64_t zoomed = 0;               // pairs whose overlap zoom pass was kept
   std::vector<std::string> errors;  // pairs that failed, one message each
 };
 

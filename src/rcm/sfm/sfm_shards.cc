@@ -207,6 +207,7 @@ SfmShardResult MatchSfmShard(const SfmShard& shard, const std::vector<std::strin
   r.stats.pairs = after.pairs - before.pairs;
   r.stats.extractions = after.extractions - before.extractions;
   r.stats.cache_hits = after.cache_hits - before.cache_hits;
+  r.stats.zoomed = after.zoomed - before.zoomed;
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return r;
 }
