@@ -445,12 +445,24 @@ class PySfmShardMatcher {
     }
     const ImageSetMatcherOptions o = MatcherOptionsFromDict(settings, threads);
     if (TakesWeights(o.matcher.method)) CheckFileExists(o.matcher.weights, "weights file");
+    cache_images_ = o.cache_images;
     py::gil_scoped_release release;
     matcher_ = CreateImageSetMatcher(paths, o);
   }
 
   py::dict Match(int index, const std::vector<std::pair<int, int>>& pairs) {
-    SfmShard shard{index, pairs};
+    // In an order that reuses the cached images, as rcm sfm's one process
+    // (the files are the same in any order; the driver sorts the errors);
+    // a pair naming no image of the set first, so that MatchSfmShard refuses
+    // the shard before it matches anything.
+    const int n = static_cast<int>(names_.size());
+    std::vector<std::pair<int, int>> valid, invalid;
+    for (const auto& p : pairs) {
+      const bool ok = p.first >= 0 && p.first < n && p.second >= 0 && p.second < n;
+      (ok ? valid : invalid).push_back(p);
+    }
+    SfmShard shard{index, invalid};
+    if (invalid.empty()) shard.pairs = OrderPairsForCache(valid, cache_images_);
     SfmShardResult r;
     {
       py::gil_scoped_release release;
@@ -474,6 +486,7 @@ class PySfmShardMatcher {
  private:
   std::vector<std::string> names_;
   std::string method_;
+  int cache_images_ = 16;
   std::unique_ptr<ImageSetMatcher> matcher_;
   std::mutex mutex_;
 };

@@ -546,3 +546,29 @@ def test_localize_and_eval_localize_match_the_cli(tmp_path):
     with pytest.raises(FileNotFoundError):
         rcm.localize(str(tmp_path / "nomap"), map_images=str(views), queries=str(qlist),
                      output=str(tmp_path / "y.txt"))
+
+
+@needs_samples
+def test_a_shard_is_matched_in_an_order_that_reuses_the_cache():
+    """SfmShardMatcher (the Dask workers' matcher) orders a shard's pairs for its
+    cache, as rcm sfm's one process does: with a cache of two images, (0, 1),
+    (2, 3), (1, 0) run as (0, 1), (1, 0), (2, 3): 4 extractions, not 6; the
+    files are those of each pair; a pair naming no image refuses the shard
+    before anything is matched."""
+    from rcm import _rcm
+    names = ["graf1.png", "graf3.png", "box.png", "box_in_scene.png"]
+    paths = [str(SAMPLES / n) for n in names]
+    settings = dict(method="sift", weights="", max_keypoints=2048, match_threshold=None,
+                    keypoint_threshold=0.0005, resize_long_side=320, max_features=500,
+                    ratio=0.8, device="cpu", precision="fp32", max_fine_std=None,
+                    cache_images=2)
+    matcher = _rcm.SfmShardMatcher(paths, names, "sift", settings, 1)
+    r = matcher.match(0, [(0, 1), (2, 3), (1, 0)])
+    assert r["pairs_matched"] == 3 and not r["errors"]
+    assert r["extractions"] == 4
+    files = {path for path, _ in r["files"]}
+    assert {"matches/graf1.png__graf3.png.txt", "matches/box.png__box_in_scene.png.txt",
+            "matches/graf3.png__graf1.png.txt"} <= files, files
+    with pytest.raises(RuntimeError, match=r"shard 1: pair \(0, 9\) is outside the 4 images"):
+        matcher.match(1, [(2, 3), (0, 9)])
+    assert matcher.match(2, [(2, 3)])["extractions"] == 0  # nothing was matched: still cached
