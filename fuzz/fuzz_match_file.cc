@@ -2,7 +2,7 @@
 #include <cstdint>
 
 #include "fuzz_util.h"
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/util/check.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The tests under AddressSanitizer and UndefinedBehaviorSanitizer (issue 12),
-# in build-asan/ (clang): by default the I/O, geometry, matching, sfm and
+# in build-asan/ (clang): by default the I/O, training pack, geometry, matching, sfm and
 # serve (HTTP) suites, which CI runs next to the normal build within its
 # time budget; pass
 # a ctest regex for others ("." for all, "^(model|train|eval|tools)/" for the
@@ -8,12 +8,12 @@
 #   bash scripts/sanitize_tests.sh [CTEST_REGEX]
 set -euo pipefail
 cd "$(dirname "$0")/.."
-regex="${1:-^(io|geometry|matching|sfm|serve)/}"
+regex="${1:-^(io|packs|geometry|matching|sfm|serve)/}"
 exclude='^$'  # nothing, unless the default set (below)
-targets=$(grep -ohE 'rcm_add_test\((io|geometry|matching|sfm|serve|model|train|eval) [a-z_]+' src/rcm/*/CMakeLists.txt |
+targets=$(grep -ohE 'rcm_add_test\((io|packs|geometry|matching|sfm|serve|model|train|eval) [a-z_]+' src/rcm/*/CMakeLists.txt |
   awk '{sub(/rcm_add_test\(/, "", $1); print $1 "_" $2 "_test"}')
-if [ "$regex" = "^(io|geometry|matching|sfm|serve)/" ]; then
-  targets=$(echo "$targets" | grep -E "^(io|geometry|matching|sfm|serve)_")
+if [ "$regex" = "^(io|packs|geometry|matching|sfm|serve)/" ]; then
+  targets=$(echo "$targets" | grep -E "^(io|packs|geometry|matching|sfm|serve)_")
   # These two start the rcm command line, which the default set does not
   # build (an ASan build of it costs CI minutes); the full set runs them.
   exclude='^serve/(browser_page|load_8_clients_60s)$'

@@ -1,6 +1,6 @@
 // `rcm match IMG0 IMG1`: matches two images with RCM, RCM-Lite or a classical
 // baseline, prints a one-line summary, and optionally writes the matches
-// (--output, .txt or .json, see rcm/io/match_io.h) and a picture (--viz).
+// (--output, .txt or .json, see rcm/matching/match_io.h) and a picture (--viz).
 #include <CLI/CLI.hpp>
 #include <array>
 #include <chrono>
@@ -14,9 +14,9 @@
 #include <opencv2/core.hpp>
 #include <string>
 
-#include "rcm/io/draw_matches.h"
+#include "rcm/matching/draw_matches.h"
 #include "rcm/io/image.h"
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/matching/scale_search.h"
 #include "rcm/model/model_metadata.h"

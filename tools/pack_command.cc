@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "rcm/io/depth_pairs_reader.h"
-#include "rcm/io/photo_folder_pack.h"
+#include "rcm/packs/depth_pairs_reader.h"
+#include "rcm/packs/photo_folder_pack.h"
 #include "rcm/reconstruction/reconstruction_pairs.h"
 #include "rcm/train/depth_pairs.h"
 #include "rcm/util/check.h"

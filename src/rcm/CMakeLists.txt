@@ -3,10 +3,10 @@
 #   rcm_config    model/config                  the model's option enums and their names
 #   rcm_core      io/safetensors, model/, train/   LibTorch, no OpenCV
 #   rcm_geometry  geometry/                     OpenCV only
-#   rcm_cv        io/ (images, match files, photo folders), matching/ (the interface, the
-#                 OpenCV matchers), eval/       OpenCV, no LibTorch
+#   rcm_cv        io/ (images, photo folders), matching/ (the interface, the OpenCV
+#                 matchers, match files), eval/  OpenCV, no LibTorch
 #   rcm_sfm       sfm/                          rcm_cv + SQLite (+ the colmap CLI at run time)
-#   rcm_learned   matching/ (RCM, ALIKE), eval/training_validation, io/ (training packs)
+#   rcm_learned   matching/ (RCM, ALIKE), eval/training_validation, packs/ (training packs)
 #                                               rcm_cv + rcm_core: OpenCV and LibTorch
 #   rcm_localization localization/              rcm localize: rcm_sfm (maps, cameras)
 #   rcm_reconstruction reconstruction/          depth pairs from a COLMAP model: rcm_sfm +
@@ -65,6 +65,7 @@ add_subdirectory(train)
 if(RCM_WITH_OPENCV)
   add_subdirectory(geometry)
   add_subdirectory(eval)
+  add_subdirectory(packs)  # training packs: rcm_learned, above io/ and train/
   add_subdirectory(sfm)  # rcm_sfm: above rcm_cv
   add_subdirectory(localization)  # rcm_localization: above rcm_sfm
   add_subdirectory(reconstruction)  # rcm_reconstruction: rcm_sfm + rcm_learned

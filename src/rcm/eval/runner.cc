@@ -8,7 +8,7 @@
 
 #include <unistd.h>
 
-#include "rcm/io/draw_matches.h"
+#include "rcm/matching/draw_matches.h"
 #include "rcm/io/image.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/util/check.h"

@@ -1,5 +1,5 @@
 // Folders of photos: listing them (rcm sfm, rcm pack) and downsizing (rcm
-// pack: io/photo_folder_pack.h). OpenCV only.
+// pack: packs/photo_folder_pack.h). OpenCV only.
 #pragma once
 
 #include <opencv2/core.hpp>

@@ -24,6 +24,13 @@ if(RCM_WITH_OPENCV)
   rcm_add_test(matching image_set_matcher SOURCES image_set_matcher_test.cc LIBS rcm_cv)
 endif()
 
+# Match files (rcm match --output, rcm sfm's matches/) and match pictures.
+if(RCM_WITH_OPENCV)
+  target_sources(rcm_cv PRIVATE match_io.cc draw_matches.cc)
+  rcm_add_test(matching match_io SOURCES match_io_test.cc LIBS rcm_cv)
+  rcm_add_test(matching draw_matches SOURCES draw_matches_test.cc LIBS rcm_cv)
+endif()
+
 # ALIKE keypoints and descriptors (model/alike) + mutual nearest neighbours.
 if(RCM_WITH_OPENCV)
   target_sources(rcm_learned PRIVATE alike_matcher.cc)

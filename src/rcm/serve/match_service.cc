@@ -10,7 +10,7 @@
 #include "rcm/geometry/epipolar.h"
 #include "rcm/geometry/homography.h"
 #include "rcm/io/image.h"
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/model/config.h"
 #include "rcm/util/parse.h"
 

@@ -5,7 +5,7 @@
 #include <set>
 #include <vector>
 
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/sfm/image_pairs.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"

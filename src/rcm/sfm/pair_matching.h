@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/matching/image_set_matcher.h"
 
 namespace rcm {
@@ -66,7 +66,7 @@ struct PairMatchingOptions {
   // (PairMatchFileName), run.json (the settings) and, when pairs fail,
   // failed.txt (one line per failure).
   std::string output_dir;
-  // The match files' format: ".txt" or ".json" (rcm/io/match_io.h).
+  // The match files' format: ".txt" or ".json" (rcm/matching/match_io.h).
   std::string extension = ".txt";
   // Continue a run in output_dir (same settings in run.json): pairs whose file
   // is complete are kept, the others matched.

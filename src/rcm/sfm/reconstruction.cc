@@ -11,7 +11,7 @@
 
 #include "rcm/eval/runner.h"
 #include "rcm/io/image.h"
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/io/photo_folder.h"
 #include "rcm/matching/image_set_matcher.h"
 #include "rcm/sfm/colmap_model.h"

@@ -8,7 +8,7 @@
 #include <set>
 
 #include "rcm/eval/runner.h"
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
 

@@ -16,7 +16,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "rcm/io/image.h"
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 #include "rcm/util/testing.h"
 
 namespace rcm {

@@ -5,7 +5,7 @@
 //
 // The core side (LibTorch only) reads the pairs from a depth pack, one
 // safetensors file like the photo pack; the OpenCV layer builds one from an
-// index of image and depth files (rcm/io/depth_pairs_reader.h, `rcm pack
+// index of image and depth files (rcm/packs/depth_pairs_reader.h, `rcm pack
 // --depth-pairs`). Formats: docs/training_data.md.
 //
 // Pixel convention (spec): pixel centres at integer coordinates. Resizing an

@@ -1,5 +1,5 @@
 #include "rcm/io/photo_folder.h"
-#include "rcm/io/photo_folder_pack.h"
+#include "rcm/packs/photo_folder_pack.h"
 
 #include <gtest/gtest.h>
 

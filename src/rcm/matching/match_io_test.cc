@@ -1,4 +1,4 @@
-#include "rcm/io/match_io.h"
+#include "rcm/matching/match_io.h"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-#include "rcm/io/photo_folder_pack.h"
+#include "rcm/packs/photo_folder_pack.h"
 
 #include <cstring>
 #include <filesystem>

@@ -1,4 +1,4 @@
-#include "rcm/io/draw_matches.h"
+#include "rcm/matching/draw_matches.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "rcm/io/depth_pairs_reader.h"
+#include "rcm/packs/depth_pairs_reader.h"
 
 #include <cctype>
 #include <cstring>
