@@ -100,6 +100,9 @@ TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
     // far view (entry-P10_0009) has the fewest: 16 with the fifth shipped
     // model, just above 20 with the fourth; SIFT's fewest are above 50.
     EXPECT_GT(q.inliers, rcm ? 12 : 50) << q.name;
+    // The pose's share of the query's time is timed (and is a share).
+    EXPECT_GT(q.pose_seconds, 0.0) << q.name;
+    EXPECT_LE(q.pose_seconds, q.seconds) << q.name;
     // pose refinement auto: on the map's cameras where they were given.
     if (known_poses) {
       EXPECT_GT(q.refinement_views, 1) << q.name;

@@ -151,6 +151,7 @@ Json ToJson(const QueryLocalization& r) {
     j["refinement"] = {{"views", r.refinement_views}, {"pairs", r.refinement_pairs}};
   }
   if (r.zoomed > 0) j["zoomed"] = r.zoomed;
+  if (r.pose_seconds > 0) j["pose_seconds"] = r.pose_seconds;
   if (r.localized) {
     j.update(PoseJson(r.pose));
   } else {
@@ -168,6 +169,7 @@ QueryLocalization FromJson(const std::string& name, const Json& j) {
   r.correspondences = j.at("correspondences");
   r.refined = j.value("refined", int64_t{0});
   r.zoomed = j.value("zoomed", 0);
+  r.pose_seconds = j.value("pose_seconds", 0.0);
   r.inliers = j.at("inliers");
   r.seconds = j.at("seconds");
   if (j.contains("refinement")) {
@@ -324,11 +326,17 @@ class QueryLocalizer {
       view_pairs.push_back(std::move(vp));
     }
     r->correspondences = static_cast<int64_t>(image_points.size());
+    const auto pose_start = std::chrono::steady_clock::now();
+    const auto pose_done = [&] {
+      r->pose_seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - pose_start).count();
+    };
     PinholeIntrinsics k;
     const std::vector<cv::Point2d> pinhole = UndistortToPinhole(camera, image_points, &k);
     const AbsolutePoseResult pose = EstimateAbsolutePose(pinhole, world_points, k, o_.pose);
     r->inliers = pose.num_inliers;
     if (!pose.success) {
+      pose_done();
       r->failure = pose.failure;
       return;
     }
@@ -344,6 +352,7 @@ class QueryLocalizer {
         r->refinement_pairs = refined.pairs;
       }
     }
+    pose_done();
     for (int i = 0; i < 3; ++i) {
       for (int j = 0; j < 3; ++j) r->pose.R[i][j] = R(i, j);
       r->pose.t[i] = t[i];

@@ -125,6 +125,9 @@ struct QueryLocalization {
   // Retrieved map images whose match with the query kept the overlap zoom's pass.
   int zoomed = 0;
   double seconds = 0;
+  // Of those, the pose's: undistortion, PnP's LO-RANSAC and the refinement
+  // on the map's cameras (the rest is retrieval, matching and the alignment).
+  double pose_seconds = 0;
   bool resumed = false;  // taken from the log of an earlier run
 };
 
