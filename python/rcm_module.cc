@@ -10,11 +10,13 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
 #include <iostream>
 #include <filesystem>
+#include <iterator>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -456,13 +458,11 @@ class PySfmShardMatcher {
     // a pair naming no image of the set first, so that MatchSfmShard refuses
     // the shard before it matches anything.
     const int n = static_cast<int>(names_.size());
-    std::vector<std::pair<int, int>> valid, invalid;
-    for (const auto& p : pairs) {
-      const bool ok = p.first >= 0 && p.first < n && p.second >= 0 && p.second < n;
-      (ok ? valid : invalid).push_back(p);
-    }
-    SfmShard shard{index, invalid};
-    if (invalid.empty()) shard.pairs = OrderPairsForCache(valid, cache_images_);
+    std::vector<std::pair<int, int>> invalid;
+    std::copy_if(pairs.begin(), pairs.end(), std::back_inserter(invalid), [n](const auto& p) {
+      return p.first < 0 || p.first >= n || p.second < 0 || p.second >= n;
+    });
+    SfmShard shard{index, invalid.empty() ? OrderPairsForCache(pairs, cache_images_) : invalid};
     SfmShardResult r;
     {
       py::gil_scoped_release release;

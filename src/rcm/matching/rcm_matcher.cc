@@ -141,6 +141,7 @@ class RcmMatcher : public Matcher {
     max_fine_std_ = options.max_fine_std.value_or(calibrated.max_fine_std.value_or(0.f));
     source_offset_ =
         options.source_offset.value_or(calibrated.source_offset.value_or(SourceOffset{0.f, 0.f}));
+    zoom_gap_ = options.zoom_gap.value_or(calibrated.zoom_gap.value_or(0.f));
     inference_.keypoint_threshold = options.keypoint_threshold;
     inference_.SetPrecision(options.precision);
     RCM_CHECK(options.precision == Precision::kFloat32 || device_.is_cpu(),
@@ -165,6 +166,9 @@ class RcmMatcher : public Matcher {
   float max_fine_std() const { return max_fine_std_; }
   // The source offset in use: the options', the weights' or {0, 0}.
   const SourceOffset& source_offset() const { return source_offset_; }
+  // The overlap zoom's gap in use (run by CreateMatcher's wrapper or an image
+  // set matcher, not here): the options', the weights' or 0 (off).
+  float zoom_gap() const { return zoom_gap_; }
   const torch::Device& device() const { return device_; }
 
  private:
@@ -174,6 +178,7 @@ class RcmMatcher : public Matcher {
   InferenceOptions inference_;
   float max_fine_std_ = 0.f;
   SourceOffset source_offset_{0.f, 0.f};
+  float zoom_gap_ = 0.f;
   std::mutex mutex_;
 
   Matches MatchPair(const cv::Mat& image0, const cv::Mat& image1,
@@ -202,9 +207,7 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     // the weights'. Its passes run on the images as the network sees them
     // (resized here), through a matcher of the same model and settings that
     // does not resize.
-    zoom_.gap = options.matcher.zoom_gap ? *options.matcher.zoom_gap
-                                         : ReadCalibration(options.matcher.weights)
-                                               .zoom_gap.value_or(0.f);
+    zoom_.gap = matcher_.zoom_gap();
     if (zoom_.gap > 0) {
       zoom_.resize_long_side = options.matcher.resize_long_side;
       zoom_.resize_stride = matcher_.model()->config.size_multiple();
@@ -234,25 +237,26 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     const auto out = matcher_.model()->MatchExtracted(
         a.features, b.features, matcher_.inference(),
         {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
-    if (zoom_matcher_) {
-      // The zoom's plan on the first pass in the network's pixels (the
-      // images as resized); the photos are read again only for a pair that zooms.
-      NetworkImage na = a.image, nb = b.image;
-      na.scale_x = na.scale_y = nb.scale_x = nb.scale_y = 1.0;
-      Matches first = ToMatches(out, na, nb, matcher_.max_fine_std(), matcher_.source_offset());
-      const NetworkImage& target = first.switched ? a.image : b.image;
-      OverlapZoomTrace plan;
-      const cv::Size target_size(static_cast<int>(target.valid_width),
-                                 static_cast<int>(target.valid_height));
-      if (PlanOverlapZoom(first, target_size, zoom_, &plan)) {
-        Matches m = RunOverlapZoom(*zoom_matcher_, AsNetworkSees(i), AsNetworkSees(j),
-                                   std::move(first), zoom_, plan);
-        MapMatchesBack(m, a.image.scale_x, a.image.scale_y, b.image.scale_x, b.image.scale_y);
-        if (m.zoom != 1.0) ++stats_.zoomed;
-        return m;
-      }
+    if (!zoom_matcher_) {
+      return ToMatches(out, a.image, b.image, matcher_.max_fine_std(), matcher_.source_offset());
     }
-    return ToMatches(out, a.image, b.image, matcher_.max_fine_std(), matcher_.source_offset());
+    // The first pass in the network's pixels (the images as resized), where
+    // the zoom plans and runs, then mapped back as ToMatches would (the same
+    // floats); the photos are read again only for a pair that zooms.
+    NetworkImage na = a.image, nb = b.image;
+    na.scale_x = na.scale_y = nb.scale_x = nb.scale_y = 1.0;
+    Matches m = ToMatches(out, na, nb, matcher_.max_fine_std(), matcher_.source_offset());
+    const NetworkImage& target = m.switched ? a.image : b.image;
+    const cv::Size target_size(static_cast<int>(target.valid_width),
+                               static_cast<int>(target.valid_height));
+    OverlapZoomTrace plan;
+    if (PlanOverlapZoom(m, target_size, zoom_, &plan)) {
+      m = RunOverlapZoom(*zoom_matcher_, AsNetworkSees(i), AsNetworkSees(j), std::move(m), zoom_,
+                         plan);
+      if (m.zoom != 1.0) ++stats_.zoomed;
+    }
+    MapMatchesBack(m, a.image.scale_x, a.image.scale_y, b.image.scale_x, b.image.scale_y);
+    return m;
   }
   Matches MatchWithSourceKeypoints(int i, int j,
                                    const std::vector<Point2f>& keypoints_i) override {
