@@ -1,5 +1,6 @@
 cmake_minimum_required(VERSION 3.20)
-project(rcm VERSION 0.1.0 LANGUAGES CXX)
+project(rcm VERSION 0.2.0 LANGUAGES CXX
+        DESCRIPTION "RCM semi-sparse local feature matching (Lu & Du, ECCV 2024) in C++")
 
 # rcm: a C++ implementation of RCM (Lu & Du, ECCV 2024).
 # Layers, bottom to top:
@@ -9,6 +10,13 @@ project(rcm VERSION 0.1.0 LANGUAGES CXX)
 #   rcm_sfm    = COLMAP reconstruction (rcm_cv + SQLite)
 #   rcm_learned = RCM and ALIKE matchers (rcm_cv + rcm_core; loaded by rcm_cv when asked for)
 #   tools/     = the `rcm` command line
+
+#   (docs/install.md: what `cmake --install` puts where, the CMake package rcm::*)
+
+# The one version: `rcm --version`, rcm.__version__, the CMake package, the .deb
+# and the libraries' SONAME (major.minor before 1.0) all read PROJECT_VERSION.
+set(RCM_SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+include(GNUInstallDirs)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -105,9 +113,19 @@ endif()
 if(RCM_FUZZ)
   add_subdirectory(fuzz)
 endif()
+include(cmake/install.cmake)  # models, the CMake package, pkg-config, CPack's .deb
 if(RCM_BUILD_BENCHMARKS)
   find_package(benchmark QUIET)
   if(benchmark_FOUND)
     add_subdirectory(bench)
   endif()
+endif()
+# rcm installed, moved, used by examples/cpp, and packaged as a .deb
+# (scripts/check_install.sh; issue 49).
+if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV AND TARGET rcm_python AND NOT (RCM_SANITIZE OR RCM_FUZZ)
+   AND EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
+  add_test(NAME install/check_install
+           COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check_install.sh ${CMAKE_BINARY_DIR}
+                   ${CMAKE_BINARY_DIR}/install_check)
+  set_tests_properties(install/check_install PROPERTIES TIMEOUT 1200)
 endif()

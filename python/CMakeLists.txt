@@ -16,11 +16,31 @@ foreach(f IN LISTS RCM_PYTHON_FILES)
   configure_file(rcm/${f} "${CMAKE_CURRENT_BINARY_DIR}/rcm/${f}" COPYONLY)
 endforeach()
 
-# `cmake --install build` puts the package where this Python finds it.
-set(RCM_PYTHON_INSTALL_DIR "${Python_SITEARCH}" CACHE PATH "Where the rcm Python package is installed")
-install(TARGETS rcm_python LIBRARY DESTINATION "${RCM_PYTHON_INSTALL_DIR}/rcm")
+# Installed where Debian's python3 looks for packages of the prefix:
+# P/lib/python3.X/dist-packages/rcm (/usr/local/lib/python3.11/dist-packages for
+# /usr/local; component python), and, for the .deb (prefix /usr),
+# lib/python3/dist-packages (component python_debian, which only CPack
+# installs). Same depth below lib/, so one relative RPATH finds librcm_*.so.
+if(EXISTS /usr/lib/python3/dist-packages)
+  set(RCM_PYTHON_SITE_NAME dist-packages)  # Debian's python3
+else()
+  set(RCM_PYTHON_SITE_NAME site-packages)
+endif()
+set(RCM_PYTHON_INSTALL_SUBDIR
+    "${CMAKE_INSTALL_LIBDIR}/python${Python_VERSION_MAJOR}.${Python_VERSION_MINOR}/${RCM_PYTHON_SITE_NAME}"
+    CACHE STRING "Where `cmake --install` puts the rcm Python package, relative to the prefix")
+set(RCM_PYTHON_DEBIAN_DIR "${CMAKE_INSTALL_LIBDIR}/python3/dist-packages")
+file(RELATIVE_PATH RCM_LIBDIR_FROM_PYTHON ${CMAKE_INSTALL_FULL_LIBDIR}/python3/dist-packages/rcm
+     ${CMAKE_INSTALL_FULL_LIBDIR})
+set_target_properties(rcm_python PROPERTIES INSTALL_RPATH "$ORIGIN/${RCM_LIBDIR_FROM_PYTHON}")
 list(TRANSFORM RCM_PYTHON_FILES PREPEND rcm/)
-install(FILES ${RCM_PYTHON_FILES} DESTINATION "${RCM_PYTHON_INSTALL_DIR}/rcm")
+install(TARGETS rcm_python LIBRARY DESTINATION "${RCM_PYTHON_INSTALL_SUBDIR}/rcm" COMPONENT python)
+install(FILES ${RCM_PYTHON_FILES} DESTINATION "${RCM_PYTHON_INSTALL_SUBDIR}/rcm" COMPONENT python)
+install(TARGETS rcm_python LIBRARY DESTINATION "${RCM_PYTHON_DEBIAN_DIR}/rcm"
+        COMPONENT python_debian EXCLUDE_FROM_ALL)
+install(FILES ${RCM_PYTHON_FILES} DESTINATION "${RCM_PYTHON_DEBIAN_DIR}/rcm"
+        COMPONENT python_debian EXCLUDE_FROM_ALL)
+set(RCM_PYTHON_COMPONENTS ON PARENT_SCOPE)  # cmake/install.cmake: the .deb's components
 
 if(RCM_BUILD_TESTS)
   execute_process(COMMAND "${Python_EXECUTABLE}" -c "import pytest, numpy"

@@ -28,6 +28,21 @@ else()
   target_link_libraries(rcm PRIVATE rcm_core CLI11::CLI11)
   set(RCM_TOOL_TARGETS rcm)
 endif()
+# Installed: bin/rcm, and its LibTorch commands in lib/rcm/ (rcm.cc looks beside
+# itself first, as in the build tree, then there). Both find the libraries in
+# lib/ through a relative RPATH, so the prefix may be moved whole.
+file(RELATIVE_PATH RCM_TORCH_COMMANDS_FROM_BINDIR ${CMAKE_INSTALL_FULL_BINDIR}
+     ${CMAKE_INSTALL_FULL_LIBDIR}/rcm)
+file(RELATIVE_PATH RCM_LIBDIR_FROM_BINDIR ${CMAKE_INSTALL_FULL_BINDIR} ${CMAKE_INSTALL_FULL_LIBDIR})
+set_target_properties(rcm PROPERTIES INSTALL_RPATH "$ORIGIN/${RCM_LIBDIR_FROM_BINDIR}")
+target_compile_definitions(rcm PRIVATE
+                           RCM_TORCH_COMMANDS_FROM_BINDIR="${RCM_TORCH_COMMANDS_FROM_BINDIR}")
+install(TARGETS rcm RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT runtime)
+if(TARGET rcm_torch_commands)
+  set_target_properties(rcm_torch_commands PROPERTIES INSTALL_RPATH "$ORIGIN/..")
+  install(TARGETS rcm_torch_commands LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/rcm
+          COMPONENT runtime)
+endif()
 foreach(t IN LISTS RCM_TOOL_TARGETS)
   target_include_directories(${t} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${t} PRIVATE RCM_VERSION="${PROJECT_VERSION}")

@@ -6,7 +6,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <exception>
+#include <filesystem>
 #include <iostream>
+#include <string>
 
 #include "rcm/util/malloc_tuning.h"
 #include "tools/commands.h"
@@ -17,6 +19,9 @@
 
 #ifndef RCM_VERSION
 #define RCM_VERSION "unknown"
+#endif
+#ifndef RCM_TORCH_COMMANDS_FROM_BINDIR
+#define RCM_TORCH_COMMANDS_FROM_BINDIR "../lib/rcm"
 #endif
 
 namespace {
@@ -35,8 +40,7 @@ bool RunsTorchCommand(int argc, char** argv) {
   return false;
 }
 
-// The LibTorch commands, loaded from beside the executable when one of them
-// runs; otherwise only their names and descriptions, for `rcm --help`.
+// The LibTorch commands, loaded when one of them runs; otherwise only their names and descriptions, for `rcm --help`.
 void AddTorchCommandsWhenRun(CLI::App& app, int argc, char** argv) {
   if (!RunsTorchCommand(argc, argv)) {
     for (const rcm::CommandSummary& c : rcm::kTorchCommands) {
@@ -44,7 +48,16 @@ void AddTorchCommandsWhenRun(CLI::App& app, int argc, char** argv) {
     }
     return;
   }
-  void* library = rcm::OpenSharedLibrary(rcm::FolderOfExecutable(), rcm::kTorchCommandsLibrary,
+  // Beside the executable in the build tree; in lib/rcm/ when installed.
+  std::string folder = rcm::FolderOfExecutable();
+  const std::filesystem::path installed =
+      std::filesystem::path(folder) / RCM_TORCH_COMMANDS_FROM_BINDIR;
+  std::error_code ec;
+  if (!std::filesystem::exists(std::filesystem::path(folder) / rcm::kTorchCommandsLibrary, ec) &&
+      std::filesystem::exists(installed / rcm::kTorchCommandsLibrary, ec)) {
+    folder = installed.lexically_normal().string();
+  }
+  void* library = rcm::OpenSharedLibrary(folder, rcm::kTorchCommandsLibrary,
                                          "rcm's LibTorch commands");
   auto add = reinterpret_cast<void (*)(CLI::App*)>(
       rcm::SharedLibrarySymbol(library, rcm::kTorchCommandsLibrary, rcm::kTorchCommandsEntry));

@@ -11,9 +11,18 @@ if(RCM_WITH_OPENCV)
   target_sources(rcm_cv PRIVATE matcher.cc feature_matcher.cc image_set_matcher.cc learned_matchers.cc
                                 scale_search.cc overlap_zoom.cc multi_pass.cc
                                 match_refinement.cc)
-  # Where DefaultWeightsPath looks first for models/rcm.safetensors.
-  set_source_files_properties(matcher.cc TARGET_DIRECTORY rcm_cv PROPERTIES
-                              COMPILE_DEFINITIONS "RCM_MODELS_DIR=\"${PROJECT_SOURCE_DIR}/models\"")
+  # Where DefaultWeightsPath looks for models/rcm.safetensors: installed, the
+  # models folder relative to the folder of librcm_cv (lib/ -> share/rcm/models);
+  # in the build tree (librcm_cv in build/lib), the source tree's models/.
+  file(RELATIVE_PATH RCM_MODELS_FROM_LIBDIR ${CMAKE_INSTALL_FULL_LIBDIR}
+       ${CMAKE_INSTALL_FULL_DATADIR}/rcm/models)
+  set_source_files_properties(
+    matcher.cc TARGET_DIRECTORY rcm_cv PROPERTIES COMPILE_DEFINITIONS
+    "RCM_MODELS_DIR=\"${PROJECT_SOURCE_DIR}/models\";RCM_BUILD_LIBRARY_DIR=\"${CMAKE_BINARY_DIR}/lib\";RCM_INSTALLED_MODELS_DIR=\"${RCM_MODELS_FROM_LIBDIR}\"")
+  # rcm_cv opens rcm_learned by its SONAME (a runtime file, not the -dev namelink).
+  set_source_files_properties(
+    learned_matchers.cc TARGET_DIRECTORY rcm_cv PROPERTIES COMPILE_DEFINITIONS
+    "RCM_LEARNED_LIBRARY_FILE=\"librcm_learned.so.${RCM_SOVERSION}\"")
   rcm_add_test(matching matcher SOURCES matcher_test.cc LIBS rcm_cv)
   rcm_add_test(matching feature_matcher SOURCES feature_matcher_test.cc LIBS rcm_cv)
   rcm_add_test(matching scale_search SOURCES scale_search_test.cc LIBS rcm_cv)

@@ -2,6 +2,10 @@
 
 #include "rcm/util/shared_library.h"
 
+#ifndef RCM_LEARNED_LIBRARY_FILE
+#define RCM_LEARNED_LIBRARY_FILE "librcm_learned.so"
+#endif
+
 namespace rcm {
 
 const LearnedMatcherFactories& LearnedMatchers() {
@@ -9,9 +13,9 @@ const LearnedMatcherFactories& LearnedMatchers() {
   static const LearnedMatcherFactories* factories = [] {
     void* handle =
         OpenSharedLibrary(FolderOfSharedLibrary(reinterpret_cast<const void*>(&LearnedMatchers)),
-                          kLearnedMatchersLibrary, "the learned matchers (RCM, ALIKE)");
+                          RCM_LEARNED_LIBRARY_FILE, "the learned matchers (RCM, ALIKE)");
     auto entry = reinterpret_cast<LearnedMatchersEntry>(
-        SharedLibrarySymbol(handle, kLearnedMatchersLibrary, kLearnedMatchersEntry));
+        SharedLibrarySymbol(handle, RCM_LEARNED_LIBRARY_FILE, kLearnedMatchersEntry));
     return entry();
   }();
   return *factories;

@@ -30,9 +30,9 @@ struct LearnedMatcherFactories {
   Calibration (*read_calibration)(const std::string& weights);
 };
 
-// rcm_learned's file name and the C function it exports that returns its
-// factories (matching/learned_matchers_entry.cc).
-inline constexpr char kLearnedMatchersLibrary[] = "librcm_learned.so";
+// The C function that rcm_learned exports and that returns its factories
+// (matching/learned_matchers_entry.cc). learned_matchers.cc opens the library
+// by its SONAME, librcm_learned.so.MAJOR.MINOR, which the build defines.
 inline constexpr char kLearnedMatchersEntry[] = "rcm_learned_matcher_factories";
 using LearnedMatchersEntry = const LearnedMatcherFactories* (*)();
 

@@ -12,9 +12,16 @@
 #include "rcm/matching/scale_search.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/util/check.h"
+#include "rcm/util/shared_library.h"
 
 #ifndef RCM_MODELS_DIR
 #define RCM_MODELS_DIR ""
+#endif
+#ifndef RCM_BUILD_LIBRARY_DIR
+#define RCM_BUILD_LIBRARY_DIR ""
+#endif
+#ifndef RCM_INSTALLED_MODELS_DIR
+#define RCM_INSTALLED_MODELS_DIR "../share/rcm/models"
 #endif
 
 namespace rcm {
@@ -42,16 +49,25 @@ bool IsDevice(const std::string& device) {
   return true;
 }
 
-// Folders searched for shipped weights, in order.
+// Folders searched for shipped weights, in order: $RCM_MODELS_DIR; then, for
+// an installed rcm, the models folder relative to this library's own folder
+// (lib/ -> share/rcm/models: a prefix moved whole still finds its models); for
+// the build tree (this library in build/lib), the source tree's models/.
 std::vector<fs::path> ModelDirs() {
   std::vector<fs::path> dirs;
   if (const char* env = std::getenv("RCM_MODELS_DIR"); env != nullptr && *env != '\0') {
     dirs.emplace_back(env);
   }
-  if (*RCM_MODELS_DIR != '\0') dirs.emplace_back(RCM_MODELS_DIR);
+  const fs::path library_dir =
+      FolderOfSharedLibrary(reinterpret_cast<const void*>(&DefaultWeightsPath));
   std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec && exe.has_parent_path()) dirs.push_back(exe.parent_path().parent_path() / "models");
+  const bool in_build_tree = *RCM_BUILD_LIBRARY_DIR != '\0' &&
+                             fs::equivalent(library_dir, RCM_BUILD_LIBRARY_DIR, ec);
+  if (in_build_tree && *RCM_MODELS_DIR != '\0') {
+    dirs.emplace_back(RCM_MODELS_DIR);
+  } else {
+    dirs.push_back((library_dir / RCM_INSTALLED_MODELS_DIR).lexically_normal());
+  }
   return dirs;
 }
 

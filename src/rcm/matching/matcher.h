@@ -33,7 +33,9 @@ bool TakesWeights(MatcherMethod method);
 
 // The shipped weights of kRcm ("rcm.safetensors") or kRcmLite
 // ("rcm_lite.safetensors"): the first that exists in $RCM_MODELS_DIR (when
-// set), the source tree's models/ folder, and <executable dir>/../models.
+// set), then, installed, <folder of librcm_cv>/../share/rcm/models (relative,
+// so a prefix moved whole keeps its models), or, in the build tree, the
+// source tree's models/ folder.
 // Throws rcm::Error ("the shipped weights are missing; pass --weights FILE",
 // listing the folders searched) when none does.
 // kAlikeN / kAlikeL: the authors' weights are not shipped in the repository;
