@@ -11,11 +11,15 @@
 #include <limits>
 #include <memory>
 #include <optional>
+#include <sstream>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
-#include "rcm/matching/draw_matches.h"
+#include "rcm/geometry/epipolar.h"
+#include "rcm/geometry/homography.h"
 #include "rcm/io/image.h"
+#include "rcm/matching/draw_matches.h"
 #include "rcm/matching/match_io.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/matching/scale_search.h"
@@ -141,8 +145,39 @@ struct MatchCommandOptions {
   std::string resize = "none";
   std::string output;
   std::string viz;
+  // What --viz's inliers are of: homography, fundamental, or none (colours by confidence).
+  std::string viz_model = "fundamental";
+  double viz_threshold = 3.0;
   MatcherOptions matcher;
 };
+
+// The matches' inliers under a robust fit of `model` (RANSAC, `threshold` px),
+// for --viz; all 0 when the fit fails (too few matches), empty for "none".
+std::vector<char> VizInliers(const Matches& m, const std::string& model, double threshold) {
+  if (model == "none") return {};
+  std::vector<cv::Point2d> p0, p1;
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    p0.emplace_back(m.points0[i].x, m.points0[i].y);
+    p1.emplace_back(m.points1[i].x, m.points1[i].y);
+  }
+  std::vector<char> inliers;
+  bool success = false;
+  if (model == "homography") {
+    HomographyOptions h;
+    h.ransac.threshold = threshold;
+    const HomographyResult r = EstimateHomography(p0, p1, h);
+    success = r.success;
+    inliers = r.inliers;
+  } else {
+    FundamentalOptions f;
+    f.ransac.threshold = threshold;
+    const FundamentalResult r = EstimateFundamental(p0, p1, f);
+    success = r.success;
+    inliers = r.inliers;
+  }
+  if (!success || inliers.size() != m.size()) inliers.assign(m.size(), 0);
+  return inliers;
+}
 
 // Fails before the (possibly slow) matching when an output cannot be written.
 void CheckOutput(const std::string& path, const char* flag, const MatchCommandOptions& o) {
@@ -249,6 +284,13 @@ void RunMatch(MatchCommandOptions o) {
   if (!o.viz.empty()) {
     DrawMatchesOptions draw;
     draw.title = matcher->Name();
+    draw.inliers = VizInliers(matches, o.viz_model, o.viz_threshold);
+    if (!draw.inliers.empty()) {
+      std::ostringstream model;
+      model << o.viz_model << ", " << o.viz_threshold << " px";
+      draw.inlier_model = model.str();
+      draw.max_lines = 150;  // a legible sample of the inliers' lines
+    }
     const cv::Mat picture =
         DrawMatches(ReadColorImage(o.image0), ReadColorImage(o.image1), matches, draw);
     WriteImage(o.viz, picture);
@@ -293,7 +335,17 @@ void AddMatchCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--output", o->output,
                   "Write the matches: FILE.json, or text (x0 y0 x1 y1 confidence per line)");
-  cmd->add_option("--viz", o->viz, "Write a picture of the matches (FILE.png)");
+  cmd->add_option("--viz", o->viz,
+                  "Write a picture of the matches (FILE.png): --viz-model's RANSAC inliers as "
+                  "green lines, the other matches as red points");
+  cmd->add_option("--viz-model", o->viz_model,
+                  "--viz: the inliers of a homography (planar scenes), a fundamental matrix "
+                  "(any scene), or none (every match, coloured by confidence)")
+      ->check(CLI::IsMember({"homography", "fundamental", "none"}))
+      ->capture_default_str();
+  cmd->add_option("--viz-threshold", o->viz_threshold, "--viz: RANSAC's inlier threshold, px")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   cmd->add_option("--pairs", o->pairs,
                   "Match the pairs listed in this file instead (hloc's format: 'name0 name1' "
                   "per line, names relative to --images), one match file per pair in "

@@ -17,6 +17,8 @@ const cv::Scalar kBackground(32, 32, 32);
 const cv::Scalar kText(235, 235, 235);
 const cv::Scalar kDim(160, 160, 160);
 const cv::Scalar kKeypoint(255, 170, 60);
+const cv::Scalar kInlier(80, 220, 60);   // green (BGR)
+const cv::Scalar kOutlier(60, 60, 235);  // red
 
 struct TextStyle {
   double scale;
@@ -152,11 +154,21 @@ cv::Mat DrawMatches(const cv::Mat& image0, const cv::Mat& image1, const Matches&
   style.line_height = cv::getTextSize("Ag", kFont, style.scale, style.thickness, &base).height + 2;
   style.pad = std::max(4, style.line_height / 2);
 
-  std::vector<std::size_t> order(matches.size());
-  std::iota(order.begin(), order.end(), 0);
+  const bool by_inliers = !options.inliers.empty();
+  RCM_CHECK(!by_inliers || options.inliers.size() == matches.size(), "DrawMatches: ",
+            options.inliers.size(), " inlier flags for ", matches.size(), " matches");
+  std::size_t num_inliers = 0;
+  for (char c : options.inliers) num_inliers += c ? 1 : 0;
+  // By inliers, the lines drawn are the inliers' (the others are red points).
+  std::vector<std::size_t> order;
+  for (std::size_t i = 0; i < matches.size(); ++i) {
+    if (!by_inliers || options.inliers[i]) order.push_back(i);
+  }
   if (options.max_lines > 0 && order.size() > static_cast<std::size_t>(options.max_lines)) {
     std::vector<std::size_t> subset(options.max_lines);
-    for (std::size_t i = 0; i < subset.size(); ++i) subset[i] = i * order.size() / subset.size();
+    for (std::size_t i = 0; i < subset.size(); ++i) {
+      subset[i] = order[i * order.size() / subset.size()];
+    }
     order = std::move(subset);
   }
   // Most confident drawn last, on top.
@@ -167,13 +179,22 @@ cv::Mat DrawMatches(const cv::Mat& image0, const cv::Mat& image1, const Matches&
   std::vector<Item> items;
   items.push_back({options.title.empty() ? std::string("matches") : options.title, kText});
   std::string count = Count(matches.size(), "match", "matches");
-  if (order.size() < matches.size()) count += " (" + std::to_string(order.size()) + " drawn)";
+  const std::size_t candidates = by_inliers ? num_inliers : matches.size();
+  if (order.size() < candidates) {
+    count += " (" + std::to_string(order.size()) + (by_inliers ? " inlier lines" : "") + " drawn)";
+  }
   items.push_back({count, kText});
+  if (by_inliers) {
+    std::string fit = Count(num_inliers, "inlier", "inliers");
+    if (!options.inlier_model.empty()) fit += " (" + options.inlier_model + ")";
+    items.push_back({fit, kInlier});
+    items.push_back({Count(matches.size() - num_inliers, "other", "others"), kOutlier});
+  }
   items.push_back(
       {Count(matches.source_keypoints.size(), "source keypoint", "source keypoints"), kDim});
   items.push_back({std::string("switched: ") + (matches.switched ? "yes (source: image 1)" : "no"),
                    matches.switched ? cv::Scalar(80, 200, 255) : kDim});
-  items.push_back({"confidence 0", kDim, /*legend=*/true});
+  if (!by_inliers) items.push_back({"confidence 0", kDim, /*legend=*/true});
   const int banner = LayoutBanner(items, width, style, nullptr);
 
   const int height = banner + std::max(bgr0.rows, bgr1.rows);
@@ -202,18 +223,33 @@ cv::Mat DrawMatches(const cv::Mat& image0, const cv::Mat& image1, const Matches&
       }
     }
   }
+  const auto color_of = [&](std::size_t i) {
+    if (!by_inliers) return ConfidenceColor(matches.confidence[i]);
+    return options.inliers[i] ? kInlier : kOutlier;
+  };
+  if (by_inliers) {  // the others first, underneath: red end points only
+    for (std::size_t i = 0; i < matches.size(); ++i) {
+      if (options.inliers[i] || !Finite(matches.points0[i]) || !Finite(matches.points1[i])) {
+        continue;
+      }
+      cv::circle(canvas, to_canvas(matches.points0[i], 0), radius << kShift, kOutlier, -1,
+                 cv::LINE_AA, kShift);
+      cv::circle(canvas, to_canvas(matches.points1[i], 1), radius << kShift, kOutlier, -1,
+                 cv::LINE_AA, kShift);
+    }
+  }
   if (options.draw_lines && !order.empty()) {
     cv::Mat overlay = canvas.clone();
     for (std::size_t i : order) {
       if (!Finite(matches.points0[i]) || !Finite(matches.points1[i])) continue;
       cv::line(overlay, to_canvas(matches.points0[i], 0), to_canvas(matches.points1[i], 1),
-               ConfidenceColor(matches.confidence[i]), 1, cv::LINE_AA, kShift);
+               color_of(i), 1, cv::LINE_AA, kShift);
     }
     cv::addWeighted(overlay, options.line_opacity, canvas, 1.0 - options.line_opacity, 0.0, canvas);
   }
   for (std::size_t i : order) {
     if (!Finite(matches.points0[i]) || !Finite(matches.points1[i])) continue;
-    const cv::Scalar color = ConfidenceColor(matches.confidence[i]);
+    const cv::Scalar color = color_of(i);
     cv::circle(canvas, to_canvas(matches.points0[i], 0), radius << kShift, color, -1, cv::LINE_AA,
                kShift);
     cv::circle(canvas, to_canvas(matches.points1[i], 1), radius << kShift, color, -1, cv::LINE_AA,

@@ -1,11 +1,14 @@
 // A picture of two images side by side with their matches: lines and end
-// points coloured by confidence (red 0 -> yellow 0.5 -> green 1), the source
-// keypoints as small dots, and a banner with the method, the counts and the
-// view switcher's decision.
+// points coloured by confidence (red 0 -> yellow 0.5 -> green 1), or, when a
+// robust fit's inliers are given, the inliers' lines green and the other
+// matches' end points red, so that a glance says whether the match worked;
+// the source keypoints as small dots, and a banner with the method, the
+// counts and the view switcher's decision.
 #pragma once
 
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "rcm/matching/matches.h"
 
@@ -17,6 +20,12 @@ struct DrawMatchesOptions {
   // Most match lines drawn; beyond that an even subset is drawn (the banner
   // still gives the full count and says how many are shown). 0: all.
   int max_lines = 1000;
+  // A robust fit's verdict per match (1: inlier), e.g. RANSAC's mask; empty:
+  // colour by confidence. Given, inliers are drawn as green lines (at most
+  // max_lines of them) and the rest as red end points without lines.
+  std::vector<char> inliers;
+  // What the inliers are of, for the banner ("homography, 3 px").
+  std::string inlier_model;
   // Draw the source keypoints (image 1's when switched) as small blue dots.
   bool draw_keypoints = true;
   // Draw the match lines (otherwise only their end points).
@@ -38,8 +47,8 @@ struct DrawMatchesOptions {
 
 // Returns the 8-bit BGR picture. Images may be grey, BGR or BGRA, 8 or 16 bit,
 // of different sizes (the shorter one is padded at the bottom). Points are in
-// pixels of the given images. Throws rcm::Error on an empty image or matches
-// whose arrays differ in length. Non-finite points are skipped.
+// pixels of the given images. Throws rcm::Error on an empty image, matches
+// whose arrays differ in length, or inliers not one per match. Non-finite points are skipped.
 cv::Mat DrawMatches(const cv::Mat& image0, const cv::Mat& image1, const Matches& matches,
                     const DrawMatchesOptions& options = {});
 

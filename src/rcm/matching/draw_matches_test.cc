@@ -72,6 +72,34 @@ TEST(DrawMatchesTest, ManyMatchesAndEmptyMatches) {
   EXPECT_FALSE(DrawMatches(image, image, Matches{}).empty());
 }
 
+TEST(DrawMatchesTest, InliersGreenOthersRedWithoutLines) {
+  const cv::Mat image(100, 100, CV_8UC1, cv::Scalar(0));
+  Matches m;
+  m.points0 = {{20.f, 20.f}, {70.f, 70.f}};
+  m.points1 = {{20.f, 20.f}, {70.f, 30.f}};
+  m.confidence = {0.1f, 0.9f};  // confidence no longer picks the colour
+  DrawMatchesOptions options;
+  options.inliers = {1, 0};
+  options.inlier_model = "homography, 3 px";
+  options.gray_background = false;
+  options.line_opacity = 1.0;
+  const cv::Mat canvas = DrawMatches(image, image, m, options);
+  const int banner = canvas.rows - 100, offset1 = 100 + options.gap;
+  const cv::Vec3b green(80, 220, 60), red(60, 60, 235), black(0, 0, 0);
+  EXPECT_EQ(canvas.at<cv::Vec3b>(banner + 20, 20), green);
+  EXPECT_EQ(canvas.at<cv::Vec3b>(banner + 20, offset1 + 20), green);
+  EXPECT_EQ(canvas.at<cv::Vec3b>(banner + 70, 70), red);
+  EXPECT_EQ(canvas.at<cv::Vec3b>(banner + 30, offset1 + 70), red);
+  // The inlier's line crosses the gap at y = 20; no line from the other one at its midpoint.
+  const cv::Vec3b line = canvas.at<cv::Vec3b>(banner + 20, 100 + options.gap / 2);
+  EXPECT_TRUE(line[1] > 150 && line[1] > 2 * line[0] && line[1] > 2 * line[2]) << line;  // anti-aliased
+  EXPECT_EQ(canvas.at<cv::Vec3b>(banner + 50, 100 + options.gap / 2), cv::Vec3b(32, 32, 32));
+  EXPECT_EQ(canvas.at<cv::Vec3b>(banner + 60, 90), black);
+  options.inliers = {1};
+  EXPECT_NE(ErrorOf([&] { DrawMatches(image, image, m, options); }).find("1 inlier flags for 2"),
+            std::string::npos);
+}
+
 TEST(DrawMatchesTest, BadInputThrows) {
   const cv::Mat image(10, 10, CV_8UC1, cv::Scalar(0));
   EXPECT_NE(ErrorOf([&] { DrawMatches(cv::Mat(), image, Matches{}); }).find("image 0 is empty"),
