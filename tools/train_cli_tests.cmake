@@ -115,3 +115,14 @@ add_test(NAME tools/transplant_to_lite
          COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/train/transplant_to_lite_test.py
                  --rcm $<TARGET_FILE:rcm> --work ${train_out}/transplant)
 set_tests_properties(tools/transplant_to_lite PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+
+# The GPU burst's recipe (scripts/gpu_recipe.sh) as scripts/gpu_train.sh runs
+# it, on the CPU with this rcm: gpu_prepare.sh packs six training photos and
+# cuts the pack into parts, gpu_train.sh joins them and trains two steps of two
+# pairs from models/rcm.safetensors; the command, the run, its validation, the
+# checkpoint and the F16 export with its parts are checked
+# (scripts/check_gpu_recipe.sh; skips without RCM_SHARED_DIR).
+add_test(NAME tools/rcm_gpu_recipe_cpu_steps
+         COMMAND /bin/bash ${PROJECT_SOURCE_DIR}/scripts/check_gpu_recipe.sh $<TARGET_FILE:rcm>
+                 ${train_out}/gpu_recipe)
+set_tests_properties(tools/rcm_gpu_recipe_cpu_steps PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
