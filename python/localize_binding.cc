@@ -44,7 +44,7 @@ py::dict QueryDict(const QueryLocalization& q) {
 void DefLocalizeFunctions(py::module_& m) {
   m.def(
       "localize",
-      [](const std::string& map, const std::string& map_images, const std::string& queries,
+      [](const std::string& map, std::optional<std::string> map_images, const std::string& queries,
          const std::string& output, std::optional<std::string> query_images,
          std::optional<std::string> camera, std::optional<std::string> pairs, int retrieval,
          const std::string& retrieval_descriptor,
@@ -57,7 +57,7 @@ void DefLocalizeFunctions(py::module_& m) {
         CheckFileExists(map, "map folder");
         CheckFileExists(queries, "queries");
         o.map = map;
-        o.map_images = map_images;
+        o.map_images = map_images.value_or("");  // none: the folder an rcm sfm map recorded
         o.queries = queries;
         o.output = output;
         o.query_images = query_images.value_or("");
@@ -104,7 +104,7 @@ void DefLocalizeFunctions(py::module_& m) {
         d["log"] = r.log.string();
         return d;
       },
-      py::arg("map"), py::kw_only(), py::arg("map_images"), py::arg("queries"), py::arg("output"),
+      py::arg("map"), py::kw_only(), py::arg("map_images") = py::none(), py::arg("queries"), py::arg("output"),
       py::arg("query_images") = py::none(), py::arg("camera") = py::none(),
       py::arg("pairs") = py::none(), py::arg("retrieval") = 20,
       py::arg("retrieval_descriptor") = "vlad", py::arg("method") = "rcm",

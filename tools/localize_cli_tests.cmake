@@ -37,6 +37,11 @@ rcm_cli_test(localize_pairs_unknown_image 1
 rcm_cli_test(localize_missing_map_images 1 "rcm: error: .*map image folder .*no_photos does not exist"
              COMMAND localize ${loc}/map --map-images ${loc}/no_photos --queries ${loc}/queries.txt
                      --output ${loc}/r5.txt)
+# A COLMAP model that rcm sfm did not write records no image folder: the flag is needed.
+rcm_cli_test(localize_map_images_needed 1
+             "rcm: error: .*no map image folder given: .*map holds no image_folder\\.json .*pass --map-images DIR"
+             COMMAND localize ${loc}/map --queries ${loc}/queries.txt --query-images ${loc}/photos
+                     --method sift --output ${loc}/r6.txt)
 rcm_cli_test(localize_keypoints_need_rcm 1
              "rcm: error: .*correspondences 'keypoints' \\(given source keypoints\\) needs method rcm or rcm-lite, not sift"
              COMMAND localize ${loc}/map ${loc_args} --queries ${loc}/queries.txt

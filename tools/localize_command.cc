@@ -1,4 +1,4 @@
-// `rcm localize MAP --map-images DIR --queries Q --output RESULTS`: photos
+// `rcm localize MAP [--map-images DIR] --queries Q --output RESULTS`: photos
 // located in a map (rcm/localization/localizer.h), and `rcm eval localize
 // RESULTS GROUND_TRUTH` (rcm/localization/localization_evaluation.h).
 #include <CLI/CLI.hpp>
@@ -128,8 +128,10 @@ void AddLocalizeCommand(CLI::App& app) {
                   "results file");
   cmd->add_option("map", o.map, "rcm sfm output folder, or a folder with a COLMAP text model")
       ->required();
-  cmd->add_option("--map-images", o.map_images, "folder the map's image names are relative to")
-      ->required();
+  cmd->add_option("--map-images", o.map_images,
+                  "folder the map's image names are relative to (default: the folder an rcm "
+                  "sfm map read, recorded in its image_folder.json; needed for COLMAP models "
+                  "made elsewhere)");
   cmd->add_option("--queries", o.queries,
                   "folder of query photos, or hloc's query list (NAME MODEL W H PARAMS...)")
       ->required();

@@ -25,9 +25,10 @@ namespace rcm {
 // (and the last one).
 class Progress {
  public:
-  // `out` may be null: no output.
-  Progress(std::string label, int total, std::ostream* out);
-  // One more pair done (`failed`: it failed; `skipped`: taken from the log).
+  // `out` may be null: no output. `unit` names what is counted ("pair",
+  // "query"): "3/5 queries, 2.1 s/query".
+  Progress(std::string label, int total, std::ostream* out, std::string unit = "pair");
+  // One more pair (or unit) done (`failed`: it failed; `skipped`: taken from the log).
   void Step(bool failed, bool skipped = false);
   // Writes the final line.
   void Finish();
@@ -38,6 +39,7 @@ class Progress {
  private:
   void Print(bool final);
   std::string label_;
+  std::string unit_;
   int total_ = 0, done_ = 0, failed_ = 0, skipped_ = 0;
   std::ostream* out_ = nullptr;
   bool tty_ = false;

@@ -84,7 +84,8 @@ TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
 
   LocalizeOptions o;
   o.map = sfm.output;
-  o.map_images = sfm.images;
+  // An rcm sfm output is a map as it is: the image folder comes from its record.
+  o.map_images = known_poses ? sfm.images : "";
   o.queries = split.query_list.string();
   o.query_images = split.queries.string();
   o.method = method;

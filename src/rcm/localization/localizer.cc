@@ -19,6 +19,7 @@
 #include "rcm/localization/retrieval.h"
 #include "rcm/matching/image_set_matcher.h"
 #include "rcm/sfm/exif.h"
+#include "rcm/sfm/image_folder.h"
 #include "rcm/sfm/image_pairs.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/util/check.h"
@@ -30,7 +31,6 @@ using Json = nlohmann::json;
 
 void LocalizeOptions::Check() const {
   RCM_CHECK(!map.empty(), "no map given");
-  RCM_CHECK(!map_images.empty(), "no map image folder given (--map-images)");
   RCM_CHECK(!queries.empty(), "no queries given (--queries)");
   RCM_CHECK(!output.empty(), "no output file given (--output)");
   RCM_CHECK(retrieval >= 0, "retrieval must be >= 0 (0: every map image), got ", retrieval);
@@ -422,6 +422,16 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
     o.matcher.weights = DefaultWeightsPath(o.matcher.method);
   }
+  // An rcm sfm output is a map as it is: it records the folder it read.
+  if (o.map_images.empty()) {
+    o.map_images = FindSfmImageFolder(o.map);
+    if (o.map_images.empty()) {
+      RCM_THROW("no map image folder given: ", o.map, " holds no ", kSfmImageFolderFile,
+                " (an rcm sfm output records its images there); pass --map-images DIR, the "
+                "folder the map's image names are relative to");
+    }
+    if (o.progress) *o.progress << "map images: " << o.map_images << " (recorded by rcm sfm)\n";
+  }
   // Everything is read and checked before a file is written.
   const LocalizationMap map = LoadLocalizationMap(o.map, o.map_images, o.snap_radius);
   if (o.pose_refinement == "auto") o.pose_refinement = map.poses_given ? "views" : "none";
@@ -485,7 +495,8 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   result.map_points = map.points;
   result.log = log_path;
   std::unique_ptr<QueryLocalizer> localizer;
-  Progress progress("localize " + o.method, static_cast<int>(queries.size()), o.progress);
+  Progress progress("localize " + o.method, static_cast<int>(queries.size()), o.progress,
+                    "query");
   for (int q = 0; q < static_cast<int>(queries.size()); ++q) {
     const Query& query = queries[q];
     if (const Json* j = log.Find("localize", o.method, settings_key, query.name)) {

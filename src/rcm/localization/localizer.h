@@ -39,6 +39,7 @@ struct LocalizeOptions {
   // The map: an rcm sfm output folder or a folder holding a COLMAP text model.
   std::string map;
   // The folder the map's image names are relative to (rcm sfm's IMAGES).
+  // Empty: the folder an rcm sfm map recorded (sfm/image_folder.h).
   std::string map_images;
   // A folder of query photos (searched recursively), or hloc's query list
   // (query_list.h) whose names are relative to query_images.

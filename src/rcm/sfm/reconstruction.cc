@@ -17,6 +17,7 @@
 #include "rcm/sfm/colmap_model.h"
 #include "rcm/sfm/colmap_runner.h"
 #include "rcm/sfm/exif.h"
+#include "rcm/sfm/image_folder.h"
 #include "rcm/sfm/image_pairs.h"
 #include "rcm/sfm/pair_matching.h"
 #include "rcm/sfm/sfm_shards.h"
@@ -32,7 +33,7 @@ namespace {
 // What rcm sfm writes into its output folder (and --overwrite removes).
 const char* const kOutputs[] = {"database.db",    "matches",  "keypoints", "mapper", "sparse",
                                 "logs",           "pairs.txt", "image_list.txt", "run.json",
-                                "failed.txt",     kSfmKnownPosesDir};
+                                "failed.txt",     kSfmKnownPosesDir, kSfmImageFolderFile};
 
 bool IsColmapSift(const SfmOptions& o) { return o.method == "colmap-sift"; }
 
@@ -282,6 +283,7 @@ SfmPlan PlanSfm(const SfmOptions& options) {
     }
   }
   PrepareOutput(o, Settings(o, plan.images));
+  WriteSfmImageFolder(o.output, o.images);  // rcm localize OUTPUT finds the images by it
   Colmap(o);  // before any matching: hours of it would be lost at the end
   const fs::path out(o.output);
   {
