@@ -16,10 +16,9 @@
 #include <string>
 #include <vector>
 
-#include "rcm/geometry/epipolar.h"
-#include "rcm/geometry/homography.h"
 #include "rcm/io/image.h"
 #include "rcm/matching/draw_matches.h"
+#include "rcm/matching/match_geometry.h"
 #include "rcm/matching/match_io.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/matching/scale_search.h"
@@ -155,28 +154,9 @@ struct MatchCommandOptions {
 // for --viz; all 0 when the fit fails (too few matches), empty for "none".
 std::vector<char> VizInliers(const Matches& m, const std::string& model, double threshold) {
   if (model == "none") return {};
-  std::vector<cv::Point2d> p0, p1;
-  for (std::size_t i = 0; i < m.size(); ++i) {
-    p0.emplace_back(m.points0[i].x, m.points0[i].y);
-    p1.emplace_back(m.points1[i].x, m.points1[i].y);
-  }
-  std::vector<char> inliers;
-  bool success = false;
-  if (model == "homography") {
-    HomographyOptions h;
-    h.ransac.threshold = threshold;
-    const HomographyResult r = EstimateHomography(p0, p1, h);
-    success = r.success;
-    inliers = r.inliers;
-  } else {
-    FundamentalOptions f;
-    f.ransac.threshold = threshold;
-    const FundamentalResult r = EstimateFundamental(p0, p1, f);
-    success = r.success;
-    inliers = r.inliers;
-  }
-  if (!success || inliers.size() != m.size()) inliers.assign(m.size(), 0);
-  return inliers;
+  return FitMatchModel(m, model == "homography" ? MatchModel::kHomography : MatchModel::kFundamental,
+                       threshold)
+      .inliers;
 }
 
 // Fails before the (possibly slow) matching when an output cannot be written.

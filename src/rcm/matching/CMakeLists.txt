@@ -35,8 +35,9 @@ endif()
 
 # Match files (rcm match --output, rcm sfm's matches/) and match pictures.
 if(RCM_WITH_OPENCV)
-  target_sources(rcm_cv PRIVATE match_io.cc draw_matches.cc)
+  target_sources(rcm_cv PRIVATE match_io.cc draw_matches.cc match_geometry.cc)
   rcm_add_test(matching match_io SOURCES match_io_test.cc LIBS rcm_cv)
+  rcm_add_test(matching match_geometry SOURCES match_geometry_test.cc LIBS rcm_cv)
   rcm_add_test(matching draw_matches SOURCES draw_matches_test.cc LIBS rcm_cv)
 endif()
 

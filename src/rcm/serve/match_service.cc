@@ -7,9 +7,8 @@
 #include <optional>
 #include <sstream>
 
-#include "rcm/geometry/epipolar.h"
-#include "rcm/geometry/homography.h"
 #include "rcm/io/image.h"
+#include "rcm/matching/match_geometry.h"
 #include "rcm/matching/match_io.h"
 #include "rcm/model/config.h"
 #include "rcm/util/parse.h"
@@ -54,13 +53,6 @@ double ParseNumber(const std::string& field, const std::string& value, double lo
   return v;
 }
 
-std::vector<cv::Point2d> ToCv(const std::vector<Point2f>& points) {
-  std::vector<cv::Point2d> out;
-  out.reserve(points.size());
-  for (const Point2f& p : points) out.emplace_back(p.x, p.y);
-  return out;
-}
-
 nlohmann::json MatrixJson(const cv::Matx33d& m) {
   nlohmann::json rows = nlohmann::json::array();
   for (int r = 0; r < 3; ++r) rows.push_back({m(r, 0), m(r, 1), m(r, 2)});
@@ -72,36 +64,15 @@ nlohmann::json MatrixJson(const cv::Matx33d& m) {
 nlohmann::json FitModel(const Matches& matches, GeometryModel model, double threshold) {
   nlohmann::json out = {{"model", GeometryModelName(model)}, {"threshold", threshold}};
   if (model == GeometryModel::kNone) return out;
-  const std::vector<cv::Point2d> p0 = ToCv(matches.points0);
-  const std::vector<cv::Point2d> p1 = ToCv(matches.points1);
-  bool success = false;
-  cv::Matx33d matrix;
-  std::vector<char> inliers;
-  if (model == GeometryModel::kHomography) {
-    HomographyOptions o;
-    o.ransac.threshold = threshold;
-    const HomographyResult r = EstimateHomography(p0, p1, o);
-    success = r.success;
-    matrix = r.H;
-    inliers = r.inliers;
-  } else {
-    FundamentalOptions o;
-    o.ransac.threshold = threshold;
-    const FundamentalResult r = EstimateFundamental(p0, p1, o);
-    success = r.success;
-    matrix = r.F;
-    inliers = r.inliers;
-  }
-  if (!success) inliers.assign(matches.size(), 0);
-  out["success"] = success;
-  out["matrix"] = success ? MatrixJson(matrix) : nlohmann::json(nullptr);
+  const MatchModelFit fit = FitMatchModel(
+      matches, model == GeometryModel::kHomography ? MatchModel::kHomography
+                                                   : MatchModel::kFundamental,
+      threshold);
+  out["success"] = fit.success;
+  out["matrix"] = fit.success ? MatrixJson(fit.matrix) : nlohmann::json(nullptr);
   nlohmann::json mask = nlohmann::json::array();
-  int count = 0;
-  for (char c : inliers) {
-    mask.push_back(c ? 1 : 0);
-    count += c ? 1 : 0;
-  }
-  out["num_inliers"] = count;
+  for (char c : fit.inliers) mask.push_back(c ? 1 : 0);
+  out["num_inliers"] = fit.num_inliers;
   out["inliers"] = std::move(mask);
   return out;
 }
