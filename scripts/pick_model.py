@@ -26,6 +26,10 @@ SETS = [  # (file, label, figure, kind)
     ("real_homography", "graf + EVD", "acc@3", "acc"),
     ("buddha", "buddha held-out", "auc@10", "auc"),
     ("strecha", "strecha_entry_p10", "auc@10", "auc"),
+    # Buildings never trained on (issue 47; scripts/make_building_sets.sh): a street
+    # of repeated house fronts (lund's last seven registered views) and a stone arch.
+    ("lund", "lund street held-out", "auc@10", "auc"),
+    ("cyprus", "cyprus arch", "auc@10", "auc"),
 ]
 SCALE_SET = 1
 AUC_TOLERANCE = 3.0

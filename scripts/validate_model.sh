@@ -6,7 +6,9 @@
 # then ignored: pass -). Writes OUT_DIR/<set>.json, one per set, which
 # scripts/pick_model.py reads. Needs the sets made as in docs/eval.md:
 #   VAL (default ../val): viewpoint/, scale/, illumination/ (rcm synth-pairs)
-#   and buddha_pairs_with_gt.txt (scripts/make_pose_pairs.py)
+#   and buddha_pairs_with_gt.txt (scripts/make_pose_pairs.py), and the building
+#   sets lund_val_pairs_with_gt.txt + lund_undist/images and cyprus_pairs_with_gt.txt
+#   (scripts/make_building_sets.sh)
 #   RCM_SHARED_DIR (default ../shared)
 # Extra flags for every `rcm eval` (e.g. --max-fine-std 0.8) go in RCM_EVAL_FLAGS.
 set -euo pipefail
@@ -15,7 +17,8 @@ WEIGHTS=$1 OUT=$2 METHOD=${3:-rcm}
 RCM=${RCM:-build/tools/rcm}
 VAL=${VAL:-../val}
 SHARED=${RCM_SHARED_DIR:-../shared}
-for f in "$VAL/viewpoint" "$VAL/scale" "$VAL/illumination" "$VAL/buddha_pairs_with_gt.txt"; do
+for f in "$VAL/viewpoint" "$VAL/scale" "$VAL/illumination" "$VAL/buddha_pairs_with_gt.txt" \
+         "$VAL/lund_val_pairs_with_gt.txt" "$VAL/lund_undist/images" "$VAL/cyprus_pairs_with_gt.txt"; do
   [ -e "$f" ] || { echo "$0: $f is missing (make the sets as in docs/eval.md)" >&2; exit 1; }
 done
 mkdir -p "$OUT"
@@ -36,3 +39,5 @@ run real_homography homography "$SHARED/data/homography"
 run buddha pose "$VAL/buddha_pairs_with_gt.txt" "$SHARED/data/multiview/buddha/images"
 run strecha pose "$SHARED/data/pose/strecha_entry_p10/pairs_with_gt.txt" \
   "$SHARED/data/pose/strecha_entry_p10/images"
+run lund pose "$VAL/lund_val_pairs_with_gt.txt" "$VAL/lund_undist/images"
+run cyprus pose "$VAL/cyprus_pairs_with_gt.txt" "$SHARED/data/multiview/cyprus/images"
