@@ -6,6 +6,7 @@ SUDO=""
 if [ "$(id -u)" != 0 ]; then SUDO=sudo; fi
 PACKAGES=(
   build-essential cmake ccache pkg-config
+  strace                  # scripts/check_install.sh: which models an installed rcm reads
   libtorch-dev            # LibTorch 1.13 (network, training)
   libopenblas0-openmp     # fast BLAS for LibTorch (the reference BLAS is ~30x slower)
   libdnnl-dev             # oneDNN's headers: attention's CPU products call it directly (model/cpu_matmul.cc)
