@@ -150,14 +150,6 @@ struct MatchCommandOptions {
   MatcherOptions matcher;
 };
 
-// The matches' inliers under a robust fit of `model` (RANSAC, `threshold` px),
-// for --viz; all 0 when the fit fails (too few matches), empty for "none".
-std::vector<char> VizInliers(const Matches& m, const std::string& model, double threshold) {
-  if (model == "none") return {};
-  return FitMatchModel(m, model == "homography" ? MatchModel::kHomography : MatchModel::kFundamental,
-                       threshold)
-      .inliers;
-}
 
 // Fails before the (possibly slow) matching when an output cannot be written.
 void CheckOutput(const std::string& path, const char* flag, const MatchCommandOptions& o) {
@@ -264,7 +256,9 @@ void RunMatch(MatchCommandOptions o) {
   if (!o.viz.empty()) {
     DrawMatchesOptions draw;
     draw.title = matcher->Name();
-    draw.inliers = VizInliers(matches, o.viz_model, o.viz_threshold);
+    // --viz-model none: no inliers, the matches coloured by confidence.
+    draw.inliers =
+        FitMatchModel(matches, *FindGeometryModel(o.viz_model), o.viz_threshold).inliers;
     if (!draw.inliers.empty()) {
       std::ostringstream model;
       model << o.viz_model << ", " << o.viz_threshold << " px";

@@ -40,7 +40,8 @@ bool RunsTorchCommand(int argc, char** argv) {
   return false;
 }
 
-// The LibTorch commands, loaded when one of them runs; otherwise only their names and descriptions, for `rcm --help`.
+// The LibTorch commands, loaded when one of them runs; otherwise only their
+// names and descriptions, for `rcm --help`.
 void AddTorchCommandsWhenRun(CLI::App& app, int argc, char** argv) {
   if (!RunsTorchCommand(argc, argv)) {
     for (const rcm::CommandSummary& c : rcm::kTorchCommands) {

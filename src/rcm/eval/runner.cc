@@ -86,8 +86,13 @@ nlohmann::json Record(const char* benchmark, const RunOptions& run, const Result
 
 // --- Progress ----------------------------------------------------------------
 
-Progress::Progress(std::string label, int total, std::ostream* out, std::string unit)
-    : label_(std::move(label)), unit_(std::move(unit)), total_(total), out_(out) {
+Progress::Progress(std::string label, int total, std::ostream* out, std::string unit,
+                   std::string units)
+    : label_(std::move(label)),
+      unit_(std::move(unit)),
+      units_(std::move(units)),
+      total_(total),
+      out_(out) {
   tty_ = out_ == &std::cerr && ::isatty(STDERR_FILENO);
   start_ = last_print_ = Clock::now();
 }
@@ -120,13 +125,7 @@ void Progress::Print(bool final) {
   const int run = done_ - skipped_;
   const double per_pair = run > 0 ? elapsed / run : 0.0;
   char buf[256];
-  // "query" -> "queries", "pair" -> "pairs".
-  const std::string units = unit_.size() > 1 && unit_.back() == 'y' &&
-                                    std::string("aeiou").find(unit_[unit_.size() - 2]) ==
-                                        std::string::npos
-                                ? unit_.substr(0, unit_.size() - 1) + "ies"
-                                : unit_ + "s";
-  std::snprintf(buf, sizeof(buf), "[%s] %d/%d %s", label_.c_str(), done_, total_, units.c_str());
+  std::snprintf(buf, sizeof(buf), "[%s] %d/%d %s", label_.c_str(), done_, total_, units_.c_str());
   std::string line = buf;
   if (failed_ > 0) line += ", " + std::to_string(failed_) + " failed";
   if (skipped_ > 0) line += ", " + std::to_string(skipped_) + " from the log";

@@ -25,9 +25,10 @@ namespace rcm {
 // (and the last one).
 class Progress {
  public:
-  // `out` may be null: no output. `unit` names what is counted ("pair",
-  // "query"): "3/5 queries, 2.1 s/query".
-  Progress(std::string label, int total, std::ostream* out, std::string unit = "pair");
+  // `out` may be null: no output. `unit` and `units` name what is counted:
+  // "3/5 queries, 2.1 s/query" for "query", "queries".
+  Progress(std::string label, int total, std::ostream* out, std::string unit = "pair",
+           std::string units = "pairs");
   // One more pair (or unit) done (`failed`: it failed; `skipped`: taken from the log).
   void Step(bool failed, bool skipped = false);
   // Writes the final line.
@@ -39,7 +40,7 @@ class Progress {
  private:
   void Print(bool final);
   std::string label_;
-  std::string unit_;
+  std::string unit_, units_;
   int total_ = 0, done_ = 0, failed_ = 0, skipped_ = 0;
   std::ostream* out_ = nullptr;
   bool tty_ = false;

@@ -496,7 +496,7 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   result.log = log_path;
   std::unique_ptr<QueryLocalizer> localizer;
   Progress progress("localize " + o.method, static_cast<int>(queries.size()), o.progress,
-                    "query");
+                    "query", "queries");
   for (int q = 0; q < static_cast<int>(queries.size()); ++q) {
     const Query& query = queries[q];
     if (const Json* j = log.Find("localize", o.method, settings_key, query.name)) {

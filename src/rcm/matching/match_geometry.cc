@@ -6,8 +6,30 @@
 
 namespace rcm {
 
-MatchModelFit FitMatchModel(const Matches& matches, MatchModel model, double threshold) {
+std::string GeometryModelName(GeometryModel model) {
+  switch (model) {
+    case GeometryModel::kNone:
+      return "none";
+    case GeometryModel::kHomography:
+      return "homography";
+    case GeometryModel::kFundamental:
+      return "fundamental";
+  }
+  RCM_THROW("invalid GeometryModel value ", static_cast<int>(model));
+}
+
+std::optional<GeometryModel> FindGeometryModel(const std::string& name) {
+  for (GeometryModel m :
+       {GeometryModel::kNone, GeometryModel::kHomography, GeometryModel::kFundamental}) {
+    if (name == GeometryModelName(m)) return m;
+  }
+  return std::nullopt;
+}
+
+MatchModelFit FitMatchModel(const Matches& matches, GeometryModel model, double threshold) {
   RCM_CHECK(threshold > 0, "the model's inlier threshold must be > 0 px, got ", threshold);
+  MatchModelFit fit;
+  if (model == GeometryModel::kNone) return fit;
   std::vector<cv::Point2d> p0, p1;
   p0.reserve(matches.size());
   p1.reserve(matches.size());
@@ -15,8 +37,7 @@ MatchModelFit FitMatchModel(const Matches& matches, MatchModel model, double thr
     p0.emplace_back(matches.points0[i].x, matches.points0[i].y);
     p1.emplace_back(matches.points1[i].x, matches.points1[i].y);
   }
-  MatchModelFit fit;
-  if (model == MatchModel::kHomography) {
+  if (model == GeometryModel::kHomography) {
     HomographyOptions o;
     o.ransac.threshold = threshold;
     const HomographyResult r = EstimateHomography(p0, p1, o);

@@ -3,16 +3,25 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "rcm/matching/matches.h"
 
 namespace rcm {
 
-enum class MatchModel {
+enum class GeometryModel {
+  kNone,         // no fit
   kHomography,   // planar scenes, or a camera that only turns
   kFundamental,  // any scene
 };
+
+// "none", "homography", "fundamental".
+std::string GeometryModelName(GeometryModel model);
+// The model GeometryModelName gives `name`; std::nullopt for any other name
+// (the caller names the flag or field that was wrong).
+std::optional<GeometryModel> FindGeometryModel(const std::string& name);
 
 struct MatchModelFit {
   // False when there are too few matches or no model was found.
@@ -25,8 +34,9 @@ struct MatchModelFit {
 };
 
 // RANSAC (rcm/geometry: EstimateHomography / EstimateFundamental, seed 0) with
-// an inlier threshold of `threshold` px. Empty matches give an unsuccessful
-// fit with no inliers. Throws rcm::Error on a threshold that is not > 0.
-MatchModelFit FitMatchModel(const Matches& matches, MatchModel model, double threshold);
+// an inlier threshold of `threshold` px. kNone and empty matches give an
+// unsuccessful fit with no inliers. Throws rcm::Error on a threshold that is
+// not > 0.
+MatchModelFit FitMatchModel(const Matches& matches, GeometryModel model, double threshold);
 
 }  // namespace rcm

@@ -34,7 +34,7 @@ Matches PlaneWithOutliers() {
 
 TEST(FitMatchModel, HomographyFindsThePlaneAndItsInliers) {
   const Matches m = PlaneWithOutliers();
-  const MatchModelFit fit = FitMatchModel(m, MatchModel::kHomography, 3.0);
+  const MatchModelFit fit = FitMatchModel(m, GeometryModel::kHomography, 3.0);
   ASSERT_TRUE(fit.success);
   ASSERT_EQ(fit.inliers.size(), m.size());
   for (int i = 0; i < 60; ++i) EXPECT_TRUE(fit.inliers[i]) << i;
@@ -45,7 +45,7 @@ TEST(FitMatchModel, HomographyFindsThePlaneAndItsInliers) {
 
 TEST(FitMatchModel, FundamentalKeepsThePlanesMatches) {
   const Matches m = PlaneWithOutliers();
-  const MatchModelFit fit = FitMatchModel(m, MatchModel::kFundamental, 1.0);
+  const MatchModelFit fit = FitMatchModel(m, GeometryModel::kFundamental, 1.0);
   ASSERT_TRUE(fit.success);
   int kept = 0;
   for (int i = 0; i < 60; ++i) kept += fit.inliers[i] ? 1 : 0;
@@ -57,13 +57,25 @@ TEST(FitMatchModel, TooFewOrNoMatchesFailWithNoInliers) {
   few.points0.resize(3);
   few.points1.resize(3);
   few.confidence.resize(3);
-  const MatchModelFit fit = FitMatchModel(few, MatchModel::kHomography, 3.0);
+  const MatchModelFit fit = FitMatchModel(few, GeometryModel::kHomography, 3.0);
   EXPECT_FALSE(fit.success);
   EXPECT_EQ(fit.inliers, std::vector<char>(3, 0));
   EXPECT_EQ(fit.num_inliers, 0);
-  EXPECT_TRUE(FitMatchModel(Matches{}, MatchModel::kFundamental, 1.0).inliers.empty());
-  testing::ExpectError([] { FitMatchModel(Matches{}, MatchModel::kHomography, 0.0); },
+  EXPECT_TRUE(FitMatchModel(Matches{}, GeometryModel::kFundamental, 1.0).inliers.empty());
+  testing::ExpectError([] { FitMatchModel(Matches{}, GeometryModel::kHomography, 0.0); },
                        "threshold must be > 0");
+  const Matches m = PlaneWithOutliers();
+  const MatchModelFit none = FitMatchModel(m, GeometryModel::kNone, 3.0);
+  EXPECT_FALSE(none.success);
+  EXPECT_TRUE(none.inliers.empty());
+}
+
+TEST(FitMatchModel, ModelNamesRoundTrip) {
+  for (GeometryModel g :
+       {GeometryModel::kNone, GeometryModel::kHomography, GeometryModel::kFundamental}) {
+    EXPECT_EQ(FindGeometryModel(GeometryModelName(g)), g);
+  }
+  EXPECT_FALSE(FindGeometryModel("affine").has_value());
 }
 
 }  // namespace

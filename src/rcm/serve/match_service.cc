@@ -64,10 +64,7 @@ nlohmann::json MatrixJson(const cv::Matx33d& m) {
 nlohmann::json FitModel(const Matches& matches, GeometryModel model, double threshold) {
   nlohmann::json out = {{"model", GeometryModelName(model)}, {"threshold", threshold}};
   if (model == GeometryModel::kNone) return out;
-  const MatchModelFit fit = FitMatchModel(
-      matches, model == GeometryModel::kHomography ? MatchModel::kHomography
-                                                   : MatchModel::kFundamental,
-      threshold);
+  const MatchModelFit fit = FitMatchModel(matches, model, threshold);
   out["success"] = fit.success;
   out["matrix"] = fit.success ? MatrixJson(fit.matrix) : nlohmann::json(nullptr);
   nlohmann::json mask = nlohmann::json::array();
@@ -120,22 +117,9 @@ std::string ClientMessage(const std::exception& e) {
 }
 
 GeometryModel ParseGeometryModel(const std::string& name) {
-  if (name == "none") return GeometryModel::kNone;
-  if (name == "homography") return GeometryModel::kHomography;
-  if (name == "fundamental") return GeometryModel::kFundamental;
-  BadField("ransac", name, "expected none, homography or fundamental");
-}
-
-std::string GeometryModelName(GeometryModel model) {
-  switch (model) {
-    case GeometryModel::kNone:
-      return "none";
-    case GeometryModel::kHomography:
-      return "homography";
-    case GeometryModel::kFundamental:
-      return "fundamental";
-  }
-  RCM_THROW("invalid GeometryModel value ", static_cast<int>(model));
+  const std::optional<GeometryModel> model = FindGeometryModel(name);
+  if (!model) BadField("ransac", name, "expected none, homography or fundamental");
+  return *model;
 }
 
 void MatchServiceOptions::Check() const {

@@ -21,6 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "rcm/matching/match_geometry.h"
 #include "rcm/matching/matcher.h"
 #include "rcm/util/check.h"
 
@@ -42,11 +43,10 @@ class RequestError : public Error {
 // "[file.cc:12] " location and "check failed: cond: " prefixes removed.
 std::string ClientMessage(const std::exception& e);
 
-// The robust model fitted to the matches, whose inliers the answer marks.
-enum class GeometryModel { kNone, kHomography, kFundamental };
-// "none", "homography", "fundamental"; RequestError(400) on anything else.
+// The robust model fitted to the matches, whose inliers the answer marks
+// (GeometryModel, rcm/matching/match_geometry.h): "none", "homography",
+// "fundamental"; RequestError(400) on anything else.
 GeometryModel ParseGeometryModel(const std::string& name);
-std::string GeometryModelName(GeometryModel model);
 
 struct MatchServiceOptions {
   // The methods offered, loaded at start in this order (with default options).
