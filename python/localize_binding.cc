@@ -36,6 +36,12 @@ py::dict QueryDict(const QueryLocalization& q) {
   d["refinement_views"] = q.refinement_views;
   d["refinement_pairs"] = q.refinement_pairs;
   d["seconds"] = q.seconds;
+  d["retried_full_size"] = q.retried_full_size;
+  d["stages"] = py::dict(py::arg("retrieval") = q.stages.retrieval,
+                         py::arg("extraction") = q.stages.extraction,
+                         py::arg("matching") = q.stages.matching,
+                         py::arg("alignment") = q.stages.alignment,
+                         py::arg("pose") = q.stages.pose);
   return d;
 }
 
@@ -48,10 +54,10 @@ void DefLocalizeFunctions(py::module_& m) {
          const std::string& output, std::optional<std::string> query_images,
          std::optional<std::string> camera, std::optional<std::string> pairs, int retrieval,
          const std::string& retrieval_descriptor,
-         const std::string& method, std::optional<std::string> weights, std::optional<int> resize,
+         const std::string& method, std::optional<std::string> weights, const py::object& resize,
          const std::string& correspondences, double snap_radius, const std::string& refine,
          const std::string& pose_refinement, const std::string& view_pairs, double max_error,
-         int min_inliers, uint64_t seed, int threads,
+         int min_inliers, uint64_t seed, int threads, bool retry_full_size,
          bool resume, bool overwrite, bool progress) {
         LocalizeOptions o;
         CheckFileExists(map, "map folder");
@@ -70,8 +76,20 @@ void DefLocalizeFunctions(py::module_& m) {
           CheckFileExists(*weights, "weights file");
           o.matcher.weights = *weights;
         }
-        if (resize && *resize <= 0) throw py::value_error("resize must be > 0, or None");
-        o.matcher.resize_long_side = resize.value_or(0);
+        // "auto": LocalizeOptions' default (RCM at kRcmLocalizeLongSide); None:
+        // the photos' own size; N > 0: that long side.
+        if (resize.is_none()) {
+          o.match_long_side = 0;
+        } else if (py::isinstance<py::str>(resize)) {
+          if (resize.cast<std::string>() != "auto") {
+            throw py::value_error("resize must be 'auto', None or a long side > 0, got '" +
+                                  resize.cast<std::string>() + "'");
+          }
+        } else {
+          const int side = resize.cast<int>();
+          if (side <= 0) throw py::value_error("resize must be 'auto', None or a long side > 0");
+          o.match_long_side = side;
+        }
         o.correspondences = correspondences;
         o.snap_radius = snap_radius;
         o.refine = refine;
@@ -81,6 +99,7 @@ void DefLocalizeFunctions(py::module_& m) {
         o.pose.min_inliers = min_inliers;
         o.pose.seed = seed;
         o.matcher.threads = threads;
+        o.retry_full_size = retry_full_size;
         o.resume = resume;
         o.overwrite = overwrite;
         o.progress = progress ? &std::cerr : nullptr;
@@ -106,14 +125,15 @@ void DefLocalizeFunctions(py::module_& m) {
       },
       py::arg("map"), py::kw_only(), py::arg("map_images") = py::none(), py::arg("queries"), py::arg("output"),
       py::arg("query_images") = py::none(), py::arg("camera") = py::none(),
-      py::arg("pairs") = py::none(), py::arg("retrieval") = 20,
+      py::arg("pairs") = py::none(), py::arg("retrieval") = LocalizeOptions().retrieval,
       py::arg("retrieval_descriptor") = "vlad", py::arg("method") = "rcm",
-      py::arg("weights") = py::none(), py::arg("resize") = py::none(),
+      py::arg("weights") = py::none(), py::arg("resize") = "auto",
       py::arg("correspondences") = "snap", py::arg("snap_radius") = 3.0,
       py::arg("refine") = "auto", py::arg("pose_refinement") = LocalizeOptions().pose_refinement,
       py::arg("view_pairs") = LocalizeOptions().view_pairs,
       py::arg("max_error") = 4.0, py::arg("min_inliers") = 12,
-      py::arg("seed") = 0, py::arg("threads") = 0, py::arg("resume") = false,
+      py::arg("seed") = 0, py::arg("threads") = 0,
+      py::arg("retry_full_size") = LocalizeOptions().retry_full_size, py::arg("resume") = false,
       py::arg("overwrite") = false, py::arg("progress") = false,
       "`rcm localize`: locates query photos in a map (an rcm sfm output); writes hloc's results "
       "file OUTPUT and its log, and returns a dict with one entry per query.");

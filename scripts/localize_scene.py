@@ -3,14 +3,14 @@
 
     python3 scripts/localize_scene.py IMAGES CAMERAS --work DIR \
         [--split loo|alternate|every:N] [--sfm-pairs neighbours:K] [--method sift --method rcm ...] \
-        [--maps known,reconstructed] [--resize 640] [--retrieval K] [--max-error PX] [--pose-refinement views]
+        [--maps known,reconstructed] [--resize 640] [--localize-resize auto] [--retrieval K] [--max-error PX] [--pose-refinement views]
         [--localize-args "--max-fine-std 0"] [--rcm build/tools/rcm]
 
 For each fold of the split (loo: each view once the query, the others the
 map; alternate: even views the map, odd ones the queries) and each method and
 map kind, it runs
     rcm sfm MAP_VIEWS --method M (--poses CAMERAS | --camera fx,fy,cx,cy)
-    rcm localize SFM --map-images MAP_VIEWS --queries LIST --query-images Q
+    rcm localize SFM --queries LIST --query-images Q
     rcm eval localize RESULTS CAMERAS [--map SFM] --json
 and prints one table, the queries of all folds pooled: recall at
 (0.25 m, 2°) / (0.5 m, 5°) / (1 m, 10°) / (1 cm, 1°) / (5 cm, 2°) / (10 cm, 5°),
@@ -104,10 +104,13 @@ def main():
                         "file of each map view's K nearest by optical axis)")
     p.add_argument("--method", action="append")
     p.add_argument("--maps", default="known,reconstructed")
-    p.add_argument("--resize", default="640")
+    p.add_argument("--resize", default="640", help="rcm sfm --resize (the map's matching size)")
+    p.add_argument("--localize-resize", default="auto",
+                   help="rcm localize --resize (auto: 640 for rcm and rcm-lite, none for the others)")
     p.add_argument("--rcm", default="build/tools/rcm")
     p.add_argument("--threads", default="2")
-    p.add_argument("--retrieval", default="20", help="rcm localize --retrieval (0: every map image)")
+    p.add_argument("--retrieval", default=None,
+                   help="rcm localize --retrieval (0: every map image; default: its own)")
     p.add_argument("--max-error", default=None, help="rcm localize --max-error (px; default: its own)")
     p.add_argument("--correspondences", default=None,
                    help="rcm localize --correspondences (snap, keypoints; default: its own)")
@@ -171,7 +174,8 @@ def main():
                               f"its {len(query_names)} queries count as not localised", file=sys.stderr)
                         errors += [(math.inf, math.inf)] * len(query_names)
                         continue
-                tag = (f"k{a.retrieval}" + (f"_e{a.max_error}" if a.max_error else "") +
+                tag = ((f"k{a.retrieval}" if a.retrieval else "kdefault") +
+                       (f"_s{a.localize_resize}" if a.localize_resize != "auto" else "") + (f"_e{a.max_error}" if a.max_error else "") +
                        (f"_c{a.correspondences}" if a.correspondences else "") +
                        (f"_r{a.refine}" if a.refine else "") +
                        (f"_p{a.pose_refinement}" if a.pose_refinement else "") +
@@ -180,10 +184,12 @@ def main():
                         if a.localize_args else ""))
                 results = os.path.join(d, f"results_{tag}.txt")
                 if not os.path.exists(results):
-                    run([a.rcm, "localize", sfm, "--map-images", views, "--queries", qlist,
+                    # The map's images: the folder its rcm sfm run recorded.
+                    run([a.rcm, "localize", sfm, "--queries", qlist,
                          "--query-images", queries, "--output", results, "--method", method,
-                         "--resize", a.resize, "--threads", a.threads, "--retrieval", a.retrieval,
-                         "--overwrite"] + (["--max-error", a.max_error] if a.max_error else []) +
+                         "--resize", a.localize_resize, "--threads", a.threads,
+                         "--overwrite"] + (["--retrieval", a.retrieval] if a.retrieval else []) +
+                        (["--max-error", a.max_error] if a.max_error else []) +
                         (["--correspondences", a.correspondences] if a.correspondences else []) +
                         (["--refine", a.refine] if a.refine else []) +
                         (["--pose-refinement", a.pose_refinement] if a.pose_refinement else []) +

@@ -22,30 +22,47 @@ namespace fs = std::filesystem;
 
 struct LocalizeCommandOptions {
   LocalizeOptions localize;
-  std::string resize = "none";
+  std::string resize = "auto";
   int threads = 0;
 };
 
 void RunLocalizeCommand(LocalizeCommandOptions c) {
   LocalizeOptions& o = c.localize;
-  o.matcher.resize_long_side = ParseResize(c.resize);
+  if (c.resize != "auto") o.match_long_side = ParseResize(c.resize);
   o.matcher.threads = ThreadsOrAllCpus(c.threads);
   o.progress = &std::cerr;
   const LocalizeResult r = Localize(o);
   int resumed = 0;
   double seconds = 0;
-  int timed = 0, zoomed = 0;
+  int timed = 0, zoomed = 0, retried = 0;
+  QueryLocalization::Stages stages;  // summed over the queries timed here
   for (const auto& q : r.queries) {
     resumed += q.resumed;
     zoomed += q.zoomed;
-    if (!q.resumed) seconds += q.seconds, ++timed;
+    if (q.resumed) continue;
+    retried += q.retried_full_size;
+    seconds += q.seconds, ++timed;
+    stages.retrieval += q.stages.retrieval, stages.extraction += q.stages.extraction;
+    stages.matching += q.stages.matching, stages.alignment += q.stages.alignment;
+    stages.pose += q.stages.pose;
   }
   std::cout << "map: " << r.map_images << " images, " << r.map_points << " points\n"
             << "localised: " << r.localized << " of " << r.queries.size() << " queries";
   if (resumed) std::cout << " (" << resumed << " from an earlier run)";
   if (timed) std::cout << ", " << std::fixed << std::setprecision(2) << seconds / timed << " s per query";
   if (zoomed) std::cout << "; overlap zoom kept for " << zoomed << " query-map pairs";
+  if (retried) std::cout << "; " << retried << " matched again at full size";
   std::cout << "\n";
+  if (timed) {
+    const double n = timed;
+    std::cout << std::setprecision(2) << "seconds per query by stage: retrieval "
+              << stages.retrieval / n << ", extraction " << stages.extraction / n
+              << ", matching " << stages.matching / n << ", alignment " << stages.alignment / n
+              << ", pose " << stages.pose / n << ", the rest "
+              << (seconds - stages.retrieval - stages.extraction - stages.matching -
+                  stages.alignment - stages.pose) / n
+              << "\n";
+  }
   for (const auto& q : r.queries) {
     if (!q.localized) std::cout << "  not localised: " << q.name << ": " << q.failure << "\n";
   }
@@ -191,9 +208,21 @@ void AddLocalizeCommand(CLI::App& app) {
                   "have")
       ->capture_default_str();
   AddImageSetMatcherFlags(cmd, &o.matcher, &c->resize);
+  cmd->get_option("--resize")->description(
+      "the long side the photos are matched at, none (their own size), or auto: " +
+      std::to_string(kRcmLocalizeLongSide) + " for rcm and rcm-lite (their query points are "
+      "aligned at full size afterwards, --refine), none for the others");
   cmd->add_option("--cache-images", o.cache_images, "images whose matcher results are kept")
       ->capture_default_str();
   cmd->add_option("--threads", c->threads, "matcher threads (0: one per CPU)")
+      ->capture_default_str();
+  cmd->add_flag("--retry-full-size,!--no-retry-full-size", o.retry_full_size,
+                "a query whose pose fails at a smaller --resize is matched again at its "
+                "photos' own size")
+      ->capture_default_str();
+  cmd->add_option("--retry-images", o.retry_images,
+                  "the full-size retry matches this many of the query's map images, nearest "
+                  "first")
       ->capture_default_str();
   cmd->add_flag("--resume", o.resume, "continue a run from its log (same settings)");
   cmd->add_flag("--overwrite", o.overwrite, "replace the results file and its log");

@@ -524,6 +524,8 @@ def test_localize_and_eval_localize_match_the_cli(tmp_path):
                      resize=640)
     assert r["localized"] == 1 and r["queries"][0]["name"] == cams[4][0]
     assert r["queries"][0]["inliers"] >= 50
+    assert not r["queries"][0]["retried_full_size"]
+    assert r["queries"][0]["stages"]["matching"] > 0
     # A map of given poses: the pose is refined on the map's cameras (auto).
     assert r["queries"][0]["refinement_views"] >= 2
     subprocess.run([CLI, "localize", str(tmp_path / "map"), "--map-images", str(views),
@@ -539,6 +541,9 @@ def test_localize_and_eval_localize_match_the_cli(tmp_path):
     with pytest.raises(ValueError, match="retrieval must be >= 0"):
         rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
                      query_images=str(queries), output=str(tmp_path / "x.txt"), retrieval=-1)
+    with pytest.raises(ValueError, match="resize must be 'auto', None or a long side > 0"):
+        rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
+                     query_images=str(queries), output=str(tmp_path / "w.txt"), resize="half")
     with pytest.raises(ValueError, match="pose refinement must be auto, views or none"):
         rcm.localize(str(tmp_path / "map"), map_images=str(views), queries=str(qlist),
                      query_images=str(queries), output=str(tmp_path / "z.txt"),

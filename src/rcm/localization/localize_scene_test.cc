@@ -1,8 +1,9 @@
 // rcm localize end to end on a real scene with ground truth: entry-P10's
 // even views make the map (reconstructed by rcm sfm, or triangulated at the
 // known cameras), its odd views are the queries; SIFT (fast) on both map
-// kinds at 640 px, the shipped RCM model on known poses at full size (at
-// 640 px its five-view map has 150 points and view 9 does not localise). The
+// kinds at 640 px, the shipped RCM model on known poses, its map at full
+// size and its queries through rcm localize's defaults (640 px, the three
+// nearest map images, a failed pose retried at full size: view 9 is). The
 // leave-one-out table of docs/localization.md is scripts/localize_scene.py.
 #include <gtest/gtest.h>
 
@@ -89,21 +90,26 @@ TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
   o.queries = split.query_list.string();
   o.query_images = split.queries.string();
   o.method = method;
-  o.matcher.resize_long_side = sfm.matcher.resize_long_side;
+  if (!rcm) o.match_long_side = sfm.matcher.resize_long_side;  // RCM: the default
   o.output = (dir / "results.txt").string();
   const LocalizeResult r = Localize(o);
   ASSERT_EQ(r.queries.size(), 5u);
   EXPECT_EQ(r.localized, 5);
   for (const auto& q : r.queries) {
     EXPECT_TRUE(q.localized) << q.name << ": " << q.failure;
-    EXPECT_EQ(q.retrieved.size(), 5u);
+    EXPECT_EQ(q.retrieved.size(), 3u);  // the retrieval's default (and the retry's)
+    if (q.retried_full_size) std::cout << q.name << ": retried at full size\n";
     // More than PnP's minimum (12, AbsolutePoseOptions::min_inliers). RCM's
     // far view (entry-P10_0009) has the fewest: 16 with the fifth shipped
     // model, just above 20 with the fourth; SIFT's fewest are above 50.
     EXPECT_GT(q.inliers, rcm ? 12 : 50) << q.name;
-    // The pose's share of the query's time is timed (and is a share).
-    EXPECT_GT(q.pose_seconds, 0.0) << q.name;
-    EXPECT_LE(q.pose_seconds, q.seconds) << q.name;
+    // The stages are timed, and are shares of the query's time.
+    EXPECT_GT(q.stages.pose, 0.0) << q.name;
+    EXPECT_GT(q.stages.matching, 0.0) << q.name;
+    EXPECT_LE(q.stages.retrieval + q.stages.extraction + q.stages.matching +
+                  q.stages.alignment + q.stages.pose,
+              q.seconds)
+        << q.name;
     // pose refinement auto: on the map's cameras where they were given.
     if (known_poses) {
       EXPECT_GT(q.refinement_views, 1) << q.name;

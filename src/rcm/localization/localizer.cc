@@ -38,6 +38,7 @@ void LocalizeOptions::Check() const {
   RCM_CHECK(snap_radius > 0 && std::isfinite(snap_radius), "snap radius must be > 0, got ",
             snap_radius);
   RCM_CHECK(cache_images >= 1, "cache_images must be >= 1, got ", cache_images);
+  RCM_CHECK(retry_images >= 1, "retry_images must be >= 1, got ", retry_images);
   RCM_CHECK(correspondences == "keypoints" || correspondences == "snap",
             "correspondences must be keypoints or snap, got '", correspondences, "'");
   RCM_CHECK(correspondences != "keypoints" || IsRcm(ParseMatcherMethod(method)),
@@ -47,6 +48,10 @@ void LocalizeOptions::Check() const {
             "refine must be auto, lk or none, got '", refine, "'");
   if (refine != "none") refinement.Check();
   RCM_CHECK(!(resume && overwrite), "--resume and --overwrite exclude each other");
+  RCM_CHECK(!match_long_side || *match_long_side >= 0,
+            "match_long_side must be >= 0 (0: the photos' own size), got ", *match_long_side);
+  RCM_CHECK(matcher.resize_long_side == 0, "set LocalizeOptions::match_long_side, not "
+            "matcher.resize_long_side (got ", matcher.resize_long_side, ")");
   ImageSetMatcherOptions set;  // the matcher's options, and what a set matcher does not run
   set.matcher = matcher;
   set.matcher.method = ParseMatcherMethod(method);
@@ -151,7 +156,15 @@ Json ToJson(const QueryLocalization& r) {
     j["refinement"] = {{"views", r.refinement_views}, {"pairs", r.refinement_pairs}};
   }
   if (r.zoomed > 0) j["zoomed"] = r.zoomed;
-  if (r.pose_seconds > 0) j["pose_seconds"] = r.pose_seconds;
+  if (r.retried_full_size) {
+    j["retried_full_size"] = true;
+    j["first_failure"] = r.first_failure;
+  }
+  j["stages"] = {{"retrieval", r.stages.retrieval},
+                 {"extraction", r.stages.extraction},
+                 {"matching", r.stages.matching},
+                 {"alignment", r.stages.alignment},
+                 {"pose", r.stages.pose}};
   if (r.localized) {
     j.update(PoseJson(r.pose));
   } else {
@@ -169,7 +182,18 @@ QueryLocalization FromJson(const std::string& name, const Json& j) {
   r.correspondences = j.at("correspondences");
   r.refined = j.value("refined", int64_t{0});
   r.zoomed = j.value("zoomed", 0);
-  r.pose_seconds = j.value("pose_seconds", 0.0);
+  r.retried_full_size = j.value("retried_full_size", false);
+  r.first_failure = j.value("first_failure", std::string());
+  if (j.contains("stages")) {
+    const Json& s = j["stages"];
+    r.stages.retrieval = s.value("retrieval", 0.0);
+    r.stages.extraction = s.value("extraction", 0.0);
+    r.stages.matching = s.value("matching", 0.0);
+    r.stages.alignment = s.value("alignment", 0.0);
+    r.stages.pose = s.value("pose", 0.0);
+  } else {
+    r.stages.pose = j.value("pose_seconds", 0.0);  // logs before the stages (session 27)
+  }
   r.inliers = j.at("inliers");
   r.seconds = j.at("seconds");
   if (j.contains("refinement")) {
@@ -202,6 +226,14 @@ void WriteResults(const fs::path& path, const std::vector<QueryLocalization>& qu
   fs::rename(tmp, path);
 }
 
+// Seconds since it was made.
+struct Clock {
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+  double Seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+};
+
 class QueryLocalizer {
  public:
   QueryLocalizer(const LocalizeOptions& o, const LocalizationMap& map,
@@ -216,8 +248,15 @@ class QueryLocalizer {
     matcher_ = CreateImageSetMatcher(paths, so);
   }
 
-  // The map images to match query q with, by retrieval.
-  std::vector<int> Retrieve(int q) {
+  // The map images to match query q with, by retrieval (its time in *seconds).
+  std::vector<int> Retrieve(int q, double* seconds) {
+    const Clock start;
+    const std::vector<int> nearest = Nearest(q);
+    *seconds = start.Seconds();
+    return nearest;
+  }
+
+  std::vector<int> Nearest(int q) {
     const int n = static_cast<int>(map_.images.size());
     if (o_.retrieval == 0 || o_.retrieval >= n) {
       std::vector<int> all(n);
@@ -272,9 +311,17 @@ class QueryLocalizer {
       // Given keypoints: each match's map point is one of them (up to the
       // pixel conversions' rounding), found within a hundredth of a pixel.
       const bool given = o_.correspondences == "keypoints";
+      // The per-image work first (a cache hit when done), so that the
+      // matching's time is the pair's alone.
+      const Clock extraction;
+      matcher_->Size(qi);
+      matcher_->Size(m);
+      r->stages.extraction += extraction.Seconds();
+      const Clock matching;
       const Matches matches =
           given ? matcher_->MatchWithSourceKeypoints(m, qi, map_.images[m].keypoints)
                 : matcher_->Match(m, qi);
+      r->stages.matching += matching.Seconds();
       if (matches.zoom != 1.0) ++r->zoomed;
       const double radius = given ? 0.01 : o_.snap_radius;
       r->matches += static_cast<int64_t>(matches.size());
@@ -312,8 +359,10 @@ class QueryLocalizer {
                                                         image_points.end());
         points0.insert(points0.end(), others0.begin(), others0.end());
         start.insert(start.end(), others1.begin(), others1.end());
+        const Clock alignment;
         const MatchRefinementResult refined =
             RefineMatches(MapPhoto(m), query_image, points0, start, o_.refinement);
+        r->stages.alignment += alignment.Seconds();
         std::copy(refined.points1.begin(), refined.points1.begin() + n,
                   image_points.begin() + first);
         others1.assign(refined.points1.begin() + n, refined.points1.end());
@@ -326,11 +375,8 @@ class QueryLocalizer {
       view_pairs.push_back(std::move(vp));
     }
     r->correspondences = static_cast<int64_t>(image_points.size());
-    const auto pose_start = std::chrono::steady_clock::now();
-    const auto pose_done = [&] {
-      r->pose_seconds =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - pose_start).count();
-    };
+    const Clock pose_start;
+    const auto pose_done = [&] { r->stages.pose = pose_start.Seconds(); };
     PinholeIntrinsics k;
     const std::vector<cv::Point2d> pinhole = UndistortToPinhole(camera, image_points, &k);
     const AbsolutePoseResult pose = EstimateAbsolutePose(pinhole, world_points, k, o_.pose);
@@ -419,6 +465,8 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   LocalizeOptions o = options;
   o.Check();
   o.matcher.method = ParseMatcherMethod(o.method);
+  o.matcher.resize_long_side = o.match_long_side.value_or(
+      IsRcm(o.matcher.method) ? kRcmLocalizeLongSide : 0);
   if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
     o.matcher.weights = DefaultWeightsPath(o.matcher.method);
   }
@@ -465,6 +513,9 @@ LocalizeResult Localize(const LocalizeOptions& options) {
                                         {"seed", r.seed}};
   }
   settings["snap_radius"] = o.snap_radius;
+  if (o.retry_full_size && o.matcher.resize_long_side > 0) {
+    settings["retry_full_size"] = {{"images", o.retry_images}};
+  }
   settings["correspondences"] = o.correspondences;
   settings["refine"] = RefinesQueryPoints(o) ? "lk" : "none";
   if (RefinesQueryPoints(o)) {
@@ -495,6 +546,11 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   result.map_points = map.points;
   result.log = log_path;
   std::unique_ptr<QueryLocalizer> localizer;
+  // retry_full_size: the same at the photos' own size, built at the first retry.
+  LocalizeOptions full_size_options = o;
+  full_size_options.matcher.resize_long_side = 0;
+  const bool retries = o.retry_full_size && o.matcher.resize_long_side > 0;
+  std::unique_ptr<QueryLocalizer> full_size;
   Progress progress("localize " + o.method, static_cast<int>(queries.size()), o.progress,
                     "query", "queries");
   for (int q = 0; q < static_cast<int>(queries.size()); ++q) {
@@ -515,9 +571,35 @@ LocalizeResult Localize(const LocalizeOptions& options) {
         RCM_CHECK(it != pairs.end(), "no map image paired with it in ", o.pairs);
         retrieved = it->second;
       } else {
-        retrieved = localizer->Retrieve(q);
+        retrieved = localizer->Retrieve(q, &r.stages.retrieval);
       }
       localizer->Localize(q, retrieved, &r);
+      // The pose failed (an unreadable photo or a missing camera throws):
+      // once more at full size, unless the photos are no larger.
+      const auto larger = [&] {
+        const cv::Size size = ReadImageSize(query.path);
+        return std::max(size.width, size.height) > o.matcher.resize_long_side;
+      };
+      if (!r.localized && retries && larger()) {
+        if (!full_size) {
+          full_size = std::make_unique<QueryLocalizer>(full_size_options, map, queries);
+        }
+        QueryLocalization again;
+        again.name = query.name;
+        const std::vector<int> nearest(
+            retrieved.begin(),
+            retrieved.begin() + std::min<size_t>(retrieved.size(), o.retry_images));
+        full_size->Localize(q, nearest, &again);
+        again.stages.retrieval = r.stages.retrieval;
+        again.stages.extraction += r.stages.extraction;
+        again.stages.matching += r.stages.matching;
+        again.stages.alignment += r.stages.alignment;
+        again.stages.pose += r.stages.pose;
+        again.zoomed += r.zoomed;
+        again.retried_full_size = true;
+        again.first_failure = r.failure;
+        r = std::move(again);
+      }
     } catch (const Error& e) {
       r.localized = false;
       r.failure = e.what();

@@ -22,6 +22,7 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -34,6 +35,12 @@
 #include "rcm/sfm/colmap_model.h"
 
 namespace rcm {
+
+// RCM's matching size in rcm localize (LocalizeOptions::match_long_side):
+// per query at most `retrieval` RCM pairs, whose attention grows with the
+// square of the target's cells; at 640 px a pair costs about a fifth of one
+// at 1024 px.
+inline constexpr int kRcmLocalizeLongSide = 640;
 
 struct LocalizeOptions {
   // The map: an rcm sfm output folder or a folder holding a COLMAP text model.
@@ -51,14 +58,35 @@ struct LocalizeOptions {
   // hloc's pairs file ("query map-image" per line); empty: retrieval.
   std::string pairs;
   // Without pairs: match the K map images most similar to the query (0: all).
-  int retrieval = 20;
+  // Each is an RCM pair (1.0-1.5 s at 640 px on this project's 2 cores):
+  // three keep a query within the 8 s (with the full-size retries);
+  // five were a little more accurate on entry-P10's reconstructed map and on
+  // lund (docs/localization.md).
+  int retrieval = 3;
   // The retrieval's global descriptor (retrieval.h): VLAD of RootSIFT by
   // default, or tiny images.
   RetrievalOptions retrieval_options;
   // rcm, rcm-lite, sift, orb, akaze, alike-n, alike-l.
   std::string method = "rcm";
-  // The matcher's settings (weights empty: the shipped model).
+  // The matcher's settings (weights empty: the shipped model). Its
+  // resize_long_side is set from match_long_side and must be left 0.
   MatcherOptions matcher;
+  // The long side (px) the photos are matched at; 0: their own size. Unset:
+  // kRcmLocalizeLongSide for rcm and rcm-lite, their own size for the others.
+  // RCM's query points are aligned at the photos' own size afterwards
+  // (refine), which gives back what the smaller size loses
+  // (docs/localization.md).
+  std::optional<int> match_long_side;
+  // A query whose pose fails at a match_long_side smaller than its photos is
+  // matched again at their own size (a second matcher and cache): on
+  // entry-P10 the widest-baseline query is lost at 640 px and found at full
+  // size (docs/localization.md). Its time counts both attempts.
+  bool retry_full_size = true;
+  // The retry matches only the first this many of the query's map images (in
+  // the retrieval's or the pairs file's order): at full size a pair costs
+  // about four at 640 px, and on entry-P10 the three nearest found the same
+  // pose as all five.
+  int retry_images = 3;
   // How matches become 2D-3D correspondences:
   //   keypoints  RCM's semi-sparse form: the map image is the source with its
   //              triangulated keypoints as the source keypoints, the query
@@ -126,9 +154,28 @@ struct QueryLocalization {
   // Retrieved map images whose match with the query kept the overlap zoom's pass.
   int zoomed = 0;
   double seconds = 0;
-  // Of those, the pose's: undistortion, PnP's LO-RANSAC and the refinement
-  // on the map's cameras (the rest is retrieval, matching and the alignment).
-  double pose_seconds = 0;
+  // Where those seconds went (the log's "stages"); what is left is reading
+  // the query's photo and camera, and building the matcher and the
+  // retrieval's index at the first query.
+  struct Stages {
+    // The retrieval's descriptor of the query (and of the map images at the
+    // first query).
+    double retrieval = 0;
+    // The matcher's per-image work (RCM: the extractor) on the query and on
+    // the retrieved map images not in its cache.
+    double extraction = 0;
+    // The per-pair part of the matching (RCM: switcher, attention,
+    // assignment, fine stage, and the overlap zoom's passes).
+    double matching = 0;
+    // The query points aligned at full resolution (refine lk).
+    double alignment = 0;
+    // Undistortion, PnP's LO-RANSAC and the refinement on the map's cameras.
+    double pose = 0;
+  } stages;
+  // Matched again at the photos' own size after failing at match_long_side
+  // (retry_full_size); first_failure says why the first attempt failed.
+  bool retried_full_size = false;
+  std::string first_failure;
   bool resumed = false;  // taken from the log of an earlier run
 };
 

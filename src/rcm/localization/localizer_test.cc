@@ -121,6 +121,16 @@ TEST_F(LocalizationMapTest, LocalizeRefusesBadInputBeforeWriting) {
   o.view_refinement.max_error = 0;
   ExpectError([&] { Localize(o); }, "max_error must be > 0, got 0");
   o.view_refinement = {};
+  o.match_long_side = -1;
+  ExpectError([&] { Localize(o); }, "match_long_side must be >= 0 (0: the photos' own size), got -1");
+  o.match_long_side.reset();
+  o.matcher.resize_long_side = 640;
+  ExpectError([&] { Localize(o); }, "set LocalizeOptions::match_long_side, not "
+              "matcher.resize_long_side (got 640)");
+  o.matcher.resize_long_side = 0;
+  o.retry_images = 0;
+  ExpectError([&] { Localize(o); }, "retry_images must be >= 1, got 0");
+  o.retry_images = 3;
   std::ofstream(Dir("queries.txt")) << "q.png PINHOLE 64 48 50 50 32 240\n";
   o.pairs.clear();
   ExpectError([&] { Localize(o); }, "line 1: principal point (32, 240) is outside");
@@ -155,6 +165,26 @@ TEST_F(LocalizationMapTest, AQueryThatFailsFailsAloneAndExistingResultsAreKept) 
   ASSERT_EQ(again.queries.size(), 2u);
   EXPECT_TRUE(again.queries[0].resumed);
   EXPECT_EQ(again.queries[1].failure, r.queries[1].failure);
+
+  // A pose that fails at a matching size below the photos' is tried once
+  // more at their own size (and says why the first try failed); a photo that
+  // cannot be read is not.
+  o.resume = false;
+  o.overwrite = true;
+  o.match_long_side = 32;
+  const LocalizeResult retried = Localize(o);
+  ASSERT_EQ(retried.queries.size(), 2u);
+  EXPECT_FALSE(retried.queries[0].localized);
+  EXPECT_TRUE(retried.queries[0].retried_full_size);
+  EXPECT_NE(retried.queries[0].first_failure.find("too few 2D-3D correspondences"),
+            std::string::npos)
+      << retried.queries[0].first_failure;
+  EXPECT_FALSE(retried.queries[1].retried_full_size);
+  o.retry_full_size = false;
+  EXPECT_FALSE(Localize(o).queries[0].retried_full_size);
+  o.retry_full_size = true;
+  o.match_long_side = 64;  // the photos' own size: nothing to retry
+  EXPECT_FALSE(Localize(o).queries[0].retried_full_size);
 }
 
 class ResultsTest : public testing::TempDirTest {

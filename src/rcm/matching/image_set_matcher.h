@@ -59,7 +59,8 @@ class ImageSetMatcher {
   // it would take as the source of a pair (detector, NMS, top max_keypoints);
   // for the classical methods and ALIKE its features' positions.
   virtual std::vector<Point2f> Keypoints(int i) = 0;
-  // The size of image i as read.
+  // The size of image i as read; its per-image work is done (and cached) by
+  // this call if it was not yet, so that a caller may time it apart.
   virtual cv::Size Size(int i) = 0;
   virtual std::string Name() const = 0;
   const ImageSetMatcherStats& stats() const { return stats_; }
