@@ -46,6 +46,8 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher);
 // Adds `--zoom-gap G` alone (matcher->zoom_gap): AddScaleSearchOption's and
 // AddImageSetMatcherFlags' (defined in tools/match_command.cc).
 void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher);
+// Adds --epipolar-band (MatcherOptions::epipolar_band); defined in tools/match_command.cc.
+void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher);
 
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
 // MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`

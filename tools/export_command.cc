@@ -40,6 +40,10 @@ struct ExportOptions {
   // match` and `rcm eval` run with these weights unless told otherwise
   // (MatcherOptions::zoom_gap). Unset: as match_threshold.
   std::optional<float> zoom_gap;
+  // Stored as the metadata's epipolar_band (kEpipolarBandKey): the
+  // epipolar-guided pass every RCM matcher runs with these weights unless
+  // told otherwise (MatcherOptions::epipolar_band). Unset: as match_threshold.
+  std::optional<float> epipolar_band;
   // Stored as the metadata's source_offset (kSourceOffsetKey), "EVEN,ODD":
   // the source offset every RCM matcher applies with these weights unless
   // told otherwise (MatcherOptions::source_offset). Unset: as match_threshold.
@@ -105,6 +109,7 @@ void RunExport(const ExportOptions& o) {
   store(kMatchThresholdKey, o.match_threshold);
   store(kMaxFineStdKey, o.max_fine_std);
   store(kZoomGapKey, o.zoom_gap);
+  store(kEpipolarBandKey, o.epipolar_band);
   if (!o.source_offset.empty()) {
     const std::optional<std::array<float, 2>> offset = ParseSourceOffset(o.source_offset);
     if (!offset) {
@@ -131,6 +136,7 @@ void RunExport(const ExportOptions& o) {
             << mix << named(kMatchThresholdKey, "match threshold")
             << named(kMaxFineStdKey, "max fine std") << named(kZoomGapKey, "zoom gap")
             << named(kSourceOffsetKey, "source offset")
+            << named(kEpipolarBandKey, "epipolar band")
             << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
             << " MB)" << std::endl;
 }
@@ -158,6 +164,12 @@ void AddExportCommand(CLI::App& app) {
          "the overlap zoom these weights are validated with (rcm match --zoom-gap), stored in "
          "their metadata: rcm match and eval (two images) run it unless given --zoom-gap "
          "(0: off; else > 1)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option_function<float>(
+         "--epipolar-band", [o](float b) { o->epipolar_band = b; },
+         "the epipolar-guided second pass these weights are validated with (rcm match "
+         "--epipolar-band, network px), stored in their metadata: every RCM matcher runs it "
+         "unless given --epipolar-band (0: off)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--source-offset", o->source_offset,
                   "EVEN,ODD: the source offset these weights are calibrated for (rcm match "

@@ -81,6 +81,16 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   AddZoomGapOption(cmd, matcher);
+  AddEpipolarBandOption(cmd, matcher);
+}
+
+void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher) {
+  cmd->add_option_function<float>(
+         "--epipolar-band", [matcher](float b) { matcher->epipolar_band = b; },
+         "RCM: a second pass along the first pass's epipolar geometry: each source keypoint "
+         "assigned again among the target cells within this many network pixels of its "
+         "epipolar line (default: the weights' setting, else off; 0: off)")
+      ->check(CLI::NonNegativeNumber);
 }
 
 void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher) {
@@ -113,6 +123,7 @@ void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string
   AddSourceOffsetOption(cmd, &matcher->source_offset);
   AddPrecisionOption(cmd, &matcher->precision);
   AddZoomGapOption(cmd, matcher);
+  AddEpipolarBandOption(cmd, matcher);
   cmd->add_option("--max-features", matcher->max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
 }

@@ -74,10 +74,16 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                        --output ${base_out}/never_zoomed.safetensors --zoom-gap 0.5)
   # And the source offset (EVEN,ODD px).
   rcm_cli_test(export_source_offset 0
-               "rcm export: rcm weights \\(step [0-9]+, .*source offset 0\\.25,-0\\.375\\)"
+               "rcm export: rcm weights \\(step [0-9]+, .*source offset 0\\.25,-0\\.375[,)]"
                FILES ${base_out}/offset.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/offset.safetensors --source-offset 0.25,-0.375 --force)
+  # And the epipolar-guided pass's band (network px).
+  rcm_cli_test(export_epipolar_band 0
+               "rcm export: rcm weights \\(step [0-9]+, .*epipolar band 12\\)"
+               FILES ${base_out}/banded.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/banded.safetensors --epipolar-band 12 --force)
   rcm_cli_test(export_bad_source_offset 1
                "rcm: error: .*--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\), got '0\\.25'"
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors

@@ -128,6 +128,10 @@ void MatcherOptions::Check() const {
     RCM_THROW("MatcherOptions.resize_long_side must be 0 (keep the size) or >= 32, got ",
               resize_long_side);
   }
+  if (epipolar_band && !(std::isfinite(*epipolar_band) && *epipolar_band >= 0.f)) {
+    RCM_THROW("MatcherOptions.epipolar_band (--epipolar-band) must be >= 0 px (0: off), got ",
+              *epipolar_band);
+  }
   if (zoom_gap && !(*zoom_gap == 0.f || (std::isfinite(*zoom_gap) && *zoom_gap > 1.f))) {
     RCM_THROW("MatcherOptions.zoom_gap (--zoom-gap) must be 0 (off) or > 1, got ", *zoom_gap);
   }

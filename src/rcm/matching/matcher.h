@@ -104,6 +104,16 @@ struct MatcherOptions {
   // off. Unset: the weights' own setting (their metadata, "zoom_gap"), else
   // off. Every method (RCM: the source is the view switcher's pick).
   std::optional<float> zoom_gap;
+  // RCM: the epipolar-guided second pass (RcmModelImpl::
+  // MatchAlongEpipolarLines; a test-time pass, not the paper's): a
+  // fundamental matrix fitted by RANSAC (1 px) to the first pass's matches
+  // in the network's pixels; with at least 16 inliers each source keypoint
+  // is assigned again among the target cells whose grid point lies within
+  // this many network pixels of its epipolar line (and the dustbin), and
+  // those matches are returned (about 5 % more time: the attention is
+  // reused). 0: off. Unset: the weights' own setting (their metadata,
+  // "epipolar_band"), else off. Not with given source keypoints.
+  std::optional<float> epipolar_band;
   // RCM: the source offset {even, odd} in pixels, added to each source
   // point (and detected keypoint) by the parity of its network pixel, x and
   // y alike. Why: the fine stage reads the source at its stride-2 cell, so

@@ -10,6 +10,7 @@
 #include "rcm/io/image.h"
 #include "rcm/matching/image_set_matcher.h"
 #include "rcm/matching/multi_pass.h"
+#include "rcm/matching/match_geometry.h"
 #include "rcm/matching/overlap_zoom.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/model/rcm_model.h"
@@ -107,6 +108,28 @@ Matches ToMatches(const PairOutput& out, const NetworkImage& a, const NetworkIma
   return m;
 }
 
+// The epipolar-guided second pass (MatcherOptions::epipolar_band) on a first
+// pass `first` = MatchExtracted(f0, f1): F fitted to its matches in network
+// pixels; `first` itself when the band is 0, there are too few matches or
+// the fit fails.
+PairOutput GuidedPass(RcmModelImpl& model, const PairOutput& first, const ImageFeatures& f0,
+                      const ImageFeatures& f1, float band, const InferenceOptions& inference) {
+  constexpr int kMinInliers = 16;
+  if (band <= 0.f || first.mkpts0_f.size(0) < kMinInliers) return first;
+  NetworkImage unit;  // network pixels as they are
+  unit.scale_x = unit.scale_y = 1.0;
+  Matches net;
+  net.points0 = ToCallerPoints(first.mkpts0_f, unit);
+  net.points1 = ToCallerPoints(first.mkpts1_f, unit);
+  const MatchModelFit fit = FitMatchModel(net, GeometryModel::kFundamental, 1.0);
+  if (!fit.success || fit.num_inliers < kMinInliers) return first;
+  auto F = torch::empty({3, 3}, torch::kFloat);
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) F[r][c] = static_cast<float>(fit.matrix(r, c));
+  }
+  return model.MatchAlongEpipolarLines(first, f0, f1, F, band, inference);
+}
+
 class RcmMatcher : public Matcher {
  public:
   explicit RcmMatcher(const MatcherOptions& options)
@@ -142,6 +165,7 @@ class RcmMatcher : public Matcher {
     source_offset_ =
         options.source_offset.value_or(calibrated.source_offset.value_or(SourceOffset{0.f, 0.f}));
     zoom_gap_ = options.zoom_gap.value_or(calibrated.zoom_gap.value_or(0.f));
+    epipolar_band_ = options.epipolar_band.value_or(calibrated.epipolar_band.value_or(0.f));
     inference_.keypoint_threshold = options.keypoint_threshold;
     inference_.SetPrecision(options.precision);
     RCM_CHECK(options.precision == Precision::kFloat32 || device_.is_cpu(),
@@ -169,6 +193,8 @@ class RcmMatcher : public Matcher {
   // The overlap zoom's gap in use (run by CreateMatcher's wrapper or an image
   // set matcher, not here): the options', the weights' or 0 (off).
   float zoom_gap() const { return zoom_gap_; }
+  // The epipolar-guided pass's band in use (0: off).
+  float epipolar_band() const { return epipolar_band_; }
   const torch::Device& device() const { return device_; }
 
  private:
@@ -179,6 +205,7 @@ class RcmMatcher : public Matcher {
   float max_fine_std_ = 0.f;
   SourceOffset source_offset_{0.f, 0.f};
   float zoom_gap_ = 0.f;
+  float epipolar_band_ = 0.f;
   std::mutex mutex_;
 
   Matches MatchPair(const cv::Mat& image0, const cv::Mat& image1,
@@ -190,9 +217,16 @@ class RcmMatcher : public Matcher {
     const int stride = model_->config.size_multiple();
     const auto a = PrepareImage(image0, stride, options_.resize_long_side, device_);
     const auto b = PrepareImage(image1, stride, options_.resize_long_side, device_);
-    const auto out = model_->MatchPair(a.tensor, b.tensor, inference,
-                                       {a.valid_height, a.valid_width},
-                                       {b.valid_height, b.valid_width});
+    const ImageSize valid_a{a.valid_height, a.valid_width}, valid_b{b.valid_height, b.valid_width};
+    if (epipolar_band_ <= 0.f) {
+      const auto out = model_->MatchPair(a.tensor, b.tensor, inference, valid_a, valid_b);
+      return ToMatches(out, a, b, max_fine_std_, source_offset_);
+    }
+    // The guided pass reuses the extractions: the two halves of MatchPair.
+    const ImageFeatures fa = model_->Extract(a.tensor, inference);
+    const ImageFeatures fb = model_->Extract(b.tensor, inference);
+    const auto first = model_->MatchExtracted(fa, fb, inference, valid_a, valid_b);
+    const auto out = GuidedPass(*model_, first, fa, fb, epipolar_band_, inference);
     return ToMatches(out, a, b, max_fine_std_, source_offset_);
   }
 };
@@ -216,6 +250,7 @@ class RcmImageSetMatcher : public ImageSetMatcher {
       plain.match_threshold = matcher_.inference().match_threshold;
       plain.max_fine_std = matcher_.max_fine_std();
       plain.source_offset = matcher_.source_offset();
+      plain.epipolar_band = matcher_.epipolar_band();
       zoom_matcher_ = std::make_unique<RcmMatcher>(plain, matcher_.model());
     }
   }
@@ -234,9 +269,12 @@ class RcmImageSetMatcher : public ImageSetMatcher {
     // drop image i from a small cache.
     const Entry a = Get(i);
     const Entry b = Get(j);
-    const auto out = matcher_.model()->MatchExtracted(
-        a.features, b.features, matcher_.inference(),
-        {a.image.valid_height, a.image.valid_width}, {b.image.valid_height, b.image.valid_width});
+    const auto out = GuidedPass(
+        *matcher_.model(),
+        matcher_.model()->MatchExtracted(a.features, b.features, matcher_.inference(),
+                                         {a.image.valid_height, a.image.valid_width},
+                                         {b.image.valid_height, b.image.valid_width}),
+        a.features, b.features, matcher_.epipolar_band(), matcher_.inference());
     if (!zoom_matcher_) {
       return ToMatches(out, a.image, b.image, matcher_.max_fine_std(), matcher_.source_offset());
     }

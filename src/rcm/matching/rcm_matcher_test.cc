@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
@@ -14,6 +15,7 @@
 
 #include "rcm/io/safetensors.h"
 #include "rcm/matching/match_agreement.h"
+#include "rcm/matching/match_geometry.h"
 #include "rcm/matching/test_util.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/util/check.h"
@@ -66,19 +68,31 @@ TEST(PrepareImageTest, RejectsEmptyAndTinyImages) {
 // The shipped model in bfloat16 (issue 20) on a real pair: nearly every
 // float32 match comes back within 1 px (docs/performance.md has the measured
 // shares; the benchmark's criterion is 98 %), with the same view switch.
-TEST(RcmMatcherBFloat16Test, ReproducesTheFloat32MatchesOfTheShippedModel) {
-  const std::string samples = "/usr/share/doc/opencv-doc/examples/data";
-  std::string weights;
-  try {
-    weights = DefaultWeightsPath(MatcherMethod::kRcm);
-  } catch (const Error& e) {
-    GTEST_SKIP() << e.what();
+// The shipped RCM model and opencv-doc's graf 1 and 3 (skipped without them).
+class ShippedRcmGrafTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const std::string samples = "/usr/share/doc/opencv-doc/examples/data";
+    try {
+      weights = DefaultWeightsPath(MatcherMethod::kRcm);
+    } catch (const Error& e) {
+      GTEST_SKIP() << e.what();
+    }
+    a = cv::imread(samples + "/graf1.png", cv::IMREAD_GRAYSCALE);
+    b = cv::imread(samples + "/graf3.png", cv::IMREAD_GRAYSCALE);
+    if (a.empty() || b.empty()) GTEST_SKIP() << "opencv-doc samples missing under " << samples;
   }
-  const cv::Mat a = cv::imread(samples + "/graf1.png", cv::IMREAD_GRAYSCALE);
-  const cv::Mat b = cv::imread(samples + "/graf3.png", cv::IMREAD_GRAYSCALE);
-  if (a.empty() || b.empty()) GTEST_SKIP() << "opencv-doc samples missing under " << samples;
+  std::string weights;
+  cv::Mat a, b;
+};
+
+TEST_F(ShippedRcmGrafTest, BFloat16ReproducesTheFloat32Matches) {
   MatcherOptions o;
   o.weights = weights;
+  // The network's numerics alone: with the epipolar-guided pass (the
+  // weights' default) bf16's slightly different first pass fits another F,
+  // and 85 % of the matches come back within 1 px (docs/match.md).
+  o.epipolar_band = 0.f;
   o.resize_long_side = 640;
   const Matches f32 = CreateRcmMatcher(o)->Match(a, b);
   o.precision = Precision::kBFloat16;
@@ -98,6 +112,64 @@ TEST(RcmMatcherBFloat16Test, RunsOnTheCpuOnly) {
   o.method = MatcherMethod::kSift;  // the OpenCV methods ignore it
   o.Check();
   EXPECT_NE(ErrorOf([] { ParsePrecision("fp16"); }).find("fp32 or bf16, got 'fp16'"),
+            std::string::npos);
+}
+
+// The epipolar-guided second pass (MatcherOptions::epipolar_band) on the
+// shipped model and opencv-doc's graf 1 -> 3 at 320 px (network pixels are
+// the image's: no resize; no fine bound or source offset, so that the
+// matches are the network's own points and the test can fit the same F).
+TEST_F(ShippedRcmGrafTest, EpipolarBandKeepsEveryMatchNearTheFirstPassesLines) {
+  cv::resize(a, a, cv::Size(320, 256), 0, 0, cv::INTER_AREA);
+  cv::resize(b, b, cv::Size(320, 256), 0, 0, cv::INTER_AREA);
+  MatcherOptions o;
+  o.weights = weights;
+  o.max_fine_std = 0.f;
+  o.source_offset = std::array<float, 2>{0.f, 0.f};
+  o.zoom_gap = 0.f;
+  o.epipolar_band = 0.f;  // off (the shipped weights carry 8)
+  const Matches plain = CreateRcmMatcher(o)->Match(a, b);
+  ASSERT_GT(plain.size(), 50u);
+  // A band wider than the image: every cell may be taken, the first pass's matches.
+  o.epipolar_band = 1e6f;
+  const Matches wide = CreateRcmMatcher(o)->Match(a, b);
+  ASSERT_EQ(wide.size(), plain.size());
+  for (size_t i = 0; i < plain.size(); ++i) {
+    EXPECT_EQ(wide.points0[i].x, plain.points0[i].x);
+    EXPECT_EQ(wide.points1[i].y, plain.points1[i].y);
+  }
+  // The weights' own band (8 px) is the one of an explicit 8.
+  o.epipolar_band.reset();
+  const Matches calibrated = CreateRcmMatcher(o)->Match(a, b);
+  // An 8 px band: the pass's F is the one fitted here to the first pass; each
+  // match's target point is its cell's grid point (within the band) plus the
+  // fine stage's reach (4 px in x and y).
+  const MatchModelFit fit = FitMatchModel(plain, GeometryModel::kFundamental, 1.0);
+  ASSERT_TRUE(fit.success);
+  o.epipolar_band = 8.f;
+  const Matches guided = CreateRcmMatcher(o)->Match(a, b);
+  ASSERT_GT(guided.size(), 50u);
+  ASSERT_EQ(calibrated.size(), guided.size());
+  EXPECT_EQ(calibrated.points1.back().x, guided.points1.back().x);
+  const auto distance = [&](const Point2f& p0, const Point2f& p1, bool switched) {
+    // Lines in the target: F x0 (image 0 the source) or F^T x1.
+    const cv::Vec3d x0(p0.x, p0.y, 1), x1(p1.x, p1.y, 1);
+    const cv::Vec3d l = switched ? fit.matrix.t() * x1 : fit.matrix * x0;
+    const cv::Vec3d& t = switched ? x0 : x1;
+    return std::abs(l.dot(t)) / std::hypot(l[0], l[1]);
+  };
+  int far_before = 0;
+  for (size_t i = 0; i < plain.size(); ++i) {
+    far_before += distance(plain.points0[i], plain.points1[i], plain.switched) > 8 + 6;
+  }
+  for (size_t i = 0; i < guided.size(); ++i) {
+    EXPECT_LE(distance(guided.points0[i], guided.points1[i], guided.switched), 8 + 6) << i;
+  }
+  std::cout << "graf 1->3 at 320 px: " << plain.size() << " matches, " << far_before
+            << " beyond 14 px of the first pass's lines; guided: " << guided.size() << "\n";
+  // A negative band is refused, naming the option.
+  o.epipolar_band = -1.f;
+  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("epipolar_band (--epipolar-band) must be >= 0"),
             std::string::npos);
 }
 

@@ -20,8 +20,10 @@ torch::Tensor AssignmentImpl::forward(const torch::Tensor& desc0, const torch::T
   s = in_place ? s.div_(16).div_(assign_attn->temp) : s / 16 / assign_attn->temp;
   if (mask1.defined()) {
     // Padding cells can never be chosen (the dustbin column stays valid).
-    const auto valid = torch::cat({mask1, torch::ones({mask1.size(0), 1}, mask1.options())}, 1);
-    const auto invalid = valid.logical_not().unsqueeze(1);
+    auto ones_shape = mask1.sizes().vec();
+    ones_shape.back() = 1;
+    const auto valid = torch::cat({mask1, torch::ones(ones_shape, mask1.options())}, -1);
+    const auto invalid = mask1.dim() == 2 ? valid.logical_not().unsqueeze(1) : valid.logical_not();
     s = in_place ? s.masked_fill_(invalid, -1e4) : s.masked_fill(invalid, -1e4);
   }
   // Probabilities in float32 even from bf16 scores (the trainer's autocast):

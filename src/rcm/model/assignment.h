@@ -17,8 +17,10 @@ TORCH_MODULE(AssignAttn);
 struct AssignmentImpl : torch::nn::Module {
   AssignmentImpl();
   // desc0 [B, 256, N], desc1 [B, 256, M], dustbin [1, 256, 1], mask1 [B, M]
-  // (true = valid) or undefined. Returns P [B, N, M+1]: a softmax over the M
-  // grid cells and the dustbin (last column) for each source point.
+  // (true = valid) or undefined, or per source point [B, N, M] (the
+  // epipolar-guided pass: the cells each point may take). Returns P
+  // [B, N, M+1]: a softmax over the M grid cells and the dustbin (last
+  // column) for each source point; the dustbin is always valid.
   torch::Tensor forward(const torch::Tensor& desc0, const torch::Tensor& desc1,
                         const torch::Tensor& dustbin, const torch::Tensor& mask1);
   AssignAttn assign_attn{nullptr};

@@ -52,6 +52,13 @@ std::optional<float> CalibratedZoomGap(const std::map<std::string, std::string>&
       "0 (off) or a finite number > 1", source);
 }
 
+std::optional<float> CalibratedEpipolarBand(const std::map<std::string, std::string>& metadata,
+                                            const std::string& source) {
+  return MetadataNumber(
+      metadata, kEpipolarBandKey, [](float b) { return b >= 0.f && std::isfinite(b); },
+      "a finite number >= 0 (0: off)", source);
+}
+
 std::optional<std::array<float, 2>> CalibratedSourceOffset(
     const std::map<std::string, std::string>& metadata, const std::string& source) {
   const auto it = metadata.find(kSourceOffsetKey);
@@ -65,7 +72,8 @@ std::optional<std::array<float, 2>> CalibratedSourceOffset(
 Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
                             const std::string& source) {
   return {CalibratedMatchThreshold(metadata, source), CalibratedMaxFineStd(metadata, source),
-          CalibratedZoomGap(metadata, source), CalibratedSourceOffset(metadata, source)};
+          CalibratedZoomGap(metadata, source), CalibratedSourceOffset(metadata, source),
+          CalibratedEpipolarBand(metadata, source)};
 }
 
 Calibration ReadCalibration(const std::string& path) {

@@ -1,10 +1,11 @@
 // What travels with RCM weights besides their tensors: entries of the
 // safetensors "__metadata__" that change how the weights are used: the coarse
 // match threshold, the fine-stage bound (MatcherOptions::max_fine_std) and the
-// overlap zoom (MatcherOptions::zoom_gap) and the source offset
-// (MatcherOptions::source_offset) the weights were calibrated for, written by
+// overlap zoom (MatcherOptions::zoom_gap), the source offset
+// (MatcherOptions::source_offset) and the epipolar-guided pass
+// (MatcherOptions::epipolar_band) the weights were calibrated for, written by
 // `rcm export --match-threshold / --max-fine-std / --zoom-gap /
-// --source-offset` and used by the matchers when their options leave them
+// --source-offset / --epipolar-band` and used by the matchers when their options leave them
 // unset. No LibTorch here.
 #pragma once
 
@@ -26,6 +27,10 @@ inline constexpr char kMaxFineStdKey[] = "max_fine_std";
 // The metadata key of the overlap zoom's scale gap (MatcherOptions::zoom_gap).
 inline constexpr char kZoomGapKey[] = "zoom_gap";
 
+// The metadata key of the epipolar-guided pass's band
+// (MatcherOptions::epipolar_band), network pixels.
+inline constexpr char kEpipolarBandKey[] = "epipolar_band";
+
 // The metadata key of the source offset (MatcherOptions::source_offset):
 // "EVEN,ODD", pixels.
 inline constexpr char kSourceOffsetKey[] = "source_offset";
@@ -36,6 +41,7 @@ struct Calibration {
   std::optional<float> max_fine_std;     // >= 0 (0: every match)
   std::optional<float> zoom_gap;         // 0 (off) or > 1
   std::optional<std::array<float, 2>> source_offset;  // {even, odd}, each in [-1, 1]
+  std::optional<float> epipolar_band;    // >= 0 px (0: off)
 };
 
 // The calibrated threshold in `metadata`, or nullopt when it has none. A
@@ -53,6 +59,11 @@ std::optional<float> CalibratedMaxFineStd(const std::map<std::string, std::strin
 // finite number > 1 is an rcm::Error naming `source`, the key and the value.
 std::optional<float> CalibratedZoomGap(const std::map<std::string, std::string>& metadata,
                                        const std::string& source);
+
+// The epipolar-guided pass's band in `metadata`, or nullopt; a value that is
+// not a finite number >= 0 is an rcm::Error naming `source`, the key and the value.
+std::optional<float> CalibratedEpipolarBand(const std::map<std::string, std::string>& metadata,
+                                            const std::string& source);
 
 // The source offset in `metadata` ("EVEN,ODD"), or nullopt; anything but two
 // comma-separated numbers in [-1, 1] is an rcm::Error naming `source`, the

@@ -54,6 +54,21 @@ TEST(ModelMetadataTest, CalibratedZoomGapIsReadAndChecked) {
   }
 }
 
+TEST(ModelMetadataTest, CalibratedEpipolarBandIsReadAndChecked) {
+  EXPECT_FALSE(CalibratedEpipolarBand({{kZoomGapKey, "1.8"}}, "w").has_value());
+  EXPECT_FLOAT_EQ(*CalibratedEpipolarBand({{kEpipolarBandKey, "8"}}, "w"), 8.f);
+  EXPECT_FLOAT_EQ(*CalibratedEpipolarBand({{kEpipolarBandKey, "0"}}, "w"), 0.f);
+  for (const std::string bad : {"", "x", "-1", "nan", "inf", "8px"}) {
+    const std::string error = testing::ErrorOf([&] {
+      CalibratedEpipolarBand({{kEpipolarBandKey, bad}}, "w.st");
+    });
+    EXPECT_NE(error.find("w.st: metadata \"epipolar_band\" must be a finite number >= 0 (0: "
+                         "off), got \"" + bad + "\""),
+              std::string::npos)
+        << error;
+  }
+}
+
 TEST(ModelMetadataTest, CalibratedSourceOffsetIsReadAndChecked) {
   EXPECT_FALSE(CalibratedSourceOffset({{kZoomGapKey, "1.8"}}, "w").has_value());
   const auto offset = CalibratedSourceOffset({{kSourceOffsetKey, "0.11,-0.42"}}, "w");
@@ -78,17 +93,19 @@ TEST(ModelMetadataTest, ReadFromTheWeightsFile) {
   const auto path = (dir / "w.safetensors").string();
   WriteSafetensors(path, {{"a", torch::zeros({2})}},
                    {{kMatchThresholdKey, "0.15"}, {kMaxFineStdKey, "0.7"}, {kZoomGapKey, "2"},
-                    {kSourceOffsetKey, "0.25,-0.5"}});
+                    {kSourceOffsetKey, "0.25,-0.5"}, {kEpipolarBandKey, "8"}});
   EXPECT_FLOAT_EQ(*ReadCalibration(path).match_threshold, 0.15f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).max_fine_std, 0.7f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).zoom_gap, 2.f);
   EXPECT_FLOAT_EQ((*ReadCalibration(path).source_offset)[0], 0.25f);
   EXPECT_FLOAT_EQ((*ReadCalibration(path).source_offset)[1], -0.5f);
+  EXPECT_FLOAT_EQ(*ReadCalibration(path).epipolar_band, 8.f);
   WriteSafetensors(path, {{"a", torch::zeros({2})}});
   EXPECT_FALSE(ReadCalibration(path).match_threshold.has_value());
   EXPECT_FALSE(ReadCalibration(path).max_fine_std.has_value());
   EXPECT_FALSE(ReadCalibration(path).zoom_gap.has_value());
   EXPECT_FALSE(ReadCalibration(path).source_offset.has_value());
+  EXPECT_FALSE(ReadCalibration(path).epipolar_band.has_value());
   testing::ExpectError([&] { ReadCalibration((dir / "no.safetensors").string()); },
                        "no.safetensors");
   std::filesystem::remove_all(dir);

@@ -129,25 +129,63 @@ PairOutput RcmModelImpl::MatchFeatures(const ImageFeatures& f0, const ImageFeatu
                             size_t, mask1, options);
   out.desc0 = d0.select(0, 0);
   out.desc1 = d1.select(0, 0);
-  const auto P = assign(d0, d1, dustbin, mask1);
+  AssignAndRefine(out, src, tgt, d0, d1, mask1, wc, options);
+  return out;
+}
+
+void RcmModelImpl::AssignAndRefine(PairOutput& out, const ImageFeatures& src,
+                                   const ImageFeatures& tgt, const torch::Tensor& d0,
+                                   const torch::Tensor& d1, const torch::Tensor& mask,
+                                   int64_t grid_w, const InferenceOptions& options) {
+  const auto fopts = out.keypoints0.options();
+  const auto P = assign(d0, d1, dustbin, mask);
   const auto summary = SummarizeAssignment(P);
   out.assignment = {summary.best_j[0], summary.best_p[0], summary.dustbin_p[0], summary.row_sum[0]};
   out.i_ids = torch::nonzero(out.assignment.best_p > options.match_threshold).select(1, 0);
   if (out.i_ids.size(0) == 0) {
     SetEmptyMatches(out, fopts);
-    return out;
+    return;
   }
   out.j_ids = out.assignment.best_j.index({out.i_ids});
   out.mconf = out.assignment.best_p.index({out.i_ids});
-  out.mkpts0_c = kp.xy.index({out.i_ids});
+  out.mkpts0_c = out.keypoints0.index({out.i_ids});
   out.mkpts1_c = out.keypoints1.index({out.j_ids});
 
   // §8 fine refinement, then back to the caller's frame.
-  out.expec_f = Refine(src.feat_f, tgt.feat_f, d0, d1, kp.xy, out.i_ids, out.j_ids, wc);
+  out.expec_f = Refine(src.feat_f, tgt.feat_f, d0, d1, out.keypoints0, out.i_ids, out.j_ids,
+                       grid_w);
   const double reach = config.fine_reach();
   const auto target = out.mkpts1_c + out.expec_f.narrow(1, 0, 2) * reach;
   out.mkpts0_f = out.switched ? target : out.mkpts0_c;
   out.mkpts1_f = out.switched ? out.mkpts0_c : target;
+}
+
+PairOutput RcmModelImpl::MatchAlongEpipolarLines(const PairOutput& first,
+                                                 const ImageFeatures& f0,
+                                                 const ImageFeatures& f1,
+                                                 const torch::Tensor& fundamental, double band,
+                                                 const InferenceOptions& options) {
+  RCM_CHECK(fundamental.numel() == 9, "the fundamental matrix must be 3x3, got ",
+            fundamental.sizes());
+  RCM_CHECK(band > 0, "the epipolar band must be > 0 px, got ", band);
+  PairOutput out = first;
+  if (!first.desc0.defined() || first.keypoints0.size(0) == 0) return out;
+  const ImageFeatures& src = out.switched ? f1 : f0;
+  const ImageFeatures& tgt = out.switched ? f0 : f1;
+  const auto fopts = out.keypoints0.options();
+  // Lines in the target of the source points: F x0 (source image 0), Fᵀ x1.
+  auto F = fundamental.to(fopts).reshape({3, 3});
+  if (out.switched) F = F.t();
+  const auto ones_s = torch::ones({out.keypoints0.size(0), 1}, fopts);
+  const auto ones_t = torch::ones({out.keypoints1.size(0), 1}, fopts);
+  const auto lines = torch::cat({out.keypoints0, ones_s}, 1).matmul(F.t());  // [N, 3]
+  const auto norms = lines.narrow(1, 0, 2).norm(2, 1, true).clamp_min(1e-12);
+  const auto grid = torch::cat({out.keypoints1, ones_t}, 1);  // [M, 3]
+  auto mask = lines.matmul(grid.t()).abs_().div_(norms).le(band);  // [N, M]
+  if (out.grid_mask.defined()) mask.logical_and_(out.grid_mask.unsqueeze(0));
+  const int64_t wc = tgt.scores.size(2) / config.coarse_stride();
+  AssignAndRefine(out, src, tgt, out.desc0.unsqueeze(0), out.desc1.unsqueeze(0),
+                  mask.unsqueeze(0), wc, options);
   return out;
 }
 

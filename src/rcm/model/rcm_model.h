@@ -81,6 +81,17 @@ struct RcmModelImpl : torch::nn::Module {
                                 const torch::Tensor& keypoints0, const InferenceOptions& options,
                                 ImageSize valid0 = {}, ImageSize valid1 = {});
 
+  // The epipolar-guided second pass (a test-time pass, not the paper's): the
+  // first pass's source keypoints and attended descriptors kept, each source
+  // point assigned again among the target cells whose grid point lies within
+  // `band` network pixels of its epipolar line (and the dustbin), then the
+  // fine stage. fundamental [3, 3]: x1ᵀ F x0 = 0 in network pixels of image 0
+  // and image 1 (whichever was the source). `first` must come from
+  // MatchExtracted on f0 and f1 (the same options).
+  PairOutput MatchAlongEpipolarLines(const PairOutput& first, const ImageFeatures& f0,
+                                     const ImageFeatures& f1, const torch::Tensor& fundamental,
+                                     double band, const InferenceOptions& options);
+
   // §6: position encoding and attention. desc* [1, 256, N*], keypoints [N*, 2],
   // scores [N*], image sizes for normalisation, mask1 [1, N1] or undefined.
   std::pair<torch::Tensor, torch::Tensor> Attend(
@@ -118,6 +129,14 @@ struct RcmModelImpl : torch::nn::Module {
                            const torch::Tensor& switch_probs, ImageSize valid0, ImageSize valid1,
                            const InferenceOptions& options,
                            const torch::Tensor& given0 = torch::Tensor());
+
+  // §7 and §8 on attended descriptors d0 [1, 256, N], d1 [1, 256, M]: the
+  // assignment under `mask` ([1, M], [1, N, M] or undefined), the threshold,
+  // the fine stage; fills out's assignment and matches (out.keypoints0,
+  // keypoints1 and switched must be set).
+  void AssignAndRefine(PairOutput& out, const ImageFeatures& src, const ImageFeatures& tgt,
+                       const torch::Tensor& d0, const torch::Tensor& d1, const torch::Tensor& mask,
+                       int64_t grid_w, const InferenceOptions& options);
 
   // RunExtractor's bfloat16 copy (not a registered submodule: not saved,
   // loaded or trained) and the fingerprint of the weights it was made from.

@@ -98,6 +98,8 @@ nlohmann::ordered_json MatcherSettingsJson(const MatcherOptions& m) {
   // Only when set: run folders of float32 runs keep their settings.
   if (m.precision != Precision::kFloat32) j["precision"] = PrecisionName(m.precision);
   if (m.max_fine_std) j["max_fine_std"] = *m.max_fine_std;
+  if (m.zoom_gap) j["zoom_gap"] = *m.zoom_gap;
+  if (m.epipolar_band) j["epipolar_band"] = *m.epipolar_band;
   return j;
 }
 
