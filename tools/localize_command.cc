@@ -42,9 +42,7 @@ void RunLocalizeCommand(LocalizeCommandOptions c) {
     if (q.resumed) continue;
     retried += q.retried_full_size;
     seconds += q.seconds, ++timed;
-    stages.retrieval += q.stages.retrieval, stages.extraction += q.stages.extraction;
-    stages.matching += q.stages.matching, stages.alignment += q.stages.alignment;
-    stages.pose += q.stages.pose;
+    stages += q.stages;
   }
   std::cout << "map: " << r.map_images << " images, " << r.map_points << " points\n"
             << "localised: " << r.localized << " of " << r.queries.size() << " queries";
@@ -59,9 +57,7 @@ void RunLocalizeCommand(LocalizeCommandOptions c) {
               << stages.retrieval / n << ", extraction " << stages.extraction / n
               << ", matching " << stages.matching / n << ", alignment " << stages.alignment / n
               << ", pose " << stages.pose / n << ", the rest "
-              << (seconds - stages.retrieval - stages.extraction - stages.matching -
-                  stages.alignment - stages.pose) / n
-              << "\n";
+              << (seconds - stages.Total()) / n << "\n";
   }
   for (const auto& q : r.queries) {
     if (!q.localized) std::cout << "  not localised: " << q.name << ": " << q.failure << "\n";

@@ -106,10 +106,7 @@ TEST_P(LocalizeScene, LocalisesEveryEntryP10QueryWithin25cmAnd2Degrees) {
     // The stages are timed, and are shares of the query's time.
     EXPECT_GT(q.stages.pose, 0.0) << q.name;
     EXPECT_GT(q.stages.matching, 0.0) << q.name;
-    EXPECT_LE(q.stages.retrieval + q.stages.extraction + q.stages.matching +
-                  q.stages.alignment + q.stages.pose,
-              q.seconds)
-        << q.name;
+    EXPECT_LE(q.stages.Total(), q.seconds) << q.name;
     // pose refinement auto: on the map's cameras where they were given.
     if (known_poses) {
       EXPECT_GT(q.refinement_views, 1) << q.name;

@@ -590,11 +590,7 @@ LocalizeResult Localize(const LocalizeOptions& options) {
             retrieved.begin(),
             retrieved.begin() + std::min<size_t>(retrieved.size(), o.retry_images));
         full_size->Localize(q, nearest, &again);
-        again.stages.retrieval = r.stages.retrieval;
-        again.stages.extraction += r.stages.extraction;
-        again.stages.matching += r.stages.matching;
-        again.stages.alignment += r.stages.alignment;
-        again.stages.pose += r.stages.pose;
+        again.stages += r.stages;  // the retrieval is the first attempt's alone
         again.zoomed += r.zoomed;
         again.retried_full_size = true;
         again.first_failure = r.failure;

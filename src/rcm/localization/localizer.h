@@ -171,6 +171,14 @@ struct QueryLocalization {
     double alignment = 0;
     // Undistortion, PnP's LO-RANSAC and the refinement on the map's cameras.
     double pose = 0;
+
+    // Each stage's seconds added (two attempts, or the queries of a run).
+    Stages& operator+=(const Stages& o) {
+      retrieval += o.retrieval, extraction += o.extraction, matching += o.matching;
+      alignment += o.alignment, pose += o.pose;
+      return *this;
+    }
+    double Total() const { return retrieval + extraction + matching + alignment + pose; }
   } stages;
   // Matched again at the photos' own size after failing at match_long_side
   // (retry_full_size); first_failure says why the first attempt failed.

@@ -123,10 +123,8 @@ PairOutput GuidedPass(RcmModelImpl& model, const PairOutput& first, const ImageF
   net.points1 = ToCallerPoints(first.mkpts1_f, unit);
   const MatchModelFit fit = FitMatchModel(net, GeometryModel::kFundamental, 1.0);
   if (!fit.success || fit.num_inliers < kMinInliers) return first;
-  auto F = torch::empty({3, 3}, torch::kFloat);
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) F[r][c] = static_cast<float>(fit.matrix(r, c));
-  }
+  // The model takes F to its own dtype and device.
+  const auto F = torch::from_blob(const_cast<double*>(fit.matrix.val), {3, 3}, torch::kDouble);
   return model.MatchAlongEpipolarLines(first, f0, f1, F, band, inference);
 }
 
