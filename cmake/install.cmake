@@ -15,7 +15,7 @@ set(RCM_CMAKE_INSTALL_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/rcm)
 # checkout (a clone without models/) is left out rather than failing the install.
 set(RCM_MODEL_FILES "")
 foreach(f rcm.safetensors rcm_lite.safetensors MODEL_CARD.md HISTORY.md LICENSE.magicpoint
-          LICENSE.alike)
+          LICENSE.alike LICENSE.lund)
   if(EXISTS ${PROJECT_SOURCE_DIR}/models/${f})
     list(APPEND RCM_MODEL_FILES ${PROJECT_SOURCE_DIR}/models/${f})
   endif()

@@ -1,4 +1,4 @@
-// Helpers shared by the pybind11 sources of rcm._rcm (rcm_module.cc,
+// Helpers shared by the pybind11 sources of rcm._rcm (rcm_module.cc, matcher_binding.cc,
 // localize_binding.cc): rcm::Error as ValueError, missing files as
 // FileNotFoundError, JSON as Python objects.
 #pragma once
@@ -40,6 +40,9 @@ inline void CheckFileExists(const std::string& path, const char* what) {
 inline pybind11::object JsonToPython(const nlohmann::ordered_json& j) {
   return pybind11::module_::import("json").attr("loads")(j.dump());
 }
+
+// Defines rcm.Matcher and rcm.Matches (matcher_binding.cc).
+void DefMatcherClasses(pybind11::module_& m);
 
 // Defines rcm.localize and rcm.eval_localize (localize_binding.cc).
 void DefLocalizeFunctions(pybind11::module_& m);

@@ -30,7 +30,7 @@ for f in bin/rcm lib/librcm_cv.so lib/librcm_cv.so.${VERSION%.*} lib/librcm_lear
          lib/rcm/librcm_torch_commands.so include/rcm/matching/matcher.h \
          share/rcm/models/rcm.safetensors share/rcm/models/rcm_lite.safetensors \
          share/rcm/models/MODEL_CARD.md share/rcm/models/LICENSE.alike \
-         share/rcm/models/LICENSE.magicpoint lib/cmake/rcm/rcmConfig.cmake \
+         share/rcm/models/LICENSE.magicpoint share/rcm/models/LICENSE.lund lib/cmake/rcm/rcmConfig.cmake \
          lib/cmake/rcm/rcmConfigVersion.cmake lib/pkgconfig/rcm.pc; do
   [ -e "$Q/$f" ] || fail "the install has no $f"
 done

@@ -128,6 +128,27 @@ def test_source_offset_moves_only_the_source_points():
 
 
 @needs_samples
+def test_epipolar_band_equals_the_cli_and_defaults_to_the_weights(tmp_path):
+    # The shipped weights carry epipolar_band 8 (the guided second pass);
+    # epipolar_band=0 is the plain pass, as rcm match --epipolar-band 0.
+    kw = dict(resize=320, threads=2)
+    for band in (0, 8):
+        m = rcm.Matcher(**kw, epipolar_band=band).match(GRAF1, GRAF3)
+        cli, _ = cli_matches(tmp_path, GRAF1, GRAF3, "--resize", "320", "--threads", "2",
+                             "--epipolar-band", str(band))
+        assert len(m) > 20 and len(m) == len(cli)
+        np.testing.assert_allclose(m.points0, cli[:, 0:2], atol=1e-3)
+        np.testing.assert_allclose(m.points1, cli[:, 2:4], atol=1e-3)
+    default = rcm.Matcher(**kw).match(GRAF1, GRAF3)
+    eight = rcm.Matcher(**kw, epipolar_band=8).match(GRAF1, GRAF3)
+    np.testing.assert_array_equal(default.points1, eight.points1)
+    assert rcm.Matcher().epipolar_band is None  # the weights' own
+    assert rcm.Matcher(epipolar_band=8).epipolar_band == 8
+    with pytest.raises(ValueError, match="epipolar"):
+        rcm.Matcher(epipolar_band=-1)
+
+
+@needs_samples
 def test_the_shipped_zoom_sharpens_a_3x_zoom_as_the_cli_does(tmp_path):
     # graf 1 against its central third enlarged 3x: the first pass's target
     # points are in the small-scale image; the shipped model's zoom (1.8)
