@@ -10,7 +10,8 @@
 # from models/rcm.safetensors with this rcm on the CPU for two steps of two
 # pairs (its validation: the pack's two val photos), then exports the F16
 # weights and cuts them for the way back. Checked: the command is the recipe's
-# flags, then the machine's; the pairs are at least 512x384; the run is RCM
+# flags, then the machine's (with a tiny rendered street pack in the burst's
+# depth folder, so the shipped mix's 30 % depth pairs); the pairs are at least 512x384; the run is RCM
 # from the shipped weights; the two steps ran and validated; the checkpoint,
 # the F16 export and its parts, which join to it.
 # Needs RCM_SHARED_DIR (CI sets it to ../shared). Exit 0 passed, 1 failed,
@@ -40,6 +41,18 @@ for p in "${train[@]}" "${val[@]}"; do
   ln -s "$shared/data/train_photos/$p" "$work/photos/$p"
 done
 
+# The shipped mix's building pairs: a tiny rendered street pack in the burst's depth folder.
+python=$( [ -x /usr/bin/python3 ] && echo /usr/bin/python3 || echo python3 )
+"$python" -c "import cv2, numpy" 2> /dev/null || skip "python3 with cv2 and numpy is missing (scripts/render_street_pairs.py)"
+mkdir -p "$work/gpu/depth"
+"$rcm" pack "$work/photos" --output "$work/textures.safetensors" --max-side 400 > "$work/textures.log" 2>&1 ||
+  { cat "$work/textures.log"; fail "packing the textures failed"; }
+"$python" "$repo/scripts/render_street_pairs.py" "$work/textures.safetensors" --output "$work/street" \
+  --scenes 2 --views 4 --size 160x128 --min-overlap 0.05 > "$work/render.log" 2>&1 ||
+  { cat "$work/render.log"; fail "render_street_pairs.py failed"; }
+"$rcm" pack --depth-pairs "$work/street/pairs.txt" --output "$work/gpu/depth/street.safetensors" \
+  > "$work/street_pack.log" 2>&1 || { cat "$work/street_pack.log"; fail "packing the rendered pairs failed"; }
+
 export RCM_BIN="$rcm" RCM_SHARED_DIR="$shared" RCM_GPU_DIR="$work/gpu"
 log="$work/prepare.log"
 RCM_GPU_PART_BYTES=150000 bash "$repo/scripts/gpu_prepare.sh" "$work/photos" > "$log" 2>&1 ||
@@ -58,7 +71,7 @@ show() { cat "$work/train_stdout.log"; fail "$*"; }
 
 # The command: the recipe's flags exactly, then the machine's settings.
 RCM_RECIPE_PHOTOS="$work/gpu/photos.pack.safetensors" RCM_RECIPE_BASE="$work/gpu/magicpoint_coco_s2.safetensors"
-RCM_RECIPE_INIT=models/rcm.safetensors
+RCM_RECIPE_INIT=models/rcm.safetensors RCM_RECIPE_DEPTH_PACKS="$work/gpu/depth/street.safetensors"
 # shellcheck source=scripts/gpu_recipe.sh
 source "$repo/scripts/gpu_recipe.sh"
 grep -qF -- "gpu_train: $rcm train ${RCM_RECIPE_FLAGS[*]} --output $run --resume --device cpu --batch 2 --steps 2 " "$log" ||
@@ -69,6 +82,7 @@ line=$(grep -m1 "^rcm train: rcm, " "$log") || show "no 'rcm train: rcm, ...' li
 [[ "$line" =~ ,\ ([0-9]+)x([0-9]+),\ scale ]] || show "no pair size in: $line"
 test $((BASH_REMATCH[1] * BASH_REMATCH[2])) -ge $((512 * 384)) || show "pairs of ${BASH_REMATCH[1]}x${BASH_REMATCH[2]}, below 512x384"
 [[ "$line" == *"4 train / 2 val photos"* ]] || show "not the 4 train + 2 val photos: $line"
+[[ "$line" == *"mixed: 0.30 of depth pairs: "*"street.safetensors"* ]] || show "not 30 % depth pairs from the rendered pack: $line"
 grep -q '"init_weights": "models/rcm.safetensors"' "$run/run.json" || show "the run does not start from models/rcm.safetensors"
 grep -q '"variant": "rcm"' "$run/run.json" || show "the run is not RCM"
 grep -q "rcm train: step 2/2, checkpoint " "$log" || show "the two steps did not run"

@@ -4,25 +4,27 @@
 # scripts/check_gpu_recipe.sh, its CI check (ctest tools/rcm_gpu_recipe_cpu_steps),
 # so that the check runs the flags the burst runs.
 #
-# The flags are those of `pairs10`, the last sitting in the shipped weights
-# (models/HISTORY.md, "bf16 training steps" and "Runs"): models/rcm.safetensors
-# is 0.5 * `pairs8` step 1201 + 0.5 * `pairs10` step 1100 (WiSE-FT), with the
-# zoom gap and source offset added to its metadata since. `pairs10` fine-tuned
-# the fourth model; the burst fine-tunes the shipped model, as `pairs12` did
-# (`pairs10`'s command from the fifth model's tensors). The mix is theirs:
-# synthetic homography pairs from the photos of ../shared/data/train_photos
-# only (the shipped RCM saw no depth pairs: `pairs9` and `pairs11`, which
-# mixed them in, were not picked). History's command line:
+# The flags are those of `pairs13`, the last sitting in the shipped weights
+# (models/HISTORY.md, "Building pairs in training"): models/rcm.safetensors is
+# 0.5 * the eighth model + 0.5 * `pairs13` step 1100 (WiSE-FT). `pairs13` is
+# `pairs10`'s command (homography pairs to 6x, bf16, 512x384) from the shipped
+# weights with 30 % depth pairs of streets: the rendered street pack
+# (scripts/render_street_pairs.py) and lund's training views
+# (scripts/make_building_packs.sh). History's command line:
 #   rcm train --init models/rcm.safetensors --init-extractor magicpoint_coco_s2.safetensors
 #     --photos pack_1024.safetensors --size 512x384 --batch 1 --lr 5e-5 --warmup 20
 #     --final-lr-ratio 0.2 --steps 1100 --max-keypoints 512 --pad-keypoints 512 --max-scale 6
 #     --seed 41 --coarse-log-unclamped --checkpoint-every 550 --validate-every 550
-#     --validation-pairs 12 --threads 2 --workers 1 --precision bf16
+#     --validation-pairs 12 --precision bf16 --depth-pack street.safetensors
+#     --depth-pack lund_train.safetensors --depth-share 0.3 --depth-max-side 512
+# The depth packs are the caller's (RCM_RECIPE_DEPTH_PACKS): without them the
+# flags are `pairs10`'s, homography pairs only.
 #
 # Set before sourcing:
 #   RCM_RECIPE_PHOTOS  the photo pack (rcm pack; the sitting's was --max-side 1024)
 #   RCM_RECIPE_BASE    the frozen base, magicpoint_coco_s2.safetensors
 #   RCM_RECIPE_INIT    the start (default models/rcm.safetensors, the shipped weights)
+#   RCM_RECIPE_DEPTH_PACKS  depth packs, space-separated (optional: the 30 % building pairs)
 # Defines the bash array RCM_RECIPE_FLAGS. The machine's settings (--output,
 # --device, --threads, --workers, --max-seconds, --export-f16, a larger
 # --batch on a GPU, fewer --steps in a check) are the caller's: given after
@@ -38,3 +40,7 @@ RCM_RECIPE_FLAGS=(
   --max-keypoints 512 --pad-keypoints 512 --max-scale 6 --seed 41 --coarse-log-unclamped
   --checkpoint-every 550 --validate-every 550 --validation-pairs 12 --precision bf16
 )
+for depth_pack in ${RCM_RECIPE_DEPTH_PACKS:-}; do RCM_RECIPE_FLAGS+=(--depth-pack "$depth_pack"); done
+if [ -n "${RCM_RECIPE_DEPTH_PACKS:-}" ]; then
+  RCM_RECIPE_FLAGS+=(--depth-share 0.3 --depth-max-side 512)
+fi

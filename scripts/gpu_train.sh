@@ -2,12 +2,17 @@
 # The GPU burst. Run ON THE GPU MACHINE (PyTorch with its C++ LibTorch and
 # CUDA, no OpenCV): builds the OpenCV-free core and `rcm train` against
 # PyTorch's LibTorch, then trains the shipped RCM model's recipe
-# (scripts/gpu_recipe.sh: `pairs10`'s flags, homography pairs to 6x at
-# 512x384, bf16 steps) from the shipped weights, models/rcm.safetensors, for
+# (scripts/gpu_recipe.sh: `pairs13`'s flags, homography pairs to 6x at
+# 512x384 and 30 % depth pairs, bf16 steps) from the shipped weights, models/rcm.safetensors, for
 # a fixed wall-clock budget, with more pairs per step than the CPU sitting.
 #   RCM_GPU_BUDGET_S=540 OUT=/some/dir bash scripts/gpu_train.sh [extra rcm train flags]
 # Needs $RCM_GPU_DIR (default .cache/gpu) from scripts/gpu_prepare.sh, carried
-# as its carry_plan.txt says. Brings back in $OUT: the F16 weights
+# as its carry_plan.txt says. Depth packs in $RCM_GPU_DIR/depth/*.safetensors
+# are mixed in as the shipped recipe mixes its building pairs (30 %); the
+# sitting's own packs (643 + 122 MB) are beyond a carry of 64 MiB (about 20 MiB
+# of a call is left beside the tree), so carry a small rendered one
+# (render_street_pairs.py --scenes 2: about ten pairs, 2 MB each) or train
+# homography pairs only. Brings back in $OUT: the F16 weights
 # (model_f16.safetensors; cut into .partNN files of at most 15 MiB with its
 # .sha256 when larger, as the device tool brings back no bigger file: join
 # them with `cat model_f16.safetensors.part* > model_f16.safetensors`),
@@ -16,7 +21,7 @@
 # it by the rule (models/MODEL_CARD.md, "Choosing a model"):
 #   rcm export --weights model_f16.safetensors --interpolate-from models/rcm.safetensors
 #     --alpha 0.5 --match-threshold 0.2 --max-fine-std 0.65 --zoom-gap 1.8
-#     --source-offset 0.11,-0.42 --output candidate.safetensors
+#     --source-offset 0.11,-0.42 --epipolar-band 8 --output candidate.safetensors
 # The run folder, RCM_GPU_RUN_DIR (default .cache/gpu_run: ignored, so a warm
 # machine keeps it between calls, where $OUT is emptied), is resumed when it
 # holds a run (the budget then adds to it; `rcm train --resume` with the same
@@ -78,6 +83,16 @@ left=$((budget - (built - start)))
 test "$left" -ge 60 || { echo "gpu_train: the build took $((built - start)) s of the $budget s budget; no time left to train" >&2; exit 1; }
 echo "gpu_train: ready in $((built - start)) s; training for $left s"
 RCM_RECIPE_PHOTOS="$pack" RCM_RECIPE_BASE="$base" RCM_RECIPE_INIT="$init"
+# The shipped mix's 30 % building pairs: the depth packs in $gpu/depth, if any.
+RCM_RECIPE_DEPTH_PACKS=""
+for f in "$gpu"/depth/*.safetensors; do
+  if [ -f "$f" ]; then RCM_RECIPE_DEPTH_PACKS+="${RCM_RECIPE_DEPTH_PACKS:+ }$f"; fi
+done
+if [ -n "$RCM_RECIPE_DEPTH_PACKS" ]; then
+  echo "gpu_train: depth pairs (30 %) from $RCM_RECIPE_DEPTH_PACKS"
+else
+  echo "gpu_train: no depth packs in $gpu/depth: homography pairs only (the shipped model's mix adds 30 % building pairs)"
+fi
 # shellcheck source=scripts/gpu_recipe.sh
 source scripts/gpu_recipe.sh
 steps=()
