@@ -33,7 +33,7 @@ def main():
     data = [l for l in lines if not l.startswith("#")]
     kept_ids, out = set(), []
     i = 0
-    while i + 1 < len(data) + 1 and i < len(data):
+    while i < len(data):
         head = data[i]
         if not head.strip():
             i += 1
