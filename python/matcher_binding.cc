@@ -118,13 +118,12 @@ PyMatches ToPython(const Matches& m) {
 MatcherOptions MakeOptions(const std::string& method, std::optional<std::string> weights,
                            int max_keypoints, std::optional<float> match_threshold,
                            std::optional<int> resize, const std::string& device,
-                           std::optional<int> threads, const std::string& precision = "fp32",
-                           std::optional<float> max_fine_std = std::nullopt,
-                           std::optional<std::string> scale_search = std::nullopt,
-                           int scale_search_below = 0,
-                           std::optional<float> zoom_gap = std::nullopt,
-                           std::optional<std::array<float, 2>> source_offset = std::nullopt,
-                           std::optional<float> epipolar_band = std::nullopt) {
+                           std::optional<int> threads, const std::string& precision,
+                           std::optional<float> max_fine_std,
+                           std::optional<std::string> scale_search, int scale_search_below,
+                           std::optional<float> zoom_gap,
+                           std::optional<std::array<float, 2>> source_offset,
+                           std::optional<float> epipolar_band) {
   MatcherOptions o;
   o.max_fine_std = max_fine_std;
   o.epipolar_band = epipolar_band;

@@ -1,6 +1,8 @@
 // `import rcm`: the C++ engine for numpy users (issue 11). A thin pybind11
 // layer over the library's own calls: CreateMatcher (the matcher `rcm match`
-// builds), EvaluateHomography / EvaluatePose (what `rcm eval` runs). Links
+// builds; rcm.Matcher in matcher_binding.cc), EvaluateHomography /
+// EvaluatePose (what `rcm eval` runs), rcm sfm (here), rcm localize
+// (localize_binding.cc). Links
 // LibTorch's C++ library, so no PyTorch is needed at run time.
 //
 // Errors: missing files raise FileNotFoundError, bad arguments and arrays of
@@ -11,9 +13,6 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
-#include <array>
-#include <cmath>
-#include <cstring>
 #include <iostream>
 #include <filesystem>
 #include <iterator>
@@ -30,9 +29,7 @@
 #include "rcm/sfm/sfm_shards.h"
 #include "rcm/matching/image_set_matcher.h"
 #include "rcm/sfm/sfm_evaluation.h"
-#include "rcm/io/image.h"
 #include "rcm/matching/matcher.h"
-#include "rcm/matching/scale_search.h"
 #include "rcm/model/kernel_cache.h"
 #include "rcm/util/check.h"
 #include "rcm/util/malloc_tuning.h"

@@ -89,7 +89,7 @@ class Quad:
 
 
 def facade_texture(rng, facades):
-    """A facade photo, cropped to its lower 80-100 % (less sky) and contrast-stretched a little."""
+    """A facade photo, cropped to its lower 80-100 % (less sky)."""
     img = facades[rng.integers(len(facades))]
     h = img.shape[0]
     top = int(rng.uniform(0.0, 0.2) * h)
