@@ -10,7 +10,7 @@
 #include <opencv2/core.hpp>
 
 #include "rcm/geometry/pose_error.h"
-#include "rcm/localization/localizer.h"
+#include "rcm/localization/localization_results.h"
 #include "rcm/sfm/colmap_model.h"
 #include "rcm/sfm/sfm_evaluation.h"
 #include "rcm/util/check.h"

@@ -17,7 +17,7 @@
 // RESULTS is hloc's results file (NAME QW QX QY QZ TX TY TZ, world to
 // camera); RESULTS.log.jsonl holds one record per query (retrieved images,
 // matches, correspondences, inliers, time, or the reason it failed) and is
-// what --resume continues from. A query that fails (unreadable, no
+// what --resume continues from (both: localization_results.h). A query that fails (unreadable, no
 // intrinsics, too few inliers) fails alone.
 #pragma once
 
@@ -29,6 +29,7 @@
 
 #include "rcm/geometry/absolute_pose.h"
 #include "rcm/geometry/pose_refinement.h"
+#include "rcm/localization/localization_results.h"
 #include "rcm/localization/retrieval.h"
 #include "rcm/matching/match_refinement.h"
 #include "rcm/matching/matcher.h"
@@ -140,53 +141,6 @@ struct LocalizeOptions {
   void Check() const;
 };
 
-struct QueryLocalization {
-  std::string name;
-  bool localized = false;
-  std::string failure;  // why not, when !localized
-  CameraPose pose;      // world to camera, when localized
-  std::vector<std::string> retrieved;
-  int64_t matches = 0, correspondences = 0, refined = 0;
-  int inliers = 0;
-  // With pose_refinement "views": the map images and 2D-2D pairs the
-  // refinement used (0 when it kept PnP's pose).
-  int refinement_views = 0, refinement_pairs = 0;
-  // Retrieved map images whose match with the query kept the overlap zoom's pass.
-  int zoomed = 0;
-  double seconds = 0;
-  // Where those seconds went (the log's "stages"); what is left is reading
-  // the query's photo and camera, and building the matcher and the
-  // retrieval's index at the first query.
-  struct Stages {
-    // The retrieval's descriptor of the query (and of the map images at the
-    // first query).
-    double retrieval = 0;
-    // The matcher's per-image work (RCM: the extractor) on the query and on
-    // the retrieved map images not in its cache.
-    double extraction = 0;
-    // The per-pair part of the matching (RCM: switcher, attention,
-    // assignment, fine stage, and the overlap zoom's passes).
-    double matching = 0;
-    // The query points aligned at full resolution (refine lk).
-    double alignment = 0;
-    // Undistortion, PnP's LO-RANSAC and the refinement on the map's cameras.
-    double pose = 0;
-
-    // Each stage's seconds added (two attempts, or the queries of a run).
-    Stages& operator+=(const Stages& o) {
-      retrieval += o.retrieval, extraction += o.extraction, matching += o.matching;
-      alignment += o.alignment, pose += o.pose;
-      return *this;
-    }
-    double Total() const { return retrieval + extraction + matching + alignment + pose; }
-  } stages;
-  // Matched again at the photos' own size after failing at match_long_side
-  // (retry_full_size); first_failure says why the first attempt failed.
-  bool retried_full_size = false;
-  std::string first_failure;
-  bool resumed = false;  // taken from the log of an earlier run
-};
-
 struct LocalizeResult {
   std::vector<QueryLocalization> queries;  // in the order of the queries
   int localized = 0;
@@ -200,14 +154,5 @@ struct LocalizeResult {
 // pairs file (naming the line), a pairs file naming a map image the map lacks
 // or a query not among the queries, or output files in the way.
 LocalizeResult Localize(const LocalizeOptions& options);
-
-// hloc's results file: "NAME QW QX QY QZ TX TY TZ" per localised query.
-struct LocalizedQuery {
-  std::string name;
-  CameraPose pose;
-};
-// Throws rcm::Error naming the file and line: a missing file, a line without
-// 8 fields, a non-number, a zero quaternion, a repeated name.
-std::vector<LocalizedQuery> ReadLocalizationResults(const std::filesystem::path& path);
 
 }  // namespace rcm

@@ -195,18 +195,6 @@ class ResultsTest : public testing::TempDirTest {
   }
 };
 
-TEST_F(ResultsTest, BadLinesAreRefusedWithTheirNumber) {
-  ExpectError([&] { ReadLocalizationResults(Write("r.txt", "a.png 1 0 0 0 1 2\n")); },
-              "line 1: expected NAME QW QX QY QZ TX TY TZ, got 7 fields");
-  ExpectError([&] { ReadLocalizationResults(Write("r.txt", "# c\na.png 1 0 0 0 1 2 x\n")); },
-              "line 2: 'x' is not a finite number");
-  ExpectError([&] { ReadLocalizationResults(Write("r.txt", "a.png 0 0 0 0 1 2 3\n")); },
-              "line 1: zero quaternion");
-  ExpectError([&] {
-    ReadLocalizationResults(Write("r.txt", "a.png 1 0 0 0 1 2 3\na.png 1 0 0 0 1 2 3\n"));
-  }, "line 2: query a.png is listed twice");
-}
-
 // Ground truth of four cameras; results for q1..q3 off by known amounts.
 TEST_F(ResultsTest, RecallAndMediansAgainstGroundTruth) {
   const std::string gt = Write("gt.txt",
