@@ -69,7 +69,7 @@ def write_depth(path, depth):
 class Quad:
     """A textured rectangle: origin + a*u + b*v, (a, b) in [0, 1]^2, texture tiled tiles_u x tiles_v."""
 
-    def __init__(self, origin, u, v, texture, tiles_u=1.0, tiles_v=1.0, shade=1.0):
+    def __init__(self, origin, u, v, texture, tiles_u=1.0, tiles_v=1.0, shade=1.0, pyramids=None):
         self.o = np.asarray(origin, np.float64)
         self.u = np.asarray(u, np.float64)
         self.v = np.asarray(v, np.float64)
@@ -83,9 +83,18 @@ class Quad:
         gi = np.linalg.inv(g)
         self.du = gi[0, 0] * self.u + gi[0, 1] * self.v
         self.dv = gi[1, 0] * self.u + gi[1, 1] * self.v
-        self.pyramid = [texture.astype(np.float32)]
-        while min(self.pyramid[-1].shape) > 16:
-            self.pyramid.append(cv2.pyrDown(self.pyramid[-1]))
+        self.pyramid = mip_pyramid(texture, {} if pyramids is None else pyramids)
+
+
+def mip_pyramid(texture, pyramids):
+    """The texture's mip levels, built once per texture array of a scene (the same front repeats along a row)."""
+    key = id(texture)
+    if key not in pyramids:
+        levels = [texture.astype(np.float32)]
+        while min(levels[-1].shape) > 16:
+            levels.append(cv2.pyrDown(levels[-1]))
+        pyramids[key] = (texture, levels)  # the texture kept too, so that its id is not reused
+    return pyramids[key][1]
 
 
 def facade_texture(rng, facades):
@@ -99,6 +108,7 @@ def facade_texture(rng, facades):
 def make_scene(rng, facades, others):
     """A street or a courtyard as quads; world y points down, the ground at y = 0, the street along +z."""
     quads = []
+    pyramids = {}
     kind = "street" if rng.random() < 0.7 else "courtyard"
     width = rng.uniform(8.0, 16.0)  # between the two rows of fronts
     length = rng.uniform(40.0, 80.0) if kind == "street" else rng.uniform(14.0, 30.0)
@@ -120,16 +130,16 @@ def make_scene(rng, facades, others):
             th, tw = texture.shape
             tiles_v = tiles * house_h / house_w * tw / th  # keep the photo's aspect
             if sx < 0:
-                quads.append(Quad([x, -house_h, z], [0, 0, house_w], [0, house_h, 0], texture, tiles, tiles_v, sun[side]))
+                quads.append(Quad([x, -house_h, z], [0, 0, house_w], [0, house_h, 0], texture, tiles, tiles_v, sun[side], pyramids=pyramids))
             else:
-                quads.append(Quad([x, -house_h, z + house_w], [0, 0, -house_w], [0, house_h, 0], texture, tiles, tiles_v, sun[side]))
+                quads.append(Quad([x, -house_h, z + house_w], [0, 0, -house_w], [0, house_h, 0], texture, tiles, tiles_v, sun[side], pyramids=pyramids))
             # The side wall toward the street where the next house stands further out or in.
             side_tex = facade_texture(rng, facades)
             depth_wall = 1.5
             if sx < 0:
-                quads.append(Quad([x - depth_wall, -house_h, z + house_w], [depth_wall, 0, 0], [0, house_h, 0], side_tex, 1, 1, 0.7 * sun[side]))
+                quads.append(Quad([x - depth_wall, -house_h, z + house_w], [depth_wall, 0, 0], [0, house_h, 0], side_tex, 1, 1, 0.7 * sun[side], pyramids=pyramids))
             else:
-                quads.append(Quad([x + depth_wall, -house_h, z], [-depth_wall, 0, 0], [0, house_h, 0], side_tex, 1, 1, 0.7 * sun[side]))
+                quads.append(Quad([x + depth_wall, -house_h, z], [-depth_wall, 0, 0], [0, house_h, 0], side_tex, 1, 1, 0.7 * sun[side], pyramids=pyramids))
             z += house_w
     if kind == "courtyard":
         for zw, sign in ((length, 1.0), (-2.0, -1.0)):
@@ -139,7 +149,7 @@ def make_scene(rng, facades, others):
             u = [width + 4, 0, 0] if sign > 0 else [-(width + 4), 0, 0]
             tiles = max(1.0, round((width + 4) / rng.uniform(5.0, 9.0)))
             th, tw = texture.shape
-            quads.append(Quad(o, u, [0, h, 0], texture, tiles, tiles * h / (width + 4) * tw / th, rng.uniform(0.6, 1.0)))
+            quads.append(Quad(o, u, [0, h, 0], texture, tiles, tiles * h / (width + 4) * tw / th, rng.uniform(0.6, 1.0), pyramids=pyramids))
     return quads, width, length, kind
 
 
