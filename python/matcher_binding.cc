@@ -123,10 +123,12 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
                            std::optional<std::string> scale_search, int scale_search_below,
                            std::optional<float> zoom_gap,
                            std::optional<std::array<float, 2>> source_offset,
-                           std::optional<float> epipolar_band) {
+                           std::optional<float> epipolar_band,
+                           std::optional<float> peak_ratio) {
   MatcherOptions o;
   o.max_fine_std = max_fine_std;
   o.epipolar_band = epipolar_band;
+  o.peak_ratio = peak_ratio;
   o.zoom_gap = zoom_gap;
   o.source_offset = source_offset;
   if (scale_search) {
@@ -235,11 +237,11 @@ void DefMatcherClasses(py::module_& m) {
                        std::optional<float> max_fine_std, std::optional<std::string> scale_search,
                        int scale_search_below, std::optional<float> zoom_gap,
                        std::optional<std::array<float, 2>> source_offset,
-                       std::optional<float> epipolar_band) {
+                       std::optional<float> epipolar_band, std::optional<float> peak_ratio) {
              return std::make_unique<PyMatcher>(MakeOptions(
                  method, weights, max_keypoints, match_threshold, resize, device, threads,
                  precision, max_fine_std, scale_search, scale_search_below, zoom_gap,
-                 source_offset, epipolar_band));
+                 source_offset, epipolar_band, peak_ratio));
            }),
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
            py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
@@ -247,7 +249,7 @@ void DefMatcherClasses(py::module_& m) {
            py::arg("precision") = "fp32", py::arg("max_fine_std") = py::none(),
            py::arg("scale_search") = py::none(), py::arg("scale_search_below") = 0,
            py::arg("zoom_gap") = py::none(), py::arg("source_offset") = py::none(),
-           py::arg("epipolar_band") = py::none())
+           py::arg("epipolar_band") = py::none(), py::arg("peak_ratio") = py::none())
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
@@ -278,6 +280,10 @@ void DefMatcherClasses(py::module_& m) {
           "epipolar_band", [](const PyMatcher& p) { return p.options().epipolar_band; },
           "The epipolar-guided pass's band given, network px (epipolar_band=8 as rcm match "
           "--epipolar-band 8; 0: off), or None: the weights' own setting")
+      .def_property_readonly(
+          "peak_ratio", [](const PyMatcher& p) { return p.options().peak_ratio; },
+          "The assignment's ratio test given (peak_ratio=0.8 as rcm match --peak-ratio 0.8; "
+          "1: off), or None: the weights' own setting")
       .def("__repr__", [](const PyMatcher& p) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
                (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";

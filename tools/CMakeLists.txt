@@ -91,6 +91,8 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
                COMMAND match --method sift --scale-search 2 --pairs p.txt --images . --output-dir x)
   rcm_cli_test(bad_zoom_gap 1 "rcm: error: .*zoom_gap \\(--zoom-gap\\) must be 0 \\(off\\) or > 1, got 0\\.5"
                COMMAND match --method sift --zoom-gap 0.5 a.png b.png)
+  rcm_cli_test(bad_peak_ratio 1 "rcm: error: .*peak_ratio \\(--peak-ratio\\) must be in \\(0, 1\\] \\(1: off\\), got 0"
+               COMMAND match --method sift --peak-ratio 0 a.png b.png)
   rcm_cli_test(bad_source_offset nonzero "--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\) or 'none', got '2,0'"
                COMMAND match --method sift --source-offset 2,0 a.png b.png)
   rcm_cli_test(zoom_gap_with_pairs 1 "rcm: error: .*--zoom-gap with --pairs runs with rcm and rcm-lite only, not sift"

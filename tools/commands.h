@@ -46,7 +46,9 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher);
 // Adds `--zoom-gap G` alone (matcher->zoom_gap): AddScaleSearchOption's and
 // AddImageSetMatcherFlags' (defined in tools/match_command.cc).
 void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher);
-// Adds --epipolar-band (MatcherOptions::epipolar_band); defined in tools/match_command.cc.
+// Adds --epipolar-band (MatcherOptions::epipolar_band) and --peak-ratio
+// (MatcherOptions::peak_ratio), RCM's test-time passes and filters on the
+// assignment; defined in tools/match_command.cc.
 void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher);
 
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
@@ -58,8 +60,8 @@ void AddPrecisionOption(CLI::App* cmd, Precision* precision);
 // Adds the matcher flags of the commands that match image sets (`rcm sfm`,
 // `rcm localize`): --weights, --resize (written to *resize, parsed by the
 // caller with ParseResize), --max-keypoints, --match-threshold,
-// --max-fine-std, --precision, --zoom-gap and --max-features, into *matcher (defined in
-// tools/match_command.cc).
+// --max-fine-std, --precision, --zoom-gap, --epipolar-band, --peak-ratio and
+// --max-features, into *matcher (defined in tools/match_command.cc).
 void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string* resize);
 
 // A subcommand's name and its line in `rcm --help`.

@@ -44,6 +44,10 @@ struct ExportOptions {
   // epipolar-guided pass every RCM matcher runs with these weights unless
   // told otherwise (MatcherOptions::epipolar_band). Unset: as match_threshold.
   std::optional<float> epipolar_band;
+  // Stored as the metadata's peak_ratio (kPeakRatioKey): the assignment's
+  // ratio test every RCM matcher applies with these weights unless told
+  // otherwise (MatcherOptions::peak_ratio). Unset: as match_threshold.
+  std::optional<float> peak_ratio;
   // Stored as the metadata's source_offset (kSourceOffsetKey), "EVEN,ODD":
   // the source offset every RCM matcher applies with these weights unless
   // told otherwise (MatcherOptions::source_offset). Unset: as match_threshold.
@@ -110,6 +114,7 @@ void RunExport(const ExportOptions& o) {
   store(kMaxFineStdKey, o.max_fine_std);
   store(kZoomGapKey, o.zoom_gap);
   store(kEpipolarBandKey, o.epipolar_band);
+  store(kPeakRatioKey, o.peak_ratio);
   if (!o.source_offset.empty()) {
     const std::optional<std::array<float, 2>> offset = ParseSourceOffset(o.source_offset);
     if (!offset) {
@@ -136,7 +141,7 @@ void RunExport(const ExportOptions& o) {
             << mix << named(kMatchThresholdKey, "match threshold")
             << named(kMaxFineStdKey, "max fine std") << named(kZoomGapKey, "zoom gap")
             << named(kSourceOffsetKey, "source offset")
-            << named(kEpipolarBandKey, "epipolar band")
+            << named(kEpipolarBandKey, "epipolar band") << named(kPeakRatioKey, "peak ratio")
             << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
             << " MB)" << std::endl;
 }
@@ -171,6 +176,12 @@ void AddExportCommand(CLI::App& app) {
          "--epipolar-band, network px), stored in their metadata: every RCM matcher runs it "
          "unless given --epipolar-band (0: off)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option_function<float>(
+         "--peak-ratio", [o](float r) { o->peak_ratio = r; },
+         "the assignment's ratio test these weights are validated with (rcm match "
+         "--peak-ratio), stored in their metadata: every RCM matcher applies it unless given "
+         "--peak-ratio (1: off)")
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--source-offset", o->source_offset,
                   "EVEN,ODD: the source offset these weights are calibrated for (rcm match "
                   "--source-offset; scripts/measure_source_offset.py measures it), stored in "

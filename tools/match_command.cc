@@ -91,6 +91,12 @@ void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher) {
          "assigned again among the target cells within this many network pixels of its "
          "epipolar line (default: the weights' setting, else off; 0: off)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option_function<float>(
+         "--peak-ratio", [matcher](float r) { matcher->peak_ratio = r; },
+         "RCM: the assignment's ratio test: drop a match when a target cell more than one cell "
+         "from its best holds more than this share of the best's probability (default: the "
+         "weights' setting, else 1 = off)")
+      ->check(CLI::Range(0.0, 1.0));
 }
 
 void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher) {

@@ -84,6 +84,16 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                FILES ${base_out}/banded.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/banded.safetensors --epipolar-band 12 --force)
+  # And the assignment's ratio test, in (0, 1].
+  rcm_cli_test(export_peak_ratio 0
+               "rcm export: rcm weights \\(step [0-9]+, .*epipolar band 8, peak ratio 0\\.5\\)"
+               FILES ${base_out}/ratio.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/ratio.safetensors --peak-ratio 0.5 --force)
+  rcm_cli_test(export_bad_peak_ratio 1
+               "rcm: error: .*metadata \"peak_ratio\" must be a number in \\(0, 1\\] \\(1: off\\), got \"0\""
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/never_ratio.safetensors --peak-ratio 0)
   rcm_cli_test(export_bad_source_offset 1
                "rcm: error: .*--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\), got '0\\.25'"
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors

@@ -598,3 +598,20 @@ def test_a_shard_is_matched_in_an_order_that_reuses_the_cache():
     with pytest.raises(RuntimeError, match=r"shard 1: pair \(0, 9\) is outside the 4 images"):
         matcher.match(1, [(2, 3), (0, 9)])
     assert matcher.match(2, [(2, 3)])["extractions"] == 0  # nothing was matched: still cached
+
+
+@needs_samples
+def test_peak_ratio_equals_the_cli(tmp_path):
+    # The assignment's ratio test, as rcm match --peak-ratio: fewer matches
+    # at 0.5; the shipped weights carry none (None: the weights' own, off).
+    kw = dict(resize=320, threads=2)
+    m = rcm.Matcher(**kw, peak_ratio=0.5).match(GRAF1, GRAF3)
+    cli, _ = cli_matches(tmp_path, GRAF1, GRAF3, "--resize", "320", "--threads", "2",
+                         "--peak-ratio", "0.5")
+    assert len(m) > 10 and len(m) == len(cli)
+    np.testing.assert_allclose(m.points1, cli[:, 2:4], atol=1e-3)
+    assert len(m) < len(rcm.Matcher(**kw).match(GRAF1, GRAF3))
+    assert rcm.Matcher().peak_ratio is None
+    assert rcm.Matcher(peak_ratio=0.5).peak_ratio == 0.5
+    with pytest.raises(ValueError, match="peak_ratio"):
+        rcm.Matcher(peak_ratio=0)

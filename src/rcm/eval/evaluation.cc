@@ -180,6 +180,7 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     // Only when set (unset: the weights' own setting, which the weights name).
     if (row.options.zoom_gap) s << " zoom_gap=" << *row.options.zoom_gap;
     if (row.options.epipolar_band) s << " epipolar_band=" << *row.options.epipolar_band;
+    if (row.options.peak_ratio) s << " peak_ratio=" << *row.options.peak_ratio;
     if (row.options.source_offset) {
       s << " source_offset=" << (*row.options.source_offset)[0] << ","
         << (*row.options.source_offset)[1];

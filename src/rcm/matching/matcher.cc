@@ -132,6 +132,10 @@ void MatcherOptions::Check() const {
     RCM_THROW("MatcherOptions.epipolar_band (--epipolar-band) must be >= 0 px (0: off), got ",
               *epipolar_band);
   }
+  if (peak_ratio && !(*peak_ratio > 0.f && *peak_ratio <= 1.f)) {
+    RCM_THROW("MatcherOptions.peak_ratio (--peak-ratio) must be in (0, 1] (1: off), got ",
+              *peak_ratio);
+  }
   if (zoom_gap && !(*zoom_gap == 0.f || (std::isfinite(*zoom_gap) && *zoom_gap > 1.f))) {
     RCM_THROW("MatcherOptions.zoom_gap (--zoom-gap) must be 0 (off) or > 1, got ", *zoom_gap);
   }

@@ -114,6 +114,13 @@ struct MatcherOptions {
   // reused). 0: off. Unset: the weights' own setting (their metadata,
   // "epipolar_band"), else off. Not with given source keypoints.
   std::optional<float> epipolar_band;
+  // RCM: the assignment's ratio test (InferenceOptions::peak_ratio; a
+  // test-time filter, not the paper's): a coarse match is dropped when a
+  // target cell more than one cell from its best holds more than this share
+  // of the best's probability, in every pass (the guided pass's rivals are
+  // the cells along the line). In (0, 1]; 1: off. Unset: the weights' own
+  // setting (their metadata, "peak_ratio"), else off.
+  std::optional<float> peak_ratio;
   // RCM: the source offset {even, odd} in pixels, added to each source
   // point (and detected keypoint) by the parity of its network pixel, x and
   // y alike. Why: the fine stage reads the source at its stride-2 cell, so

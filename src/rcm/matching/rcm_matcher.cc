@@ -164,6 +164,7 @@ class RcmMatcher : public Matcher {
         options.source_offset.value_or(calibrated.source_offset.value_or(SourceOffset{0.f, 0.f}));
     zoom_gap_ = options.zoom_gap.value_or(calibrated.zoom_gap.value_or(0.f));
     epipolar_band_ = options.epipolar_band.value_or(calibrated.epipolar_band.value_or(0.f));
+    inference_.peak_ratio = options.peak_ratio.value_or(calibrated.peak_ratio.value_or(1.f));
     inference_.keypoint_threshold = options.keypoint_threshold;
     inference_.SetPrecision(options.precision);
     RCM_CHECK(options.precision == Precision::kFloat32 || device_.is_cpu(),
@@ -249,6 +250,7 @@ class RcmImageSetMatcher : public ImageSetMatcher {
       plain.max_fine_std = matcher_.max_fine_std();
       plain.source_offset = matcher_.source_offset();
       plain.epipolar_band = matcher_.epipolar_band();
+      plain.peak_ratio = matcher_.inference().peak_ratio;
       zoom_matcher_ = std::make_unique<RcmMatcher>(plain, matcher_.model());
     }
   }

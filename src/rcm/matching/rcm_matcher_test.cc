@@ -173,6 +173,47 @@ TEST_F(ShippedRcmGrafTest, EpipolarBandKeepsEveryMatchNearTheFirstPassesLines) {
             std::string::npos);
 }
 
+// The assignment's ratio test (MatcherOptions::peak_ratio) on the shipped
+// model and graf 1 -> 3 at 320 px, without the guided pass: 1 keeps the
+// plain matches; a smaller ratio keeps fewer, each one of the plain matches
+// (the fine stage refines each match on its own windows).
+TEST_F(ShippedRcmGrafTest, PeakRatioKeepsASubsetOfThePlainMatches) {
+  cv::resize(a, a, cv::Size(320, 256), 0, 0, cv::INTER_AREA);
+  cv::resize(b, b, cv::Size(320, 256), 0, 0, cv::INTER_AREA);
+  MatcherOptions o;
+  o.weights = weights;
+  o.epipolar_band = 0.f;
+  o.zoom_gap = 0.f;
+  const Matches plain = CreateRcmMatcher(o)->Match(a, b);
+  ASSERT_GT(plain.size(), 50u);
+  o.peak_ratio = 1.f;
+  const Matches off = CreateRcmMatcher(o)->Match(a, b);
+  ASSERT_EQ(off.size(), plain.size());
+  EXPECT_EQ(off.points1.back().x, plain.points1.back().x);
+  o.peak_ratio = 0.5f;
+  const Matches half = CreateRcmMatcher(o)->Match(a, b);
+  EXPECT_LT(half.size(), plain.size());
+  EXPECT_GT(half.size(), 0u);
+  size_t found = 0;
+  for (size_t i = 0; i < half.size(); ++i) {
+    for (size_t k = 0; k < plain.size(); ++k) {
+      if (std::abs(plain.points0[k].x - half.points0[i].x) < 1e-3f &&
+          std::abs(plain.points0[k].y - half.points0[i].y) < 1e-3f &&
+          std::abs(plain.points1[k].x - half.points1[i].x) < 1e-2f &&
+          std::abs(plain.points1[k].y - half.points1[i].y) < 1e-2f) {
+        ++found;
+        break;
+      }
+    }
+  }
+  EXPECT_EQ(found, half.size());
+  std::cout << "graf 1->3 at 320 px: " << plain.size() << " matches, " << half.size()
+            << " at peak ratio 0.5\n";
+  o.peak_ratio = 0.f;
+  EXPECT_NE(ErrorOf([&] { o.Check(); }).find("peak_ratio (--peak-ratio) must be in (0, 1]"),
+            std::string::npos);
+}
+
 class RcmMatcherTest : public ::testing::Test {
  protected:
   void SetUp() override { RCM_REQUIRE_SHARED_DIR(); }

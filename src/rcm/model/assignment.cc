@@ -37,4 +37,17 @@ AssignmentSummary SummarizeAssignment(const torch::Tensor& P) {
   return {std::get<1>(best), std::get<0>(best), P.select(-1, m), P.sum(-1)};
 }
 
+torch::Tensor PassesPeakRatio(const torch::Tensor& P, const torch::Tensor& best_j,
+                              const torch::Tensor& best_p, const torch::Tensor& ids,
+                              int64_t grid_w, float ratio, int radius) {
+  const int64_t m = P.size(1) - 1;
+  const auto cells = torch::arange(m, best_j.options()).unsqueeze(0);  // [1, M]
+  const auto best = best_j.index({ids}).unsqueeze(1);                 // [K, 1]
+  const auto dx = (cells.remainder(grid_w) - best.remainder(grid_w)).abs();
+  const auto dy = (cells.div(grid_w, "floor") - best.div(grid_w, "floor")).abs();
+  const auto near = dx.le(radius).logical_and(dy.le(radius));  // [K, M]
+  const auto rival = P.index({ids}).narrow(1, 0, m).masked_fill(near, 0).amax(1);
+  return rival.le(best_p.index({ids}) * ratio);
+}
+
 }  // namespace rcm

@@ -34,4 +34,14 @@ struct AssignmentSummary {
 };
 AssignmentSummary SummarizeAssignment(const torch::Tensor& P);
 
+// The assignment's ratio test (InferenceOptions::peak_ratio) on the source
+// points `ids` of one pair's P [N, M+1] (the dustbin last, never a rival),
+// whose best cells and probabilities are best_j and best_p [N]: true where
+// the strongest cell more than `radius` cells (Chebyshev distance on the
+// target grid, grid_w cells a row) from the best holds at most `ratio` of
+// the best's probability. [K] booleans for the K ids.
+torch::Tensor PassesPeakRatio(const torch::Tensor& P, const torch::Tensor& best_j,
+                              const torch::Tensor& best_p, const torch::Tensor& ids,
+                              int64_t grid_w, float ratio, int radius);
+
 }  // namespace rcm

@@ -36,6 +36,8 @@ void InferenceOptions::Check() const {
   RCM_CHECK(remove_borders >= 0, "remove_borders must be >= 0, got ", remove_borders);
   RCM_CHECK(match_threshold >= 0 && match_threshold < 1, "match_threshold must be in [0, 1), got ",
             match_threshold);
+  RCM_CHECK(peak_ratio > 0 && peak_ratio <= 1, "peak_ratio must be in (0, 1] (1: off), got ",
+            peak_ratio);
   RCM_CHECK(attention_block_elements >= 0, "attention_block_elements must be >= 0");
   RCM_CHECK(encoder_strip_elements >= 0, "encoder_strip_elements must be >= 0");
 }

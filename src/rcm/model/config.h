@@ -43,6 +43,11 @@ struct ModelConfig {
   int size_multiple() const { return coarse_stride(); }
 };
 
+// Cells within this many (Chebyshev distance on the target grid) of a
+// point's best cell are its own peak for InferenceOptions::peak_ratio: a
+// point near a cell border shares its probability with the neighbours.
+inline constexpr int kPeakRatioRadius = 1;
+
 struct InferenceOptions {
   // Source keypoints kept, by score (2048 at test, 1024 in training).
   int max_keypoints = 2048;
@@ -54,6 +59,13 @@ struct InferenceOptions {
   int remove_borders = 4;
   // Coarse match probability threshold (strict >).
   float match_threshold = 0.2f;
+  // The assignment's ratio test (Lowe's, on probabilities): a match is kept
+  // only if no target cell more than kPeakRatioRadius cells from its best
+  // holds more than this share of the best cell's probability. Repeated
+  // fronts split a point's probability between look-alike cells; the
+  // threshold alone cannot tell them (docs: models/MODEL_CARD.md, "Known
+  // failures"). In (0, 1]; 1: off (the paper).
+  float peak_ratio = 1.f;
   // Overrules the view switcher: image 0 is the source (switched is false;
   // switch_probs still report the switcher). The overlap zoom's second pass
   // keeps its first pass's source so: the switcher, shown a crop enlarged to

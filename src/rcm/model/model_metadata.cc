@@ -59,6 +59,13 @@ std::optional<float> CalibratedEpipolarBand(const std::map<std::string, std::str
       "a finite number >= 0 (0: off)", source);
 }
 
+std::optional<float> CalibratedPeakRatio(const std::map<std::string, std::string>& metadata,
+                                         const std::string& source) {
+  return MetadataNumber(
+      metadata, kPeakRatioKey, [](float r) { return r > 0.f && r <= 1.f; },
+      "a number in (0, 1] (1: off)", source);
+}
+
 std::optional<std::array<float, 2>> CalibratedSourceOffset(
     const std::map<std::string, std::string>& metadata, const std::string& source) {
   const auto it = metadata.find(kSourceOffsetKey);
@@ -73,7 +80,7 @@ Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
                             const std::string& source) {
   return {CalibratedMatchThreshold(metadata, source), CalibratedMaxFineStd(metadata, source),
           CalibratedZoomGap(metadata, source), CalibratedSourceOffset(metadata, source),
-          CalibratedEpipolarBand(metadata, source)};
+          CalibratedEpipolarBand(metadata, source), CalibratedPeakRatio(metadata, source)};
 }
 
 Calibration ReadCalibration(const std::string& path) {

@@ -2,10 +2,11 @@
 // safetensors "__metadata__" that change how the weights are used: the coarse
 // match threshold, the fine-stage bound (MatcherOptions::max_fine_std) and the
 // overlap zoom (MatcherOptions::zoom_gap), the source offset
-// (MatcherOptions::source_offset) and the epipolar-guided pass
-// (MatcherOptions::epipolar_band) the weights were calibrated for, written by
+// (MatcherOptions::source_offset), the epipolar-guided pass
+// (MatcherOptions::epipolar_band) and the assignment's ratio test
+// (MatcherOptions::peak_ratio) the weights were calibrated for, written by
 // `rcm export --match-threshold / --max-fine-std / --zoom-gap /
-// --source-offset / --epipolar-band` and used by the matchers when their options leave them
+// --source-offset / --epipolar-band / --peak-ratio` and used by the matchers when their options leave them
 // unset. No LibTorch here.
 #pragma once
 
@@ -31,6 +32,9 @@ inline constexpr char kZoomGapKey[] = "zoom_gap";
 // (MatcherOptions::epipolar_band), network pixels.
 inline constexpr char kEpipolarBandKey[] = "epipolar_band";
 
+// The metadata key of the assignment's ratio test (MatcherOptions::peak_ratio).
+inline constexpr char kPeakRatioKey[] = "peak_ratio";
+
 // The metadata key of the source offset (MatcherOptions::source_offset):
 // "EVEN,ODD", pixels.
 inline constexpr char kSourceOffsetKey[] = "source_offset";
@@ -42,6 +46,7 @@ struct Calibration {
   std::optional<float> zoom_gap;         // 0 (off) or > 1
   std::optional<std::array<float, 2>> source_offset;  // {even, odd}, each in [-1, 1]
   std::optional<float> epipolar_band;    // >= 0 px (0: off)
+  std::optional<float> peak_ratio;       // in (0, 1] (1: off)
 };
 
 // The calibrated threshold in `metadata`, or nullopt when it has none. A
@@ -64,6 +69,11 @@ std::optional<float> CalibratedZoomGap(const std::map<std::string, std::string>&
 // not a finite number >= 0 is an rcm::Error naming `source`, the key and the value.
 std::optional<float> CalibratedEpipolarBand(const std::map<std::string, std::string>& metadata,
                                             const std::string& source);
+
+// The assignment's ratio test in `metadata`, or nullopt; a value that is not
+// a number in (0, 1] is an rcm::Error naming `source`, the key and the value.
+std::optional<float> CalibratedPeakRatio(const std::map<std::string, std::string>& metadata,
+                                         const std::string& source);
 
 // The source offset in `metadata` ("EVEN,ODD"), or nullopt; anything but two
 // comma-separated numbers in [-1, 1] is an rcm::Error naming `source`, the
@@ -90,7 +100,7 @@ inline std::optional<std::array<float, 2>> ParseSourceOffset(const std::string& 
   return offset;
 }
 
-// All four from `metadata` (errors name `source`), or from a weights file's
+// All of them from `metadata` (errors name `source`), or from a weights file's
 // header (no tensors are read).
 Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
                             const std::string& source);

@@ -69,6 +69,21 @@ TEST(ModelMetadataTest, CalibratedEpipolarBandIsReadAndChecked) {
   }
 }
 
+TEST(ModelMetadataTest, CalibratedPeakRatioIsReadAndChecked) {
+  EXPECT_FALSE(CalibratedPeakRatio({{kEpipolarBandKey, "8"}}, "w").has_value());
+  EXPECT_FLOAT_EQ(*CalibratedPeakRatio({{kPeakRatioKey, "0.5"}}, "w"), 0.5f);
+  EXPECT_FLOAT_EQ(*CalibratedPeakRatio({{kPeakRatioKey, "1"}}, "w"), 1.f);
+  for (const std::string bad : {"", "x", "0", "-0.5", "1.5", "nan"}) {
+    const std::string error = testing::ErrorOf([&] {
+      CalibratedPeakRatio({{kPeakRatioKey, bad}}, "w.st");
+    });
+    EXPECT_NE(error.find("w.st: metadata \"peak_ratio\" must be a number in (0, 1] (1: off), got \"" +
+                         bad + "\""),
+              std::string::npos)
+        << error;
+  }
+}
+
 TEST(ModelMetadataTest, CalibratedSourceOffsetIsReadAndChecked) {
   EXPECT_FALSE(CalibratedSourceOffset({{kZoomGapKey, "1.8"}}, "w").has_value());
   const auto offset = CalibratedSourceOffset({{kSourceOffsetKey, "0.11,-0.42"}}, "w");
@@ -93,19 +108,22 @@ TEST(ModelMetadataTest, ReadFromTheWeightsFile) {
   const auto path = (dir / "w.safetensors").string();
   WriteSafetensors(path, {{"a", torch::zeros({2})}},
                    {{kMatchThresholdKey, "0.15"}, {kMaxFineStdKey, "0.7"}, {kZoomGapKey, "2"},
-                    {kSourceOffsetKey, "0.25,-0.5"}, {kEpipolarBandKey, "8"}});
+                    {kSourceOffsetKey, "0.25,-0.5"}, {kEpipolarBandKey, "8"},
+                    {kPeakRatioKey, "0.8"}});
   EXPECT_FLOAT_EQ(*ReadCalibration(path).match_threshold, 0.15f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).max_fine_std, 0.7f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).zoom_gap, 2.f);
   EXPECT_FLOAT_EQ((*ReadCalibration(path).source_offset)[0], 0.25f);
   EXPECT_FLOAT_EQ((*ReadCalibration(path).source_offset)[1], -0.5f);
   EXPECT_FLOAT_EQ(*ReadCalibration(path).epipolar_band, 8.f);
+  EXPECT_FLOAT_EQ(*ReadCalibration(path).peak_ratio, 0.8f);
   WriteSafetensors(path, {{"a", torch::zeros({2})}});
   EXPECT_FALSE(ReadCalibration(path).match_threshold.has_value());
   EXPECT_FALSE(ReadCalibration(path).max_fine_std.has_value());
   EXPECT_FALSE(ReadCalibration(path).zoom_gap.has_value());
   EXPECT_FALSE(ReadCalibration(path).source_offset.has_value());
   EXPECT_FALSE(ReadCalibration(path).epipolar_band.has_value());
+  EXPECT_FALSE(ReadCalibration(path).peak_ratio.has_value());
   testing::ExpectError([&] { ReadCalibration((dir / "no.safetensors").string()); },
                        "no.safetensors");
   std::filesystem::remove_all(dir);

@@ -142,6 +142,11 @@ void RcmModelImpl::AssignAndRefine(PairOutput& out, const ImageFeatures& src,
   const auto summary = SummarizeAssignment(P);
   out.assignment = {summary.best_j[0], summary.best_p[0], summary.dustbin_p[0], summary.row_sum[0]};
   out.i_ids = torch::nonzero(out.assignment.best_p > options.match_threshold).select(1, 0);
+  if (options.peak_ratio < 1.f && out.i_ids.size(0) > 0) {
+    out.i_ids = out.i_ids.index({PassesPeakRatio(P[0], out.assignment.best_j, out.assignment.best_p,
+                                                 out.i_ids, grid_w, options.peak_ratio,
+                                                 kPeakRatioRadius)});
+  }
   if (out.i_ids.size(0) == 0) {
     SetEmptyMatches(out, fopts);
     return;

@@ -100,6 +100,7 @@ nlohmann::ordered_json MatcherSettingsJson(const MatcherOptions& m) {
   if (m.max_fine_std) j["max_fine_std"] = *m.max_fine_std;
   if (m.zoom_gap) j["zoom_gap"] = *m.zoom_gap;
   if (m.epipolar_band) j["epipolar_band"] = *m.epipolar_band;
+  if (m.peak_ratio) j["peak_ratio"] = *m.peak_ratio;
   return j;
 }
 
