@@ -46,10 +46,10 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher);
 // Adds `--zoom-gap G` alone (matcher->zoom_gap): AddScaleSearchOption's and
 // AddImageSetMatcherFlags' (defined in tools/match_command.cc).
 void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher);
-// Adds --epipolar-band (MatcherOptions::epipolar_band) and --peak-ratio
-// (MatcherOptions::peak_ratio), RCM's test-time passes and filters on the
-// assignment; defined in tools/match_command.cc.
+// Adds --epipolar-band (MatcherOptions::epipolar_band); defined in tools/match_command.cc.
 void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher);
+// Adds --peak-ratio (MatcherOptions::peak_ratio); defined in tools/match_command.cc.
+void AddPeakRatioOption(CLI::App* cmd, MatcherOptions* matcher);
 
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
 // MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`

@@ -82,6 +82,7 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
       ->capture_default_str();
   AddZoomGapOption(cmd, matcher);
   AddEpipolarBandOption(cmd, matcher);
+  AddPeakRatioOption(cmd, matcher);
 }
 
 void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher) {
@@ -91,6 +92,9 @@ void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher) {
          "assigned again among the target cells within this many network pixels of its "
          "epipolar line (default: the weights' setting, else off; 0: off)")
       ->check(CLI::NonNegativeNumber);
+}
+
+void AddPeakRatioOption(CLI::App* cmd, MatcherOptions* matcher) {
   cmd->add_option_function<float>(
          "--peak-ratio", [matcher](float r) { matcher->peak_ratio = r; },
          "RCM: the assignment's ratio test: drop a match when a target cell more than one cell "
@@ -130,6 +134,7 @@ void AddImageSetMatcherFlags(CLI::App* cmd, MatcherOptions* matcher, std::string
   AddPrecisionOption(cmd, &matcher->precision);
   AddZoomGapOption(cmd, matcher);
   AddEpipolarBandOption(cmd, matcher);
+  AddPeakRatioOption(cmd, matcher);
   cmd->add_option("--max-features", matcher->max_features, "SIFT/ORB/ALIKE: features per image")
       ->capture_default_str();
 }

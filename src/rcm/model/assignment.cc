@@ -1,5 +1,7 @@
 #include "rcm/model/assignment.h"
 
+#include "rcm/util/check.h"
+
 namespace rcm {
 
 AssignAttnImpl::AssignAttnImpl() {
@@ -41,12 +43,20 @@ torch::Tensor PassesPeakRatio(const torch::Tensor& P, const torch::Tensor& best_
                               const torch::Tensor& best_p, const torch::Tensor& ids,
                               int64_t grid_w, float ratio, int radius) {
   const int64_t m = P.size(1) - 1;
-  const auto cells = torch::arange(m, best_j.options()).unsqueeze(0);  // [1, M]
-  const auto best = best_j.index({ids}).unsqueeze(1);                 // [K, 1]
-  const auto dx = (cells.remainder(grid_w) - best.remainder(grid_w)).abs();
-  const auto dy = (cells.div(grid_w, "floor") - best.div(grid_w, "floor")).abs();
-  const auto near = dx.le(radius).logical_and(dy.le(radius));  // [K, M]
-  const auto rival = P.index({ids}).narrow(1, 0, m).masked_fill(near, 0).amax(1);
+  RCM_CHECK(grid_w > 0 && m % grid_w == 0, "PassesPeakRatio: ", m, " cells are not rows of ",
+            grid_w);
+  const int64_t grid_h = m / grid_w;
+  // The neighbourhood by row and by column ([K, H] and [K, W]), then their
+  // product: one byte per cell and point, not an index per cell and point
+  // (at 1024 px K x M is 2048 x 12288).
+  const auto best = best_j.index({ids}).unsqueeze(1);  // [K, 1]
+  const auto xs = torch::arange(grid_w, best.options()).unsqueeze(0);
+  const auto ys = torch::arange(grid_h, best.options()).unsqueeze(0);
+  const auto near_x = (xs - best.remainder(grid_w)).abs().le(radius);
+  const auto near_y = (ys - best.div(grid_w, "floor")).abs().le(radius);
+  const auto near = near_y.unsqueeze(2).logical_and(near_x.unsqueeze(1)).reshape({best.size(0), m});
+  // P.index copies the rows, so they may be cleared in place.
+  const auto rival = P.index({ids}).narrow(1, 0, m).masked_fill_(near, 0).amax(1);
   return rival.le(best_p.index({ids}) * ratio);
 }
 
