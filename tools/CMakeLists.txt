@@ -1,6 +1,6 @@
 # tools: the `rcm` command line. One file per subcommand (see commands.h).
 # The LibTorch commands (pack, import-base, export, train, train-descriptors,
-# ceiling) are a module beside the executable, which `rcm` loads only when one
+# ceiling, adapt) are a module beside the executable, which `rcm` loads only when one
 # of them runs, so that `rcm` itself does not link LibTorch (commands.h says
 # why). Without OpenCV (e.g. against a CUDA LibTorch on a GPU machine) `rcm`
 # has those commands only, linked in, and no pack.
@@ -12,11 +12,12 @@ if(RCM_WITH_OPENCV)
   target_link_libraries(rcm PRIVATE rcm_localization rcm_serve CLI11::CLI11 ${CMAKE_DL_LIBS})
 
   add_library(rcm_torch_commands MODULE ${RCM_TORCH_COMMAND_SOURCES} pack_command.cc
-                                     synth_pairs_command.cc)
+                                     synth_pairs_command.cc adapt_command.cc)
   set_target_properties(rcm_torch_commands PROPERTIES DEFINE_SYMBOL ""
                         LIBRARY_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   target_link_libraries(rcm_torch_commands PRIVATE rcm_learned CLI11::CLI11)
   target_link_libraries(rcm_torch_commands PRIVATE rcm_reconstruction)  # rcm pack --colmap-model
+  target_link_libraries(rcm_torch_commands PRIVATE rcm_adapt)
   if(NOT (RCM_SANITIZE OR RCM_FUZZ))
     target_link_options(rcm_torch_commands PRIVATE -Wl,--no-undefined)
   endif()
@@ -149,6 +150,7 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
   include(train_cli_tests.cmake)  # rcm train
   include(sfm_cli_tests.cmake)  # rcm sfm, rcm eval sfm
   include(localize_cli_tests.cmake)  # rcm localize, rcm eval localize
+  include(adapt_cli_tests.cmake)  # rcm adapt
   include(serve_cli_tests.cmake)  # rcm serve: flags, the page in Chromium, load
   # rcm ceiling: a missing pack is one clear error line.
   rcm_cli_test(ceiling_missing_pack 1

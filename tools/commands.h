@@ -100,9 +100,14 @@ inline constexpr CommandSummary kCeilingCommand{
 // load, so that `rcm --help` and the OpenCV matchers start at once (RCM and
 // ALIKE load it through rcm/matching/learned_matchers.h). Without OpenCV they
 // are linked into `rcm`.
+inline constexpr CommandSummary kAdaptCommand{
+    "adapt",
+    "Experimental: fit the shipped RCM to a map's own scene (rcm sfm output): fine-tune on "
+    "its photos, judge on its held-aside pairs, keep the weights in the map only if they are "
+    "better (on the maps measured so far it kept nothing: docs/localization.md)"};
 inline constexpr CommandSummary kTorchCommands[] = {
     kPackCommand,  kSynthPairsCommand,       kImportBaseCommand, kExportCommand,
-    kTrainCommand, kTrainDescriptorsCommand, kCeilingCommand};
+    kTrainCommand, kTrainDescriptorsCommand, kCeilingCommand,    kAdaptCommand};
 inline constexpr char kTorchCommandsLibrary[] = "librcm_torch_commands.so";
 // The library's C entry point, which calls AddTorchCommands.
 inline constexpr char kTorchCommandsEntry[] = "rcm_add_torch_commands";
@@ -148,5 +153,7 @@ void AddImportBaseCommand(CLI::App& app);
 
 // `rcm ceiling --photos PACK ...` (tools/ceiling_command.cc).
 void AddCeilingCommand(CLI::App& app);
+// `rcm adapt MAP` (tools/adapt_command.cc; OpenCV builds only).
+void AddAdaptCommand(CLI::App& app);
 
 }  // namespace rcm

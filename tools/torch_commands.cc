@@ -9,6 +9,7 @@ void AddTorchCommands(CLI::App& app) {
 #if RCM_WITH_OPENCV
   AddPackCommand(app);
   AddSynthPairsCommand(app);
+  AddAdaptCommand(app);
 #endif
   AddImportBaseCommand(app);
   AddExportCommand(app);

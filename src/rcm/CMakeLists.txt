@@ -11,6 +11,8 @@
 #   rcm_localization localization/              rcm localize: rcm_sfm (maps, cameras)
 #   rcm_reconstruction reconstruction/          depth pairs from a COLMAP model: rcm_sfm +
 #                                               rcm_learned
+#   rcm_adapt     adapt/                        rcm adapt: a model fitted to a map's scene:
+#                                               rcm_reconstruction + rcm_localization
 #   rcm_serve     serve/                        rcm serve: HTTP (cpp-httplib) + the page, over
 #                                               rcm_cv's matchers
 # They are shared libraries, so that each lives once in a process. LibTorch's
@@ -84,6 +86,7 @@ if(RCM_WITH_OPENCV)
   add_subdirectory(sfm)  # rcm_sfm: above rcm_cv
   add_subdirectory(localization)  # rcm_localization: above rcm_sfm
   add_subdirectory(reconstruction)  # rcm_reconstruction: rcm_sfm + rcm_learned
+  add_subdirectory(adapt)  # rcm_adapt: rcm_reconstruction + rcm_localization
   add_subdirectory(serve)  # rcm_serve: rcm_cv + cpp-httplib
 endif()
 

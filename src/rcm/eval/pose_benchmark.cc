@@ -98,6 +98,34 @@ std::vector<PosePair> ReadPosePairs(const fs::path& path) {
   return pairs;
 }
 
+void WritePosePairs(const fs::path& path, const std::vector<PosePair>& pairs) {
+  std::ostringstream out;
+  out.precision(17);
+  for (const PosePair& p : pairs) {
+    for (const std::string* name : {&p.name0, &p.name1}) {
+      RCM_CHECK(!name->empty() && name->find_first_of(" \t\r\n") == std::string::npos,
+                "cannot write pair '", p.name0, "' '", p.name1, "' to ", path.string(),
+                ": an image name is empty or holds whitespace");
+    }
+    out << p.name0 << ' ' << p.name1 << ' ' << p.rot0 << ' ' << p.rot1;
+    for (const cv::Matx33d* K : {&p.K0, &p.K1}) {
+      for (int i = 0; i < 9; ++i) out << ' ' << K->val[i];
+    }
+    for (int i = 0; i < 16; ++i) out << ' ' << p.T_0to1.val[i];
+    out << '\n';
+  }
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream file(tmp);
+    file << out.str();
+    file.close();
+    RCM_CHECK(file.good(), "cannot write pairs file ", path.string());
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  RCM_CHECK(!ec, "cannot write pairs file ", path.string(), ": ", ec.message());
+}
+
 PoseView PreparePoseView(const cv::Mat& image, const cv::Matx33d& K, int rotation,
                          int resize_long_side) {
   RCM_CHECK(!image.empty(), "PreparePoseView: the image is empty");

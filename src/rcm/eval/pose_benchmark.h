@@ -42,6 +42,12 @@ struct PosePair {
 // not 0 0 0 1; and naming the file when it cannot be read or has no pairs.
 std::vector<PosePair> ReadPosePairs(const std::filesystem::path& path);
 
+// Writes `pairs` in the format ReadPosePairs reads (17 significant digits, so
+// that they read back exactly), atomically. Throws rcm::Error naming the file
+// when it cannot be written, or the pair when a name is empty or holds
+// whitespace (the format splits on it).
+void WritePosePairs(const std::filesystem::path& path, const std::vector<PosePair>& pairs);
+
 // An image ready for matching and its camera matrix.
 struct PoseView {
   cv::Mat image;

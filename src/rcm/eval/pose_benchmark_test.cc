@@ -90,6 +90,28 @@ TEST(PosePairs, ReadsSuperGlueFormat) {
   EXPECT_EQ(pairs[0].Name(), "a.png sub/b.png");
 }
 
+TEST(PosePairs, WrittenPairsReadBackExactly) {
+  const fs::path dir = testing::TempDir("pairs_write");
+  PosePair p;
+  p.name0 = "a.png";
+  p.name1 = "sub/b.png";
+  p.rot1 = 2;
+  p.K0 = kK0;
+  p.K1 = kK1;
+  p.T_0to1 = MakeT({0.1, -0.2, 1.0 / 3.0}, {1, 0.5, -0.25});
+  WritePosePairs(dir / "pairs.txt", {p, p});
+  const auto pairs = ReadPosePairs(dir / "pairs.txt");
+  ASSERT_EQ(pairs.size(), 2u);
+  EXPECT_EQ(pairs[1].Name(), "a.png sub/b.png");
+  EXPECT_EQ(pairs[1].rot1, 2);
+  EXPECT_EQ(pairs[1].K0, kK0);
+  EXPECT_EQ(pairs[1].T_0to1, p.T_0to1);  // exact: 17 digits
+  p.name1 = "b c.png";
+  EXPECT_NE(ErrorOf([&] { WritePosePairs(dir / "bad.txt", {p}); }).find("holds whitespace"),
+            std::string::npos);
+  EXPECT_FALSE(fs::exists(dir / "bad.txt"));
+}
+
 TEST(PosePairs, BadLinesNameFileAndLine) {
   const fs::path dir = testing::TempDir("pairs_bad");
   const cv::Matx44d T = MakeT({0, 0, 0}, {1, 0, 0});

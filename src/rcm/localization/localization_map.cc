@@ -101,4 +101,9 @@ int NearestPoint(const LocalizationMapImage& im, const Point2f& p, double radius
   return best;
 }
 
+std::filesystem::path AdaptedWeightsPath(const std::filesystem::path& map,
+                                         const std::string& method) {
+  return map / ("adapted_" + method + ".safetensors");
+}
+
 }  // namespace rcm

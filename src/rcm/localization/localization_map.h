@@ -46,6 +46,12 @@ struct LocalizationMap {
 LocalizationMap LoadLocalizationMap(const std::filesystem::path& map,
                                     const std::filesystem::path& images, double snap_radius);
 
+// Where `rcm adapt MAP` keeps the weights its rule chose for `method` (rcm
+// or rcm-lite; rcm/adapt/adapt.h): MAP/adapted_rcm.safetensors, which rcm
+// localize MAP uses when present.
+std::filesystem::path AdaptedWeightsPath(const std::filesystem::path& map,
+                                         const std::string& method);
+
 // The index of the keypoint of `image` nearest to `p` within `radius` px, or
 // -1 when none is.
 int NearestPoint(const LocalizationMapImage& image, const Point2f& p, double radius);

@@ -371,7 +371,18 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   o.matcher.resize_long_side = o.match_long_side.value_or(
       IsRcm(o.matcher.method) ? kRcmLocalizeLongSide : 0);
   if (TakesWeights(o.matcher.method) && o.matcher.weights.empty()) {
-    o.matcher.weights = DefaultWeightsPath(o.matcher.method);
+    // Weights that rcm adapt's rule kept for this map, else the shipped ones.
+    std::error_code exists_ec;
+    const fs::path adapted = AdaptedWeightsPath(o.map, MatcherMethodName(o.matcher.method));
+    if (IsRcm(o.matcher.method) && fs::exists(adapted, exists_ec)) {
+      o.matcher.weights = adapted.string();
+      if (o.progress) {
+        *o.progress << "weights: " << o.matcher.weights
+                    << " (rcm adapt's, kept by its rule for this map; --weights overrides)\n";
+      }
+    } else {
+      o.matcher.weights = DefaultWeightsPath(o.matcher.method);
+    }
   }
   // An rcm sfm output is a map as it is: it records the folder it read.
   if (o.map_images.empty()) {
