@@ -129,21 +129,6 @@ void LinkViews(const fs::path& views, const fs::path& images, const std::vector<
   }
 }
 
-PoseSummary SummaryFromJson(const nlohmann::ordered_json& j) {
-  PoseSummary s;
-  s.pairs = j.at("pairs").get<int>();
-  s.failed = j.at("failed").get<int>();
-  for (size_t i = 0; i < kPoseAucThresholds.size(); ++i) {
-    std::ostringstream key;
-    key << "auc@" << kPoseAucThresholds[i];
-    s.auc[i] = j.at(key.str()).get<double>();
-  }
-  s.precision = j.at("precision").get<double>();
-  s.matches = j.at("matches").get<double>();
-  s.seconds_per_pair = j.at("seconds_per_pair").get<double>();
-  return s;
-}
-
 std::string Figures(const PoseSummary& s) {
   std::ostringstream out;
   out << std::fixed << std::setprecision(1) << "AUC@5/10/20 " << s.auc[0] << " / " << s.auc[1]
@@ -335,7 +320,7 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
     e.common.json = (work / (name + "_eval.json")).string();
     e.common.progress = log;
     const EvaluationResult er = EvaluatePose(e);
-    return SummaryFromJson(er.json.at(o.method));
+    return PoseSummaryFromJson(er.json.at(o.method));
   };
   r.start = judge(o.weights, "start");
   r.adapted = judge(candidate.string(), "adapted");

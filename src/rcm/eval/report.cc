@@ -148,6 +148,25 @@ nlohmann::ordered_json ToJson(const PoseSummary& s) {
   return j;
 }
 
+PoseSummary PoseSummaryFromJson(const nlohmann::ordered_json& j) {
+  PoseSummary s;
+  std::string key;
+  try {
+    key = "pairs", s.pairs = j.at(key).get<int>();
+    key = "failed", s.failed = j.at(key).get<int>();
+    for (std::size_t i = 0; i < s.auc.size(); ++i) {
+      key = "auc@" + Format("%.0f", kPoseAucThresholds[i]);
+      s.auc[i] = j.at(key).get<double>();
+    }
+    key = "precision", s.precision = j.at(key).get<double>();
+    key = "matches", s.matches = j.at(key).get<double>();
+    key = "seconds_per_pair", s.seconds_per_pair = j.at(key).get<double>();
+  } catch (const nlohmann::json::exception& e) {
+    RCM_THROW("pose summary JSON: field '", key, "': ", e.what());
+  }
+  return s;
+}
+
 nlohmann::ordered_json HomographyJson(const std::vector<HomographyRow>& rows) {
   nlohmann::ordered_json out = nlohmann::ordered_json::object();
   const std::vector<HomographySubset> subsets = PresentSubsets(rows);

@@ -40,6 +40,9 @@ nlohmann::ordered_json ToJson(const HomographySummary& s);
 // pairs, failed, auc@5, auc@10, auc@20, precision (percent), matches,
 // seconds_per_pair.
 nlohmann::ordered_json ToJson(const PoseSummary& s);
+// And back (what rcm eval pose --json wrote for one method). Throws rcm::Error
+// naming the first missing or mistyped field.
+PoseSummary PoseSummaryFromJson(const nlohmann::ordered_json& j);
 
 // {method: summary, ...}; homography summaries get "illumination" and
 // "viewpoint" objects when those subsets are present.

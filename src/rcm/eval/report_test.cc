@@ -61,6 +61,16 @@ TEST(Report, PoseTableAndJson) {
   EXPECT_NEAR(j["akaze"]["precision"].get<double>(), 90.0, 1e-9);
   EXPECT_TRUE(j["akaze"].contains("auc@5"));
   EXPECT_TRUE(j["akaze"].contains("auc@20"));
+  // And back, field by field.
+  const PoseSummary s = SummarizePose(row.results);
+  const PoseSummary back = PoseSummaryFromJson(j["akaze"]);
+  EXPECT_EQ(back.pairs, s.pairs);
+  for (int i = 0; i < 3; ++i) EXPECT_DOUBLE_EQ(back.auc[i], s.auc[i]);
+  EXPECT_DOUBLE_EQ(back.precision, s.precision);
+  nlohmann::ordered_json missing = j["akaze"];
+  missing.erase("auc@10");
+  EXPECT_NE(testing::ErrorOf([&] { PoseSummaryFromJson(missing); }).find("field 'auc@10'"),
+            std::string::npos);
 }
 
 TEST(Report, PlotsRender) {
