@@ -71,6 +71,9 @@ void AddAdaptCommand(CLI::App& app) {
                   "judging pairs matched at most this long side, px (0: the photos' size; "
                   "the default is rcm localize's)")
       ->capture_default_str();
+  cmd->add_flag("--freeze-norm-statistics", o.freeze_norm_statistics,
+                "fine-tune with the BatchNorms' running statistics kept (rcm train "
+                "--freeze-norm-statistics)");
   cmd->add_option("--threads", c->threads, "LibTorch threads (0: one per CPU)")
       ->capture_default_str();
   cmd->add_option("--colmap", o.colmap, "the COLMAP executable")->capture_default_str();

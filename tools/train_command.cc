@@ -216,6 +216,9 @@ void AddTrainCommand(CLI::App& app) {
                 "freeze the base (encoder, detector, and the descriptor head unless the base "
                 "lacks one; the paper) or train everything")
       ->capture_default_str();
+  cmd->add_flag("--freeze-norm-statistics", t.freeze_norm_statistics,
+                "BatchNorm layers keep their running statistics (eval mode) while the rest "
+                "trains; at batch 1 they otherwise follow the last few pairs");
   cmd->add_option("--base-lr-ratio", t.base_lr_ratio,
                   "with --no-freeze-extractor: the base's learning rate as a share of --lr")
       ->capture_default_str();

@@ -278,6 +278,7 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
   auto train = std::make_shared<MixedPairSource>(homography_source, depth_source, 0.5);
   TrainerOptions t = RecipeOptions(start->config.variant, o.weights, 60 * o.minutes, work / "train");
   t.progress = log != nullptr;
+  t.freeze_norm_statistics = o.freeze_norm_statistics;
   const auto train_time = Clock::now();
   Trainer trainer(t, train);
   const TrainResult trained = trainer.Run();

@@ -55,6 +55,10 @@ struct AdaptOptions {
   // fine-tuned ones alone were worse on buddha and lund
   // (docs/localization.md), halfway back was better on buddha.
   double alpha = 0.5;
+  // Fine-tune with the BatchNorms' running statistics kept (TrainerOptions::
+  // freeze_norm_statistics). Off: on buddha's RCM map it was worse (AUC@10
+  // 35.5 -> 31.9 against 36.7 without, in 158 steps instead of 242).
+  bool freeze_norm_statistics = false;
   // The rule (written before its first run, docs/localization.md).
   double min_auc10_gain = 2.0;
   int min_judging_pairs = 10;

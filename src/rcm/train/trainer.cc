@@ -180,6 +180,7 @@ void ForEachJsonField(Options& o, Visit&& field) {
   field("", "freeze_extractor", o.freeze_extractor);
   field("", "base_lr_ratio", o.base_lr_ratio);
   field("", "frozen_prefixes", o.frozen_prefixes);
+  field("", "freeze_norm_statistics", o.freeze_norm_statistics);
   field("loss", "focal_alpha", o.loss.focal_alpha);
   field("loss", "focal_gamma", o.loss.focal_gamma);
   field("loss", "probability_epsilon", o.loss.probability_epsilon);
@@ -444,6 +445,11 @@ Trainer::~Trainer() = default;
 
 void Trainer::SetTrainMode() {
   model_->train();
+  if (options_.freeze_norm_statistics) {
+    for (const auto& m : model_->modules(/*include_self=*/false)) {
+      if (m->as<torch::nn::BatchNorm2dImpl>() != nullptr) m->eval();
+    }
+  }
   if (options_.freeze_extractor) {
     // Frozen parts in eval mode (BatchNorm statistics, were there any, stay put).
     for (auto& kv : model_->extractor->named_children()) {

@@ -84,6 +84,14 @@ struct TrainerOptions {
   // With freeze_extractor false: the base parts' learning rate as a share of
   // the schedule's (e.g. 0.1 fine-tunes a pretrained encoder gently).
   double base_lr_ratio = 1.0;
+  // BatchNorm layers (the decoder's up2/up3 and the view switcher's) keep
+  // and use their running statistics while training (eval mode: no update
+  // from each batch; their scale and shift still train). At batch 1 the
+  // statistics otherwise follow the last few dozen pairs (six steps of rcm
+  // adapt moved the decoder's running means by up to a quarter). False: the
+  // paper's training, which updates them; rcm adapt on buddha was no better
+  // with it, and a CPU step is about 40 % slower (docs/localization.md).
+  bool freeze_norm_statistics = false;
   // Parameter-name prefixes that do not train either, besides the frozen
   // base: "gnn" freezes the attention, "extractor.up3" one decoder stage
   // (a prefix matches a whole name or a name continuing with '.'). For

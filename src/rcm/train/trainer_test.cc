@@ -361,6 +361,29 @@ TEST_F(TrainerTest, FrozenPrefixesDoNotMoveAndUnknownOnesAreRefused) {
   testing::ExpectError([&] { Trainer(bad, TinyPairs()); }, "nothing left to train");
 }
 
+// freeze_norm_statistics: the BatchNorms' running statistics stay as they
+// were while everything else trains; without it a step moves them.
+TEST_F(TrainerTest, FrozenNormStatisticsDoNotMove) {
+  for (const bool freeze : {false, true}) {
+    auto o = TinyOptions(Dir(freeze ? "frozen_norm" : "moving_norm"));
+    o.steps = 2;
+    o.freeze_norm_statistics = freeze;
+    Trainer t(o, TinyPairs());
+    std::map<std::string, torch::Tensor> before;
+    for (const auto& kv : t.model()->named_buffers()) before[kv.key()] = kv.value().clone();
+    t.Run();
+    int statistics = 0, moved = 0;
+    for (const auto& kv : t.model()->named_buffers()) {
+      if (kv.key().find("running_") == std::string::npos) continue;
+      ++statistics;
+      if (!torch::equal(before.at(kv.key()), kv.value())) ++moved;
+    }
+    EXPECT_GT(statistics, 0);
+    EXPECT_EQ(moved, freeze ? 0 : statistics) << (freeze ? "frozen" : "updated");
+    EXPECT_EQ(TrainerOptions::FromJson(o.ToJson()).freeze_norm_statistics, freeze);
+  }
+}
+
 // A MagicPoint-like base (encoder + detector, no descriptor head) in RCM's
 // names, written by the test: loaded, frozen; the descriptor head trains.
 TEST_F(TrainerTest, PretrainedBaseIsLoadedAndFrozenAndTheDescriptorHeadTrains) {
