@@ -90,7 +90,7 @@ struct TrainerOptions {
   // statistics otherwise follow the last few dozen pairs (six steps of rcm
   // adapt moved the decoder's running means by up to a quarter). False: the
   // paper's training, which updates them; rcm adapt on buddha was no better
-  // with it, and a CPU step is about 40 % slower (docs/localization.md).
+  // with it, and a CPU step takes about 1.5x as long (docs/localization.md).
   bool freeze_norm_statistics = false;
   // Parameter-name prefixes that do not train either, besides the frozen
   // base: "gnn" freezes the attention, "extractor.up3" one decoder stage

@@ -339,7 +339,9 @@ TEST_F(TrainerTest, FrozenPrefixesDoNotMoveAndUnknownOnesAreRefused) {
       EXPECT_TRUE(torch::equal(before.at(name), after.at(name))) << name;
     } else if (!torch::equal(before.at(name), after.at(name))) {
       ++moved;
-      if (name.rfind("gnn_fine.", 0) == 0) EXPECT_TRUE(kv.value().requires_grad()) << name;
+      if (name.rfind("gnn_fine.", 0) == 0) {
+        EXPECT_TRUE(kv.value().requires_grad()) << name;
+      }
     }
   }
   EXPECT_GT(frozen, 50);
