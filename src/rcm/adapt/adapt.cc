@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <fstream>
 #include <iomanip>
 #include <sstream>
 
@@ -27,6 +26,7 @@
 #include "rcm/train/trainer.h"
 #include "rcm/train/weight_interpolation.h"
 #include "rcm/util/check.h"
+#include "rcm/util/text_file.h"
 
 namespace rcm {
 
@@ -113,10 +113,7 @@ void WriteCamerasFile(const fs::path& path, const ColmapModel& model,
     for (double v : im->pose.t) out << ' ' << v;
     out << '\n';
   }
-  std::ofstream file(path);
-  file << out.str();
-  file.close();
-  RCM_CHECK(file.good(), "cannot write ", path.string());
+  WriteTextFileAtomically(path, out.str());
 }
 
 // The supervising photos as a folder of links into the map's image folder,
@@ -150,18 +147,9 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
   RCM_CHECK(fs::exists(o.weights, ec), "weights file ", o.weights, " does not exist");
   RCM_CHECK(o.photos.empty() || fs::exists(o.photos, ec), "photo pack ", o.photos,
             " does not exist");
-  std::string images = o.map_images;
-  if (images.empty()) {
-    images = FindSfmImageFolder(o.map);
-    RCM_CHECK(!images.empty(), "no map image folder given: ", o.map, " holds no ",
-              kSfmImageFolderFile, " (an rcm sfm output records its images there); pass "
-              "--map-images DIR, the folder the map's image names are relative to");
-  }
+  const fs::path model_dir = FindColmapTextModel(o.map);
+  const std::string images = MapImageFolder(o.map, o.map_images);
   RCM_CHECK(fs::is_directory(images, ec), "map image folder ", images, " does not exist");
-  const fs::path model_dir = ColmapModelFolder(o.map);
-  RCM_CHECK(fs::exists(model_dir / "images.txt", ec), o.map,
-            " holds no COLMAP text model (images.txt, or sparse/images.txt of an rcm sfm "
-            "output)");
   const ColmapModel model = ReadColmapTextModel(model_dir);
   const MapSplit split = SplitMap(model, o.split);
   for (const auto* names : {&split.supervising, &split.held}) {
@@ -205,7 +193,7 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
       fs::remove(kept_path, ec);  // an earlier verdict, replaced by this one
     }
     r.seconds = SecondsSince(start_time);
-    std::ofstream(r.report) << ToJson(r).dump(2) << "\n";
+    WriteJsonFile(r.report, ToJson(r));
     return r;
   };
   if (r.judging_pairs < o.min_judging_pairs) {
@@ -231,8 +219,9 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
   // Exhaustive SIFT pairs cost little up to a few dozen views; beyond, the
   // map's own co-visible pairs.
   if (split.supervising.size() > 50) {
-    std::ofstream pairs(work / "views_pairs.txt");
-    for (const auto& [a, b] : split.covisible) pairs << a << ' ' << b << '\n';
+    std::string pairs;
+    for (const auto& [a, b] : split.covisible) pairs += a + ' ' + b + '\n';
+    WriteTextFileAtomically(work / "views_pairs.txt", pairs);
     sfm.pairs = (work / "views_pairs.txt").string();
   }
   const SfmResult sfm_result = RunSfm(sfm);

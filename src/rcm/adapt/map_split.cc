@@ -111,14 +111,12 @@ MapSplit SplitMap(const ColmapModel& model, const MapSplitOptions& options) {
       by_owner[is_held[i] ? a : b].push_back({p, static_cast<int64_t>(shared.size())});
     }
   }
-  const int quota = options.max_judging_pairs == 0
-                        ? n * n
-                        : std::max(1, options.max_judging_pairs / held);
+  const int quota = std::max(1, options.max_judging_pairs / held);
   for (auto& [owner, candidates] : by_owner) {
     std::stable_sort(candidates.begin(), candidates.end(),
                      [](const Candidate& x, const Candidate& y) { return x.shared > y.shared; });
     const int m = static_cast<int>(candidates.size());
-    const int take = std::min(m, quota);
+    const int take = options.max_judging_pairs == 0 ? m : std::min(m, quota);
     for (int k = 0; k < take; ++k) {
       split.judging.push_back(candidates[static_cast<int>(std::floor((k + 0.5) * m / take))].pair);
     }

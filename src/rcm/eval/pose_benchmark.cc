@@ -9,6 +9,7 @@
 
 #include "rcm/matching/match_points.h"
 #include "rcm/util/check.h"
+#include "rcm/util/text_file.h"
 
 namespace rcm {
 namespace {
@@ -114,16 +115,7 @@ void WritePosePairs(const fs::path& path, const std::vector<PosePair>& pairs) {
     for (int i = 0; i < 16; ++i) out << ' ' << p.T_0to1.val[i];
     out << '\n';
   }
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream file(tmp);
-    file << out.str();
-    file.close();
-    RCM_CHECK(file.good(), "cannot write pairs file ", path.string());
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  RCM_CHECK(!ec, "cannot write pairs file ", path.string(), ": ", ec.message());
+  WriteTextFileAtomically(path, out.str());
 }
 
 PoseView PreparePoseView(const cv::Mat& image, const cv::Matx33d& K, int rotation,

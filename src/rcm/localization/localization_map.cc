@@ -42,11 +42,7 @@ LocalizationMap LoadLocalizationMap(const fs::path& map, const fs::path& images,
   RCM_CHECK(snap_radius > 0 && std::isfinite(snap_radius), "snap radius must be > 0, got ",
             snap_radius);
   std::error_code ec;
-  RCM_CHECK(fs::is_directory(map, ec), "map ", map.string(), " is not a folder");
-  const fs::path dir = ColmapModelFolder(map);
-  RCM_CHECK(fs::exists(dir / "images.txt", ec), "map ", map.string(),
-            " holds no COLMAP text model (cameras.txt, images.txt, points3D.txt, there or in "
-            "sparse/): pass an rcm sfm output folder");
+  const fs::path dir = FindColmapTextModel(map);
   RCM_CHECK(fs::is_directory(images, ec), "map image folder ", images.string(),
             " does not exist");
   const ColmapModel model = ReadColmapTextModel(dir);

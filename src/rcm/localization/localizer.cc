@@ -386,12 +386,7 @@ LocalizeResult Localize(const LocalizeOptions& options) {
   }
   // An rcm sfm output is a map as it is: it records the folder it read.
   if (o.map_images.empty()) {
-    o.map_images = FindSfmImageFolder(o.map);
-    if (o.map_images.empty()) {
-      RCM_THROW("no map image folder given: ", o.map, " holds no ", kSfmImageFolderFile,
-                " (an rcm sfm output records its images there); pass --map-images DIR, the "
-                "folder the map's image names are relative to");
-    }
+    o.map_images = MapImageFolder(o.map, "");
     if (o.progress) *o.progress << "map images: " << o.map_images << " (recorded by rcm sfm)\n";
   }
   // Everything is read and checked before a file is written.

@@ -204,6 +204,16 @@ fs::path ColmapModelFolder(const fs::path& dir) {
   return dir;
 }
 
+fs::path FindColmapTextModel(const fs::path& map) {
+  std::error_code ec;
+  RCM_CHECK(fs::is_directory(map, ec), "map ", map.string(), " is not a folder");
+  const fs::path dir = ColmapModelFolder(map);
+  RCM_CHECK(fs::exists(dir / "images.txt", ec), "map ", map.string(),
+            " holds no COLMAP text model (cameras.txt, images.txt, points3D.txt, there or in "
+            "sparse/): pass an rcm sfm output folder");
+  return dir;
+}
+
 std::vector<std::pair<int, std::string>> ReadDataLines(const fs::path& path, bool inline_comments) {
   return DataLines(path, /*keep_blank=*/false, inline_comments);
 }

@@ -45,6 +45,11 @@ std::vector<GroundTruthCamera> ReadGroundTruthCameras(const std::filesystem::pat
 // dir/sparse when only it has images.txt (an rcm sfm output folder).
 std::filesystem::path ColmapModelFolder(const std::filesystem::path& dir);
 
+// ColmapModelFolder(map) for a map that must hold a model: throws rcm::Error
+// naming `map` when it is not a folder or holds no images.txt there or in
+// sparse/ (rcm localize and rcm adapt take such a folder).
+std::filesystem::path FindColmapTextModel(const std::filesystem::path& map);
+
 // The lines of a text file of these formats with their numbers (from 1),
 // without '#' comments (whole lines; with inline_comments also the rest of a
 // line after '#') and blank lines. Throws rcm::Error naming the file when it

@@ -46,4 +46,13 @@ std::string FindSfmImageFolder(const std::string& map) {
             " is a folder; pass --map-images DIR");
 }
 
+std::string MapImageFolder(const std::string& map, const std::string& given) {
+  if (!given.empty()) return given;
+  const std::string recorded = FindSfmImageFolder(map);
+  RCM_CHECK(!recorded.empty(), "no map image folder given: ", map, " holds no ",
+            kSfmImageFolderFile, " (an rcm sfm output records its images there); pass "
+            "--map-images DIR, the folder the map's image names are relative to");
+  return recorded;
+}
+
 }  // namespace rcm

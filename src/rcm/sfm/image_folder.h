@@ -23,4 +23,10 @@ void WriteSfmImageFolder(const std::string& output, const std::string& images);
 // unreadable.
 std::string FindSfmImageFolder(const std::string& map);
 
+// The folder a map's image names are relative to: `given` when it is not
+// empty, else the one recorded in `map` (FindSfmImageFolder). Throws
+// rcm::Error naming `map` and asking for --map-images when there is neither
+// (a COLMAP model made elsewhere). Whether it exists is the caller's check.
+std::string MapImageFolder(const std::string& map, const std::string& given);
+
 }  // namespace rcm

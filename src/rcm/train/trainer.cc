@@ -12,6 +12,7 @@
 #include "rcm/io/safetensors.h"
 #include "rcm/model/extractor_base.h"
 #include "rcm/util/check.h"
+#include "rcm/util/text_file.h"
 
 namespace rcm {
 
@@ -90,16 +91,6 @@ Variant ParseVariant(const std::string& name) {
 
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
-}
-
-void WriteTextAtomically(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    out << text;
-    RCM_CHECK(out.good(), "cannot write ", tmp.string());
-  }
-  fs::rename(tmp, path);
 }
 
 std::string ReadText(const fs::path& path) {
@@ -437,7 +428,7 @@ Trainer::Trainer(const TrainerOptions& options, std::shared_ptr<const PairSource
     for (const char* f : {"log.csv", "loss_curve.svg", "run.json"}) fs::remove(out / f);
   }
   fs::create_directories(out / "checkpoints");
-  WriteTextAtomically(run_json, options_.ToJson() + "\n");
+  WriteTextFileAtomically(run_json, options_.ToJson() + "\n");
   SetTrainMode();
 }
 
