@@ -99,6 +99,7 @@ struct PyMatches {
   bool switched = false;
   float switch_probability = 0.f;
   double zoom = 1.0;
+  int quarter_turns = 0;
 };
 
 PyMatches ToPython(const Matches& m) {
@@ -111,6 +112,7 @@ PyMatches ToPython(const Matches& m) {
   p.switched = m.switched;
   p.switch_probability = m.switch_probability;
   p.zoom = m.zoom;
+  p.quarter_turns = m.quarter_turns;
   return p;
 }
 
@@ -124,8 +126,10 @@ MatcherOptions MakeOptions(const std::string& method, std::optional<std::string>
                            std::optional<float> zoom_gap,
                            std::optional<std::array<float, 2>> source_offset,
                            std::optional<float> epipolar_band,
-                           std::optional<float> peak_ratio) {
+                           std::optional<float> peak_ratio,
+                           std::optional<int> rotation_search_below) {
   MatcherOptions o;
+  o.rotation_search_below = rotation_search_below;
   o.max_fine_std = max_fine_std;
   o.epipolar_band = epipolar_band;
   o.peak_ratio = peak_ratio;
@@ -213,6 +217,10 @@ void DefMatcherClasses(py::module_& m) {
       .def_readonly("zoom", &PyMatches::zoom,
                     "The overlap zoom's enlargement of the target crop the matches come from "
                     "(zoom_gap); 1.0: the images as given")
+      .def_readonly("quarter_turns", &PyMatches::quarter_turns,
+                    "The rotation search's turn of image 1 the matches come from, quarter turns "
+                    "counter-clockwise (rotation_search_below); their points are in image 1 as "
+                    "given. 0: image 1 as given")
       .def("__len__", [](const PyMatches& p) { return p.points0.shape(0); })
       .def("__repr__", [](const PyMatches& p) {
         return "<rcm.Matches " + std::to_string(p.points0.shape(0)) + " matches, " +
@@ -237,11 +245,12 @@ void DefMatcherClasses(py::module_& m) {
                        std::optional<float> max_fine_std, std::optional<std::string> scale_search,
                        int scale_search_below, std::optional<float> zoom_gap,
                        std::optional<std::array<float, 2>> source_offset,
-                       std::optional<float> epipolar_band, std::optional<float> peak_ratio) {
+                       std::optional<float> epipolar_band, std::optional<float> peak_ratio,
+                       std::optional<int> rotation_search_below) {
              return std::make_unique<PyMatcher>(MakeOptions(
                  method, weights, max_keypoints, match_threshold, resize, device, threads,
                  precision, max_fine_std, scale_search, scale_search_below, zoom_gap,
-                 source_offset, epipolar_band, peak_ratio));
+                 source_offset, epipolar_band, peak_ratio, rotation_search_below));
            }),
            py::arg("weights") = py::none(), py::arg("max_keypoints") = 2048,
            py::arg("match_threshold") = py::none(), py::arg("resize") = py::none(),
@@ -249,7 +258,8 @@ void DefMatcherClasses(py::module_& m) {
            py::arg("precision") = "fp32", py::arg("max_fine_std") = py::none(),
            py::arg("scale_search") = py::none(), py::arg("scale_search_below") = 0,
            py::arg("zoom_gap") = py::none(), py::arg("source_offset") = py::none(),
-           py::arg("epipolar_band") = py::none(), py::arg("peak_ratio") = py::none())
+           py::arg("epipolar_band") = py::none(), py::arg("peak_ratio") = py::none(),
+           py::arg("rotation_search_below") = py::none())
       .def("match", &PyMatcher::Match, py::arg("image0"), py::arg("image1"),
            "Match two images: numpy arrays (uint8 or float32 in [0, 1]; H×W gray or H×W×3 BGR) "
            "or paths. Returns rcm.Matches.")
@@ -284,6 +294,11 @@ void DefMatcherClasses(py::module_& m) {
           "peak_ratio", [](const PyMatcher& p) { return p.options().peak_ratio; },
           "The assignment's ratio test given (peak_ratio=0.8 as rcm match --peak-ratio 0.8; "
           "1: off), or None: the weights' own setting")
+      .def_property_readonly(
+          "rotation_search_below",
+          [](const PyMatcher& p) { return p.options().rotation_search_below; },
+          "The rotation search's gate given, epipolar inliers (rotation_search_below=50 as rcm "
+          "match --rotation-search-below 50; 0: off), or None: the weights' own setting")
       .def("__repr__", [](const PyMatcher& p) {
         return "<rcm.Matcher " + MatcherMethodName(p.options().method) +
                (p.options().weights.empty() ? "" : " " + p.options().weights) + ">";

@@ -29,8 +29,10 @@ EXTRA=(${RCM_EVAL_FLAGS:-})
 run() {  # run NAME eval-args...
   local name=$1; shift
   if [ -s "$OUT/$name.json" ]; then echo "$name: kept $OUT/$name.json"; return; fi
+  # Per-pair results (seconds included: medians) beside the summary; --resume
+  # carries an interrupted set on from the pairs it had done.
   "$RCM" eval "$@" --method "$METHOD" "${W[@]}" --seeds 5 "${EXTRA[@]}" --json "$OUT/$name.json.tmp" \
-    > "$OUT/$name.txt"
+    --results "$OUT/$name.results.jsonl" --resume > "$OUT/$name.txt"
   mv "$OUT/$name.json.tmp" "$OUT/$name.json"
   echo "$name: $(tail -n +1 "$OUT/$name.txt" | grep -m1 "$METHOD" || true)"
 }

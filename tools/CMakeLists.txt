@@ -96,6 +96,10 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
                COMMAND match --method sift --peak-ratio 0 a.png b.png)
   rcm_cli_test(bad_source_offset nonzero "--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\) or 'none', got '2,0'"
                COMMAND match --method sift --source-offset 2,0 a.png b.png)
+  rcm_cli_test(bad_rotation_search nonzero "--rotation-search-below: Value -2 not in range"
+               COMMAND match --method sift --rotation-search-below -2 a.png b.png)
+  rcm_cli_test(rotation_search_with_pairs 1 "rcm: error: .*--rotation-search-below matches two images"
+               COMMAND match --method sift --rotation-search-below 50 --pairs p.txt --images . --output-dir x)
   rcm_cli_test(zoom_gap_with_pairs 1 "rcm: error: .*--zoom-gap with --pairs runs with rcm and rcm-lite only, not sift"
                COMMAND match --method sift --zoom-gap 2 --pairs p.txt --images . --output-dir x)
 
@@ -108,6 +112,11 @@ if(RCM_BUILD_TESTS AND RCM_WITH_OPENCV)
     rcm_cli_test(match_scale_search 0 "sift: [1-9][0-9]* matches"
                  COMMAND match --method sift --scale-search 2 ${RCM_SAMPLES}/graf1.png
                          ${RCM_SAMPLES}/graf3.png)
+    # The search runs for every method (a gate above any pass's inliers);
+    # SIFT (rotation invariant) needs no turn: the plain pass stays.
+    rcm_cli_test(match_rotation_search 0 "sift: [1-9][0-9]* matches, [0-9]+ source keypoints, [0-9.]+ s, switched: no"
+                 COMMAND match --method sift --rotation-search-below 100000
+                         ${RCM_SAMPLES}/graf1.png ${RCM_SAMPLES}/graf3.png)
     rcm_cli_test(match_orb_json 0 "orb: [0-9]+ matches" FILES ${out}/graf_orb.json
                  COMMAND match --method orb --threads 1 --resize 640 ${RCM_SAMPLES}/graf1.png
                          ${RCM_SAMPLES}/graf3.png --output ${out}/graf_orb.json)

@@ -35,10 +35,11 @@ void AddMaxFineStdOption(CLI::App* cmd, std::optional<float>* max_fine_std);
 // weights' own. Shared with --max-fine-std (defined in tools/match_command.cc).
 void AddSourceOffsetOption(CLI::App* cmd, std::optional<std::array<float, 2>>* source_offset);
 
-// Adds `--scale-search none|F1,F2,...`, `--scale-search-below N` and
-// `--zoom-gap G` to `cmd`, writing matcher->scale_search,
-// matcher->scale_search_below (rcm/matching/scale_search.h) and
-// matcher->zoom_gap (rcm/matching/overlap_zoom.h). Shared by `rcm match` and `rcm eval`
+// Adds `--scale-search none|F1,F2,...`, `--scale-search-below N`,
+// `--zoom-gap G`, `--epipolar-band`, `--peak-ratio` and
+// `--rotation-search-below` to `cmd`, writing matcher->scale_search,
+// matcher->scale_search_below (rcm/matching/scale_search.h),
+// matcher->zoom_gap (rcm/matching/overlap_zoom.h) and the others. Shared by `rcm match` and `rcm eval`
 // (defined in tools/match_command.cc).
 struct MatcherOptions;
 void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher);
@@ -50,6 +51,9 @@ void AddZoomGapOption(CLI::App* cmd, MatcherOptions* matcher);
 void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher);
 // Adds --peak-ratio (MatcherOptions::peak_ratio); defined in tools/match_command.cc.
 void AddPeakRatioOption(CLI::App* cmd, MatcherOptions* matcher);
+// Adds --rotation-search-below (MatcherOptions::rotation_search_below), part of
+// AddScaleSearchOption's flags; defined in tools/match_command.cc.
+void AddRotationSearchOption(CLI::App* cmd, MatcherOptions* matcher);
 
 // Adds `--precision fp32|bf16` to `cmd`, writing *precision (RCM's
 // MatcherOptions::precision). Shared by `rcm match`, `rcm eval` and `rcm sfm`

@@ -48,6 +48,11 @@ struct ExportOptions {
   // ratio test every RCM matcher applies with these weights unless told
   // otherwise (MatcherOptions::peak_ratio). Unset: as match_threshold.
   std::optional<float> peak_ratio;
+  // Stored as the metadata's rotation_search_below (kRotationSearchBelowKey):
+  // the rotation search `rcm match` and `rcm eval` (two images) run with these
+  // weights unless told otherwise (MatcherOptions::rotation_search_below).
+  // Unset: as match_threshold.
+  std::optional<int> rotation_search_below;
   // Stored as the metadata's source_offset (kSourceOffsetKey), "EVEN,ODD":
   // the source offset every RCM matcher applies with these weights unless
   // told otherwise (MatcherOptions::source_offset). Unset: as match_threshold.
@@ -115,6 +120,9 @@ void RunExport(const ExportOptions& o) {
   store(kZoomGapKey, o.zoom_gap);
   store(kEpipolarBandKey, o.epipolar_band);
   store(kPeakRatioKey, o.peak_ratio);
+  if (o.rotation_search_below) {
+    metadata[kRotationSearchBelowKey] = std::to_string(*o.rotation_search_below);
+  }
   if (!o.source_offset.empty()) {
     const std::optional<std::array<float, 2>> offset = ParseSourceOffset(o.source_offset);
     if (!offset) {
@@ -142,6 +150,7 @@ void RunExport(const ExportOptions& o) {
             << named(kMaxFineStdKey, "max fine std") << named(kZoomGapKey, "zoom gap")
             << named(kSourceOffsetKey, "source offset")
             << named(kEpipolarBandKey, "epipolar band") << named(kPeakRatioKey, "peak ratio")
+            << named(kRotationSearchBelowKey, "rotation search below")
             << ") written to " << o.output << " (F16, " << fs::file_size(o.output) / 1000000
             << " MB)" << std::endl;
 }
@@ -182,6 +191,12 @@ void AddExportCommand(CLI::App& app) {
          "--peak-ratio), stored in their metadata: every RCM matcher applies it unless given "
          "--peak-ratio (1: off)")
       ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option_function<int>(
+         "--rotation-search-below", [o](int n) { o->rotation_search_below = n; },
+         "the rotation search these weights are validated with (rcm match "
+         "--rotation-search-below, epipolar inliers), stored in their metadata: rcm match and "
+         "eval (two images) run it unless given --rotation-search-below (0: off)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--source-offset", o->source_offset,
                   "EVEN,ODD: the source offset these weights are calibrated for (rcm match "
                   "--source-offset; scripts/measure_source_offset.py measures it), stored in "

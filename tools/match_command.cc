@@ -83,6 +83,17 @@ void AddScaleSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
   AddZoomGapOption(cmd, matcher);
   AddEpipolarBandOption(cmd, matcher);
   AddPeakRatioOption(cmd, matcher);
+  AddRotationSearchOption(cmd, matcher);
+}
+
+void AddRotationSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
+  cmd->add_option_function<int>(
+         "--rotation-search-below", [matcher](int n) { matcher->rotation_search_below = n; },
+         "When the plain pass has fewer epipolar inliers than this, match again with image 1 "
+         "turned by 90, 180 and 270 degrees and keep the turn with the most inliers if it has "
+         "more than 1.5x the plain pass's (photos taken sideways or upside down; up to 4x the "
+         "time on such pairs; default: the weights' setting, else 0 = off)")
+      ->check(CLI::NonNegativeNumber);
 }
 
 void AddEpipolarBandOption(CLI::App* cmd, MatcherOptions* matcher) {
@@ -234,6 +245,9 @@ void RunMatch(MatchCommandOptions o) {
   o.matcher.Check();
   RCM_CHECK(o.pairs.empty() || o.matcher.scale_search.empty(),
             "--scale-search matches two images; it does not apply to --pairs yet");
+  RCM_CHECK(o.pairs.empty() || !o.matcher.rotation_search_below ||
+                *o.matcher.rotation_search_below == 0,
+            "--rotation-search-below matches two images; it does not apply to --pairs yet");
   RCM_CHECK(o.pairs.empty() || IsRcm(o.matcher.method) || !o.matcher.zoom_gap ||
                 *o.matcher.zoom_gap == 0.f,
             "--zoom-gap with --pairs runs with rcm and rcm-lite only, not ", o.method);
@@ -263,6 +277,10 @@ void RunMatch(MatchCommandOptions o) {
   std::cout << summary;
   // The overlap zoom's second pass was kept (--zoom-gap; the shipped model's default).
   if (matches.zoom != 1.0) std::cout << ", zoomed: " << std::setprecision(3) << matches.zoom << "x";
+  // The rotation search kept a turn of image 1 (--rotation-search-below).
+  if (matches.quarter_turns != 0) {
+    std::cout << ", image 1 turned " << 90 * matches.quarter_turns << " degrees counter-clockwise";
+  }
   std::cout << std::endl;
 
   if (!o.output.empty()) {

@@ -94,6 +94,12 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                "rcm: error: .*metadata \"peak_ratio\" must be a number in \\(0, 1\\] \\(1: off\\), got \"0\""
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/never_ratio.safetensors --peak-ratio 0)
+  # And the rotation search's gate (epipolar inliers).
+  rcm_cli_test(export_rotation_search 0
+               "rcm export: rcm weights \\(step [0-9]+, .*rotation search below 50\\)"
+               FILES ${base_out}/turning.safetensors
+               COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
+                       --output ${base_out}/turning.safetensors --rotation-search-below 50 --force)
   rcm_cli_test(export_bad_source_offset 1
                "rcm: error: .*--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\), got '0\\.25'"
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors

@@ -615,3 +615,33 @@ def test_peak_ratio_equals_the_cli(tmp_path):
     assert rcm.Matcher(peak_ratio=0.5).peak_ratio == 0.5
     with pytest.raises(ValueError, match="peak_ratio"):
         rcm.Matcher(peak_ratio=0)
+
+
+@needs_samples
+def test_rotation_search_turns_a_sideways_photo_back_as_the_cli_does(tmp_path):
+    # graf3 turned 90 degrees clockwise: RCM's features are not rotation
+    # invariant, so the plain pass finds few inliers; the search finds the
+    # turn back, 90 degrees counter-clockwise, and returns image 1's points
+    # in the turned photo as given, as rcm match does.
+    import cv2
+    turned = tmp_path / "graf3_cw.png"
+    cv2.imwrite(str(turned), cv2.rotate(gray(GRAF3), cv2.ROTATE_90_CLOCKWISE))
+    kw = dict(resize=320, threads=2)
+    m = rcm.Matcher(**kw, rotation_search_below=50).match(GRAF1, turned)
+    assert m.quarter_turns == 1
+    cli, _ = cli_matches(tmp_path, GRAF1, turned, "--resize", "320", "--threads", "2",
+                         "--rotation-search-below", "50")
+    assert len(m) == len(cli)
+    np.testing.assert_allclose(m.points1, cli[:, 2:4], atol=1e-3)
+    # Image 1's points lie where the upright pass's do, turned:
+    # (x, y) upright -> (h - 1 - y, x) turned clockwise, h = graf3's height.
+    upright = rcm.Matcher(**kw).match(GRAF1, GRAF3)
+    h = gray(GRAF3).shape[0]
+    back = np.stack([m.points1[:, 1], h - 1 - m.points1[:, 0]], axis=1)
+    d = np.abs(back[:, None, :] - upright.points1[None, :, :]).max(axis=2).min(axis=1)
+    assert len(m) > 0.5 * len(upright) and np.median(d) < 1.0
+    assert rcm.Matcher(**kw).match(GRAF1, turned).quarter_turns == 0
+    assert rcm.Matcher().rotation_search_below is None
+    assert rcm.Matcher(rotation_search_below=50).rotation_search_below == 50
+    with pytest.raises(ValueError, match="rotation_search_below"):
+        rcm.Matcher(rotation_search_below=-1)

@@ -181,6 +181,9 @@ std::vector<MethodRow> MakeRows(const EvaluationOptions& o) {
     if (row.options.zoom_gap) s << " zoom_gap=" << *row.options.zoom_gap;
     if (row.options.epipolar_band) s << " epipolar_band=" << *row.options.epipolar_band;
     if (row.options.peak_ratio) s << " peak_ratio=" << *row.options.peak_ratio;
+    if (row.options.rotation_search_below) {
+      s << " rotation_search_below=" << *row.options.rotation_search_below;
+    }
     if (row.options.source_offset) {
       s << " source_offset=" << (*row.options.source_offset)[0] << ","
         << (*row.options.source_offset)[1];

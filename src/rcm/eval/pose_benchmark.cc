@@ -175,6 +175,7 @@ PosePairResult EvaluatePosePair(const std::string& name, const Matches& matches,
   PosePairResult r;
   r.name = name;
   r.num_matches = static_cast<int>(matches.size());
+  r.quarter_turns = matches.quarter_turns;
 
   const MatchPoints finite = FiniteMatchPoints(matches);
   const std::vector<cv::Point2d>& p0 = finite.points0;

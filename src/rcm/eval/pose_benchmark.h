@@ -99,6 +99,8 @@ struct PosePairResult {
   double precision = 0.0;
   // Matcher time (seconds), image loading and estimation excluded.
   double seconds = 0.0;
+  // The rotation search's turn of image 1 the matches came from (Matches::quarter_turns).
+  int quarter_turns = 0;
 
   // The pose error the AUC is computed over: max(rotation, translation).
   double pose_error() const {

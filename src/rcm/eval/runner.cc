@@ -245,6 +245,7 @@ nlohmann::json ToJson(const PosePairResult& r) {
   j["translation_error"] = Number(r.translation_error);
   j["precision"] = r.precision;
   j["seconds"] = r.seconds;
+  if (r.quarter_turns != 0) j["quarter_turns"] = r.quarter_turns;  // only when turned
   return j;
 }
 
@@ -261,6 +262,7 @@ PosePairResult PosePairResultFromJson(const nlohmann::json& j) {
     r.translation_error = NumberOrInf(j, "translation_error");
     r.precision = j.at("precision").get<double>();
     r.seconds = j.at("seconds").get<double>();
+    r.quarter_turns = j.value("quarter_turns", 0);
   } catch (const nlohmann::json::exception& e) {
     RCM_THROW("malformed pose result record: ", e.what());
   }

@@ -9,7 +9,7 @@ endif()
 # The factory and the classical baselines (SIFT, ORB, AKAZE + ratio test).
 if(RCM_WITH_OPENCV)
   target_sources(rcm_cv PRIVATE matcher.cc feature_matcher.cc image_set_matcher.cc learned_matchers.cc
-                                scale_search.cc overlap_zoom.cc multi_pass.cc
+                                scale_search.cc overlap_zoom.cc rotation_search.cc multi_pass.cc
                                 match_refinement.cc)
   # Where DefaultWeightsPath looks for models/rcm.safetensors: installed, the
   # models folder relative to the folder of librcm_cv (lib/ -> share/rcm/models);
@@ -27,6 +27,7 @@ if(RCM_WITH_OPENCV)
   rcm_add_test(matching feature_matcher SOURCES feature_matcher_test.cc LIBS rcm_cv)
   rcm_add_test(matching scale_search SOURCES scale_search_test.cc LIBS rcm_cv)
   rcm_add_test(matching overlap_zoom SOURCES overlap_zoom_test.cc LIBS rcm_cv)
+  rcm_add_test(matching rotation_search SOURCES rotation_search_test.cc LIBS rcm_cv)
   rcm_add_test(matching match_refinement SOURCES match_refinement_test.cc LIBS rcm_cv)
 endif()
 if(RCM_WITH_OPENCV)

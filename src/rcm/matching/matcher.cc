@@ -9,6 +9,7 @@
 #include "rcm/matching/feature_matcher.h"
 #include "rcm/matching/learned_matchers.h"
 #include "rcm/matching/overlap_zoom.h"
+#include "rcm/matching/rotation_search.h"
 #include "rcm/matching/scale_search.h"
 #include "rcm/model/model_metadata.h"
 #include "rcm/util/check.h"
@@ -143,6 +144,10 @@ void MatcherOptions::Check() const {
     RCM_THROW("MatcherOptions.source_offset (--source-offset) must be two numbers in [-1, 1], got ",
               (*source_offset)[0], ",", (*source_offset)[1]);
   }
+  if (rotation_search_below && *rotation_search_below < 0) {
+    RCM_THROW("MatcherOptions.rotation_search_below (--rotation-search-below) must be >= 0 ",
+              "epipolar inliers (0: off), got ", *rotation_search_below);
+  }
   if (max_features <= 0) RCM_THROW("MatcherOptions.max_features must be > 0, got ", max_features);
   // The search's own check, so that a bad factor fails here, before a model loads.
   ScaleSearchOf(*this).Check();
@@ -206,12 +211,14 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
   options.Check();
   MatcherOptions o = options;
   if (TakesWeights(o.method) && o.weights.empty()) o.weights = DefaultWeightsPath(o.method);
-  OverlapZoomOptions zoom;
   // Unset: what the weights were validated with (RCM; the others have no such metadata).
-  zoom.gap = o.zoom_gap ? *o.zoom_gap
-             : IsRcm(o.method)
-                 ? LearnedMatchers().read_calibration(o.weights).zoom_gap.value_or(0.f)
-                 : 0.0;
+  const Calibration calibrated =
+      IsRcm(o.method) ? LearnedMatchers().read_calibration(o.weights) : Calibration{};
+  OverlapZoomOptions zoom;
+  zoom.gap = o.zoom_gap.value_or(calibrated.zoom_gap.value_or(0.f));
+  RotationSearchOptions rotation;
+  rotation.below_inliers =
+      o.rotation_search_below.value_or(calibrated.rotation_search_below.value_or(0));
   ScaleSearchOptions search = ScaleSearchOf(o);
   // The outermost multi-pass matcher resizes (so that its shrunk or enlarged
   // images keep their size); the ones inside it must not.
@@ -225,6 +232,11 @@ std::unique_ptr<Matcher> CreateMatcher(const MatcherOptions& options) {
       TakesWeights(o.method) ? LearnedMatchers().create_matcher(o) : CreateFeatureMatcher(o);
   if (!search.factors.empty()) matcher = CreateScaleSearchMatcher(std::move(matcher), search);
   if (zoom.gap > 0) matcher = CreateOverlapZoomMatcher(std::move(matcher), zoom);
+  // Outermost: each turn is a whole match of the chain inside (zoom, scale
+  // search, resize), which sees image 1 turned.
+  if (rotation.below_inliers > 0) {
+    matcher = CreateRotationSearchMatcher(std::move(matcher), rotation);
+  }
   return matcher;
 }
 

@@ -121,6 +121,15 @@ struct MatcherOptions {
   // the cells along the line). In (0, 1]; 1: off. Unset: the weights' own
   // setting (their metadata, "peak_ratio"), else off.
   std::optional<float> peak_ratio;
+  // Test-time rotation search (rcm/matching/rotation_search.h; not the
+  // paper's): when the plain pass has fewer epipolar inliers (3 px) than
+  // this, match again with image 1 turned by one, two and three quarter
+  // turns and keep the turn with the most inliers if it has more than 1.5x
+  // the plain pass's (up to 4x the time on such pairs). For photos taken
+  // sideways or upside down: RCM's features are not rotation invariant. 0:
+  // off. Unset: the weights' own setting (their metadata,
+  // "rotation_search_below"), else off. Every method.
+  std::optional<int> rotation_search_below;
   // RCM: the source offset {even, odd} in pixels, added to each source
   // point (and detected keypoint) by the parity of its network pixel, x and
   // y alike. Why: the fine stage reads the source at its stride-2 cell, so

@@ -29,6 +29,10 @@ struct Matches {
   // The overlap zoom's enlargement of the target crop these matches come
   // from (rcm/matching/overlap_zoom.h); 1: the images as given.
   double zoom = 1.0;
+  // The rotation search's turn of image 1 these matches come from, quarter
+  // turns counter-clockwise (rcm/matching/rotation_search.h); their points
+  // are in image 1 as given. 0: image 1 as given.
+  int quarter_turns = 0;
 
   std::size_t size() const { return points0.size(); }
   bool empty() const { return points0.empty(); }

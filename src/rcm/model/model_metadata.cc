@@ -76,11 +76,22 @@ std::optional<std::array<float, 2>> CalibratedSourceOffset(
   return offset;
 }
 
+std::optional<int> CalibratedRotationSearchBelow(
+    const std::map<std::string, std::string>& metadata, const std::string& source) {
+  const std::optional<float> v = MetadataNumber(
+      metadata, kRotationSearchBelowKey,
+      [](float n) { return n >= 0.f && n <= 1e6f && std::floor(n) == n; },
+      "a whole number >= 0 (0: off)", source);
+  if (!v) return std::nullopt;
+  return static_cast<int>(*v);
+}
+
 Calibration ReadCalibration(const std::map<std::string, std::string>& metadata,
                             const std::string& source) {
   return {CalibratedMatchThreshold(metadata, source), CalibratedMaxFineStd(metadata, source),
-          CalibratedZoomGap(metadata, source), CalibratedSourceOffset(metadata, source),
-          CalibratedEpipolarBand(metadata, source), CalibratedPeakRatio(metadata, source)};
+          CalibratedZoomGap(metadata, source),        CalibratedSourceOffset(metadata, source),
+          CalibratedEpipolarBand(metadata, source),   CalibratedPeakRatio(metadata, source),
+          CalibratedRotationSearchBelow(metadata, source)};
 }
 
 Calibration ReadCalibration(const std::string& path) {

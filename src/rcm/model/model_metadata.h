@@ -4,9 +4,11 @@
 // overlap zoom (MatcherOptions::zoom_gap), the source offset
 // (MatcherOptions::source_offset), the epipolar-guided pass
 // (MatcherOptions::epipolar_band) and the assignment's ratio test
-// (MatcherOptions::peak_ratio) the weights were calibrated for, written by
+// (MatcherOptions::peak_ratio) and the rotation search
+// (MatcherOptions::rotation_search_below) the weights were calibrated for, written by
 // `rcm export --match-threshold / --max-fine-std / --zoom-gap /
-// --source-offset / --epipolar-band / --peak-ratio` and used by the matchers when their options leave them
+// --source-offset / --epipolar-band / --peak-ratio /
+// --rotation-search-below` and used by the matchers when their options leave them
 // unset. No LibTorch here.
 #pragma once
 
@@ -35,6 +37,10 @@ inline constexpr char kEpipolarBandKey[] = "epipolar_band";
 // The metadata key of the assignment's ratio test (MatcherOptions::peak_ratio).
 inline constexpr char kPeakRatioKey[] = "peak_ratio";
 
+// The metadata key of the rotation search's gate
+// (MatcherOptions::rotation_search_below): epipolar inliers, 0 off.
+inline constexpr char kRotationSearchBelowKey[] = "rotation_search_below";
+
 // The metadata key of the source offset (MatcherOptions::source_offset):
 // "EVEN,ODD", pixels.
 inline constexpr char kSourceOffsetKey[] = "source_offset";
@@ -47,6 +53,7 @@ struct Calibration {
   std::optional<std::array<float, 2>> source_offset;  // {even, odd}, each in [-1, 1]
   std::optional<float> epipolar_band;    // >= 0 px (0: off)
   std::optional<float> peak_ratio;       // in (0, 1] (1: off)
+  std::optional<int> rotation_search_below;  // >= 0 epipolar inliers (0: off)
 };
 
 // The calibrated threshold in `metadata`, or nullopt when it has none. A
@@ -74,6 +81,11 @@ std::optional<float> CalibratedEpipolarBand(const std::map<std::string, std::str
 // a number in (0, 1] is an rcm::Error naming `source`, the key and the value.
 std::optional<float> CalibratedPeakRatio(const std::map<std::string, std::string>& metadata,
                                          const std::string& source);
+
+// The rotation search's gate in `metadata`, or nullopt; a value that is not
+// a whole number >= 0 is an rcm::Error naming `source`, the key and the value.
+std::optional<int> CalibratedRotationSearchBelow(
+    const std::map<std::string, std::string>& metadata, const std::string& source);
 
 // The source offset in `metadata` ("EVEN,ODD"), or nullopt; anything but two
 // comma-separated numbers in [-1, 1] is an rcm::Error naming `source`, the

@@ -84,6 +84,22 @@ TEST(ModelMetadataTest, CalibratedPeakRatioIsReadAndChecked) {
   }
 }
 
+TEST(ModelMetadataTest, CalibratedRotationSearchBelowIsReadAndChecked) {
+  EXPECT_FALSE(CalibratedRotationSearchBelow({{kPeakRatioKey, "0.5"}}, "w").has_value());
+  EXPECT_EQ(*CalibratedRotationSearchBelow({{kRotationSearchBelowKey, "50"}}, "w"), 50);
+  EXPECT_EQ(*CalibratedRotationSearchBelow({{kRotationSearchBelowKey, "0"}}, "w"), 0);
+  EXPECT_EQ(*ReadCalibration({{kRotationSearchBelowKey, "7"}}, "w").rotation_search_below, 7);
+  for (const std::string bad : {"", "x", "-1", "2.5", "nan", "1e9"}) {
+    const std::string error = testing::ErrorOf([&] {
+      CalibratedRotationSearchBelow({{kRotationSearchBelowKey, bad}}, "w.st");
+    });
+    EXPECT_NE(error.find("w.st: metadata \"rotation_search_below\" must be a whole number >= 0 "
+                         "(0: off), got \"" + bad + "\""),
+              std::string::npos)
+        << error;
+  }
+}
+
 TEST(ModelMetadataTest, CalibratedSourceOffsetIsReadAndChecked) {
   EXPECT_FALSE(CalibratedSourceOffset({{kZoomGapKey, "1.8"}}, "w").has_value());
   const auto offset = CalibratedSourceOffset({{kSourceOffsetKey, "0.11,-0.42"}}, "w");

@@ -101,6 +101,7 @@ nlohmann::ordered_json MatcherSettingsJson(const MatcherOptions& m) {
   if (m.zoom_gap) j["zoom_gap"] = *m.zoom_gap;
   if (m.epipolar_band) j["epipolar_band"] = *m.epipolar_band;
   if (m.peak_ratio) j["peak_ratio"] = *m.peak_ratio;
+  if (m.rotation_search_below) j["rotation_search_below"] = *m.rotation_search_below;
   return j;
 }
 
