@@ -1,16 +1,41 @@
-// What the multi-pass matchers (scale_search.h, overlap_zoom.h) share: the
+// What the multi-pass matchers (scale_search.h, overlap_zoom.h,
+// rotation_search.h) share: their wrapper behind the Matcher interface, the
 // resizes of a pass's images, mapping its points back, and the epipolar
 // inliers that score a pass.
 #pragma once
 
+#include <functional>
+#include <memory>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "rcm/matching/match_points.h"
+#include "rcm/matching/matcher.h"
 #include "rcm/matching/matches.h"
 
 namespace rcm {
+
+// A matcher behind the Matcher interface whose every Match runs a pass over
+// it (`pass(inner, image0, image1)`): what CreateScaleSearchMatcher,
+// CreateOverlapZoomMatcher and CreateRotationSearchMatcher return. Its name
+// is the inner matcher's.
+class MultiPassMatcher : public Matcher {
+ public:
+  using Pass = std::function<Matches(Matcher& inner, const cv::Mat& image0, const cv::Mat& image1)>;
+  MultiPassMatcher(std::unique_ptr<Matcher> inner, Pass pass)
+      : inner_(std::move(inner)), pass_(std::move(pass)) {}
+  Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
+    return pass_(*inner_, image0, image1);
+  }
+  std::string Name() const override { return inner_->Name(); }
+
+ private:
+  std::unique_ptr<Matcher> inner_;
+  Pass pass_;
+};
 
 // Resizes `image` by 1 / `factor` (area interpolation when shrinking,
 // bilinear when enlarging); *scale_x, *scale_y receive the per-axis factors

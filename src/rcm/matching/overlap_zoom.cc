@@ -30,23 +30,6 @@ double SpreadDeterminant(const std::vector<cv::Point2d>& points) {
   return (xx * yy - xy * xy) / (n * n);
 }
 
-class OverlapZoomMatcher : public Matcher {
- public:
-  OverlapZoomMatcher(std::unique_ptr<Matcher> inner, OverlapZoomOptions options)
-      : inner_(std::move(inner)), options_(options) {
-    RCM_CHECK(inner_ != nullptr, "overlap zoom needs a matcher");
-    options_.Check();
-  }
-  Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
-    return MatchWithOverlapZoom(*inner_, image0, image1, options_);
-  }
-  std::string Name() const override { return inner_->Name(); }
-
- private:
-  std::unique_ptr<Matcher> inner_;
-  OverlapZoomOptions options_;
-};
-
 }  // namespace
 
 void OverlapZoomOptions::Check() const {
@@ -160,7 +143,12 @@ Matches RunOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::Mat& i
 
 std::unique_ptr<Matcher> CreateOverlapZoomMatcher(std::unique_ptr<Matcher> inner,
                                                   OverlapZoomOptions options) {
-  return std::make_unique<OverlapZoomMatcher>(std::move(inner), options);
+  RCM_CHECK(inner != nullptr, "overlap zoom needs a matcher");
+  options.Check();
+  return std::make_unique<MultiPassMatcher>(
+      std::move(inner), [options](Matcher& m, const cv::Mat& image0, const cv::Mat& image1) {
+        return MatchWithOverlapZoom(m, image0, image1, options);
+      });
 }
 
 }  // namespace rcm

@@ -9,26 +9,6 @@
 #include "rcm/util/check.h"
 
 namespace rcm {
-namespace {
-
-class RotationSearchMatcher : public Matcher {
- public:
-  RotationSearchMatcher(std::unique_ptr<Matcher> inner, RotationSearchOptions options)
-      : inner_(std::move(inner)), options_(std::move(options)) {
-    RCM_CHECK(inner_ != nullptr, "rotation search needs a matcher");
-    options_.Check();
-  }
-  Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
-    return MatchWithRotationSearch(*inner_, image0, image1, options_);
-  }
-  std::string Name() const override { return inner_->Name(); }
-
- private:
-  std::unique_ptr<Matcher> inner_;
-  RotationSearchOptions options_;
-};
-
-}  // namespace
 
 void RotationSearchOptions::Check() const {
   RCM_CHECK(below_inliers >= 0, "rotation search below_inliers (--rotation-search-below) must be ",
@@ -107,7 +87,12 @@ Matches MatchWithRotationSearch(Matcher& matcher, const cv::Mat& image0, const c
 
 std::unique_ptr<Matcher> CreateRotationSearchMatcher(std::unique_ptr<Matcher> inner,
                                                      RotationSearchOptions options) {
-  return std::make_unique<RotationSearchMatcher>(std::move(inner), std::move(options));
+  RCM_CHECK(inner != nullptr, "rotation search needs a matcher");
+  options.Check();
+  return std::make_unique<MultiPassMatcher>(
+      std::move(inner), [options](Matcher& m, const cv::Mat& image0, const cv::Mat& image1) {
+        return MatchWithRotationSearch(m, image0, image1, options);
+      });
 }
 
 }  // namespace rcm

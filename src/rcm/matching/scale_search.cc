@@ -8,26 +8,6 @@
 #include "rcm/util/check.h"
 
 namespace rcm {
-namespace {
-
-class ScaleSearchMatcher : public Matcher {
- public:
-  ScaleSearchMatcher(std::unique_ptr<Matcher> inner, ScaleSearchOptions options)
-      : inner_(std::move(inner)), options_(std::move(options)) {
-    RCM_CHECK(inner_ != nullptr, "scale search needs a matcher");
-    options_.Check();
-  }
-  Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
-    return MatchWithScaleSearch(*inner_, image0, image1, options_);
-  }
-  std::string Name() const override { return inner_->Name(); }
-
- private:
-  std::unique_ptr<Matcher> inner_;
-  ScaleSearchOptions options_;
-};
-
-}  // namespace
 
 void ScaleSearchOptions::Check() const {
   for (double f : factors) {
@@ -117,7 +97,12 @@ Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& image0, const cv::
 
 std::unique_ptr<Matcher> CreateScaleSearchMatcher(std::unique_ptr<Matcher> inner,
                                                   ScaleSearchOptions options) {
-  return std::make_unique<ScaleSearchMatcher>(std::move(inner), std::move(options));
+  RCM_CHECK(inner != nullptr, "scale search needs a matcher");
+  options.Check();
+  return std::make_unique<MultiPassMatcher>(
+      std::move(inner), [options](Matcher& m, const cv::Mat& image0, const cv::Mat& image1) {
+        return MatchWithScaleSearch(m, image0, image1, options);
+      });
 }
 
 }  // namespace rcm
