@@ -197,6 +197,7 @@ HomographyPairResult EvaluateHomographyPair(const HomographyPair& pair, const Ma
   r.name = pair.Name();
   r.sequence = pair.sequence;
   r.num_matches = static_cast<int>(matches.size());
+  r.quarter_turns = matches.quarter_turns;
 
   // A non-finite match counts as a match, never as correct.
   const MatchPoints finite = FiniteMatchPoints(matches);

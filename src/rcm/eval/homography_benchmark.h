@@ -80,6 +80,8 @@ struct HomographyPairResult {
   std::array<double, kMmaMaxThreshold> mma{};
   // Matcher time (seconds), image loading and estimation excluded.
   double seconds = 0.0;
+  // The rotation search's turn of image k the matches came from (Matches::quarter_turns).
+  int quarter_turns = 0;
 };
 
 // Scores the matches of one pair: matches.points0 in image 1 (of size

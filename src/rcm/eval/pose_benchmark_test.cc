@@ -278,5 +278,32 @@ TEST(RunPoseEval, MissingImageFailsAndTheRunGoesOn) {
   EXPECT_EQ(SummarizePose(results).failed, 1);
 }
 
+TEST(PoseBenchmarkTest, ResultRecordsKeepTheRotationSearchsTurn) {
+  // The turn reaches the per-pair records (rcm eval --results) of both
+  // benchmarks and reads back; a record without one (upright, or written
+  // before the field) reads as 0.
+  Matches m;
+  m.points0 = {{1, 2}};
+  m.points1 = {{3, 4}};
+  m.confidence = {0.5f};
+  m.quarter_turns = 3;
+  const cv::Matx33d K(100, 0, 50, 0, 100, 50, 0, 0, 1);
+  const PosePairResult pose = EvaluatePosePair("a b", m, K, K, cv::Matx44d::eye(), {});
+  EXPECT_EQ(pose.quarter_turns, 3);
+  nlohmann::json j = ToJson(pose);
+  EXPECT_EQ(j["quarter_turns"], 3);
+  EXPECT_EQ(PosePairResultFromJson(j).quarter_turns, 3);
+  j.erase("quarter_turns");
+  EXPECT_EQ(PosePairResultFromJson(j).quarter_turns, 0);
+  HomographyPairResult h;
+  h.name = "s/1-2";
+  h.sequence = "s";
+  h.quarter_turns = 2;
+  nlohmann::json hj = ToJson(h);
+  EXPECT_EQ(HomographyPairResultFromJson(hj).quarter_turns, 2);
+  h.quarter_turns = 0;
+  EXPECT_FALSE(ToJson(h).contains("quarter_turns"));
+}
+
 }  // namespace
 }  // namespace rcm

@@ -208,6 +208,7 @@ nlohmann::json ToJson(const HomographyPairResult& r) {
   j["corner_error"] = Number(r.corner_error);
   j["mma"] = std::vector<double>(r.mma.begin(), r.mma.end());
   j["seconds"] = r.seconds;
+  if (r.quarter_turns != 0) j["quarter_turns"] = r.quarter_turns;  // only when turned
   return j;
 }
 
@@ -227,6 +228,7 @@ HomographyPairResult HomographyPairResultFromJson(const nlohmann::json& j) {
               r.mma.size());
     std::copy(mma.begin(), mma.end(), r.mma.begin());
     r.seconds = j.at("seconds").get<double>();
+    r.quarter_turns = j.value("quarter_turns", 0);
   } catch (const nlohmann::json::exception& e) {
     RCM_THROW("malformed homography result record: ", e.what());
   }
