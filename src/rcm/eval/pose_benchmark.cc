@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "rcm/matching/match_points.h"
+#include "rcm/matching/rotation_search.h"
 #include "rcm/util/check.h"
 #include "rcm/util/text_file.h"
 
@@ -136,14 +137,13 @@ PoseView PreparePoseView(const cv::Mat& image, const cv::Matx33d& K, int rotatio
     view.K = S * K;
   }
   for (int i = 0; i < rotation; ++i) {
-    // Pixels: x' = y, y' = w - 1 - x; camera: X' = kQuarterTurn X.
-    const double w = view.image.cols;
+    // Pixels: x' = y, y' = w - 1 - x, w the width before this quarter turn
+    // (the sides swap at each); camera: X' = kQuarterTurn X.
+    const double w = i % 2 == 0 ? view.image.cols : view.image.rows;
     const cv::Matx33d A(0, 1, 0, -1, 0, w - 1, 0, 0, 1);
     view.K = A * view.K * kQuarterTurn.t();
-    cv::Mat rotated;
-    cv::rotate(view.image, rotated, cv::ROTATE_90_COUNTERCLOCKWISE);
-    view.image = rotated;
   }
+  view.image = TurnQuarterTurns(view.image, rotation);
   return view;
 }
 

@@ -2,12 +2,19 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include <opencv2/imgproc.hpp>
 
 #include "rcm/geometry/epipolar.h"
+#include "rcm/util/check.h"
 
 namespace rcm {
+
+MultiPassMatcher::MultiPassMatcher(std::unique_ptr<Matcher> inner, Pass pass, const char* what)
+    : inner_(std::move(inner)), pass_(std::move(pass)) {
+  RCM_CHECK(inner_ != nullptr, what, " needs a matcher");
+}
 
 cv::Mat ResizeByFactor(const cv::Mat& image, double factor, double* scale_x, double* scale_y) {
   const int w = std::max(1, static_cast<int>(std::lround(image.cols / factor)));

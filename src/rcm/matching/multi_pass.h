@@ -21,12 +21,12 @@ namespace rcm {
 // A matcher behind the Matcher interface whose every Match runs a pass over
 // it (`pass(inner, image0, image1)`): what CreateScaleSearchMatcher,
 // CreateOverlapZoomMatcher and CreateRotationSearchMatcher return. Its name
-// is the inner matcher's.
+// is the inner matcher's. Throws rcm::Error "<what> needs a matcher" when
+// `inner` is null.
 class MultiPassMatcher : public Matcher {
  public:
   using Pass = std::function<Matches(Matcher& inner, const cv::Mat& image0, const cv::Mat& image1)>;
-  MultiPassMatcher(std::unique_ptr<Matcher> inner, Pass pass)
-      : inner_(std::move(inner)), pass_(std::move(pass)) {}
+  MultiPassMatcher(std::unique_ptr<Matcher> inner, Pass pass, const char* what);
   Matches Match(const cv::Mat& image0, const cv::Mat& image1) override {
     return pass_(*inner_, image0, image1);
   }

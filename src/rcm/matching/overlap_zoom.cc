@@ -143,12 +143,12 @@ Matches RunOverlapZoom(Matcher& matcher, const cv::Mat& image0, const cv::Mat& i
 
 std::unique_ptr<Matcher> CreateOverlapZoomMatcher(std::unique_ptr<Matcher> inner,
                                                   OverlapZoomOptions options) {
-  RCM_CHECK(inner != nullptr, "overlap zoom needs a matcher");
   options.Check();
   return std::make_unique<MultiPassMatcher>(
       std::move(inner), [options](Matcher& m, const cv::Mat& image0, const cv::Mat& image1) {
         return MatchWithOverlapZoom(m, image0, image1, options);
-      });
+      },
+      "overlap zoom");
 }
 
 }  // namespace rcm

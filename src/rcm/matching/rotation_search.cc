@@ -87,12 +87,12 @@ Matches MatchWithRotationSearch(Matcher& matcher, const cv::Mat& image0, const c
 
 std::unique_ptr<Matcher> CreateRotationSearchMatcher(std::unique_ptr<Matcher> inner,
                                                      RotationSearchOptions options) {
-  RCM_CHECK(inner != nullptr, "rotation search needs a matcher");
   options.Check();
   return std::make_unique<MultiPassMatcher>(
       std::move(inner), [options](Matcher& m, const cv::Mat& image0, const cv::Mat& image1) {
         return MatchWithRotationSearch(m, image0, image1, options);
-      });
+      },
+      "rotation search");
 }
 
 }  // namespace rcm

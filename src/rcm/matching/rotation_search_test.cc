@@ -177,6 +177,9 @@ TEST(RotationSearch, BadOptionsAndEmptyImagesAreRefused) {
   EXPECT_NE(ErrorOf([&] { MatchWithRotationSearch(matcher, cv::Mat(), UprightImage(), o); })
                 .find("rotation search: an image is empty"),
             std::string::npos);
+  EXPECT_NE(ErrorOf([] { CreateRotationSearchMatcher(nullptr, {}); })
+                .find("rotation search needs a matcher"),
+            std::string::npos);
   MatcherOptions m;
   m.rotation_search_below = -3;
   EXPECT_NE(ErrorOf([&] { m.Check(); }).find("rotation_search_below (--rotation-search-below) "

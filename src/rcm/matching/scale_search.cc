@@ -97,12 +97,12 @@ Matches MatchWithScaleSearch(Matcher& matcher, const cv::Mat& image0, const cv::
 
 std::unique_ptr<Matcher> CreateScaleSearchMatcher(std::unique_ptr<Matcher> inner,
                                                   ScaleSearchOptions options) {
-  RCM_CHECK(inner != nullptr, "scale search needs a matcher");
   options.Check();
   return std::make_unique<MultiPassMatcher>(
       std::move(inner), [options](Matcher& m, const cv::Mat& image0, const cv::Mat& image1) {
         return MatchWithScaleSearch(m, image0, image1, options);
-      });
+      },
+      "scale search");
 }
 
 }  // namespace rcm
