@@ -91,7 +91,7 @@ void AddRotationSearchOption(CLI::App* cmd, MatcherOptions* matcher) {
          "--rotation-search-below", [matcher](int n) { matcher->rotation_search_below = n; },
          "When the plain pass has fewer epipolar inliers than this, match again with image 1 "
          "turned by 90, 180 and 270 degrees and keep the turn with the most inliers if it has "
-         "more than 1.5x the plain pass's (photos taken sideways or upside down; up to 4x the "
+         "at least as many as this and more than 1.5x the plain pass's (photos taken sideways or upside down; up to 4x the "
          "time on such pairs; default: the weights' setting, else 0 = off)")
       ->check(CLI::NonNegativeNumber);
 }

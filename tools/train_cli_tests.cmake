@@ -80,13 +80,13 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                        --output ${base_out}/offset.safetensors --source-offset 0.25,-0.375 --force)
   # And the epipolar-guided pass's band (network px).
   rcm_cli_test(export_epipolar_band 0
-               "rcm export: rcm weights \\(step [0-9]+, .*epipolar band 12\\)"
+               "rcm export: rcm weights \\(step [0-9]+, .*epipolar band 12[,)]"
                FILES ${base_out}/banded.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/banded.safetensors --epipolar-band 12 --force)
   # And the assignment's ratio test, in (0, 1].
   rcm_cli_test(export_peak_ratio 0
-               "rcm export: rcm weights \\(step [0-9]+, .*epipolar band 8, peak ratio 0\\.5\\)"
+               "rcm export: rcm weights \\(step [0-9]+, .*epipolar band 8, peak ratio 0\\.5[,)]"
                FILES ${base_out}/ratio.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/ratio.safetensors --peak-ratio 0.5 --force)
@@ -94,12 +94,12 @@ if(EXISTS ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
                "rcm: error: .*metadata \"peak_ratio\" must be a number in \\(0, 1\\] \\(1: off\\), got \"0\""
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
                        --output ${base_out}/never_ratio.safetensors --peak-ratio 0)
-  # And the rotation search's gate (epipolar inliers).
+  # And the rotation search's gate (epipolar inliers; the shipped weights carry 50).
   rcm_cli_test(export_rotation_search 0
-               "rcm export: rcm weights \\(step [0-9]+, .*rotation search below 50\\)"
+               "rcm export: rcm weights \\(step [0-9]+, .*rotation search below 30\\)"
                FILES ${base_out}/turning.safetensors
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors
-                       --output ${base_out}/turning.safetensors --rotation-search-below 50 --force)
+                       --output ${base_out}/turning.safetensors --rotation-search-below 30 --force)
   rcm_cli_test(export_bad_source_offset 1
                "rcm: error: .*--source-offset takes EVEN,ODD \\(two numbers in \\[-1, 1\\], pixels\\), got '0\\.25'"
                COMMAND export --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors

@@ -640,7 +640,10 @@ def test_rotation_search_turns_a_sideways_photo_back_as_the_cli_does(tmp_path):
     back = np.stack([m.points1[:, 1], h - 1 - m.points1[:, 0]], axis=1)
     d = np.abs(back[:, None, :] - upright.points1[None, :, :]).max(axis=2).min(axis=1)
     assert len(m) > 0.5 * len(upright) and np.median(d) < 1.0
-    assert rcm.Matcher(**kw).match(GRAF1, turned).quarter_turns == 0
+    # The shipped weights carry the search (rotation_search_below 50 in their
+    # metadata): left out, it runs; 0 turns it off.
+    assert rcm.Matcher(**kw).match(GRAF1, turned).quarter_turns == 1
+    assert rcm.Matcher(**kw, rotation_search_below=0).match(GRAF1, turned).quarter_turns == 0
     assert rcm.Matcher().rotation_search_below is None
     assert rcm.Matcher(rotation_search_below=50).rotation_search_below == 50
     with pytest.raises(ValueError, match="rotation_search_below"):

@@ -81,7 +81,14 @@ Matches MatchWithRotationSearch(Matcher& matcher, const cv::Mat& image0, const c
       best = std::move(m);
     }
   }
-  if (best_inliers > options.min_gain * plain_inliers) return best;
+  // A turn must pass the gate the plain pass failed, as well as beat it: on
+  // the rule's scale set (models/MODEL_CARD.md) wrong turns won with 15-40
+  // inliers that a fundamental matrix found among ~100 wrong matches, 1.5x a
+  // plain pass's near nothing; the right turns of sideways photos (lund,
+  // cyprus) reach 57-500.
+  if (best_inliers >= options.below_inliers && best_inliers > options.min_gain * plain_inliers) {
+    return best;
+  }
   return plain;
 }
 

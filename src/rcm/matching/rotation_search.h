@@ -19,8 +19,9 @@
 namespace rcm {
 
 struct RotationSearchOptions {
-  // Search only when the plain pass has fewer epipolar inliers than this; 0:
-  // never search (the matcher alone).
+  // Search only when the plain pass has fewer epipolar inliers than this, and
+  // keep a turn only when it has at least this many; 0: never search (the
+  // matcher alone).
   int below_inliers = 0;
   // Quarter turns counter-clockwise (numpy.rot90) of image 1 tried besides
   // the plain pass, each 1, 2 or 3.
@@ -52,8 +53,8 @@ void MapPointsFromTurned(std::vector<Point2f>& points, int quarter_turns, int wi
 
 // Runs `matcher` on (image0, image1); with fewer than below_inliers epipolar
 // inliers, again on image1 turned by each of quarter_turns, and returns the
-// turned try with the most inliers when it has more than min_gain times the
-// plain pass's, else the plain pass; points in the given images' pixels and
+// turned try with the most inliers when it has at least below_inliers and more
+// than min_gain times the plain pass's, else the plain pass; points in the given images' pixels and
 // Matches::quarter_turns saying which turn they come from. `tries`, when
 // given, receives every try (one, the plain pass, when it did not search).
 Matches MatchWithRotationSearch(Matcher& matcher, const cv::Mat& image0, const cv::Mat& image1,

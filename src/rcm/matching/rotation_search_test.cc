@@ -160,6 +160,26 @@ TEST(RotationSearch, AnUprightPairIsMatchedOnceAndAWeakPlainPassIsKept) {
   EXPECT_TRUE(tries.empty());
 }
 
+TEST(RotationSearch, ATurnBelowTheGateDoesNotReplaceThePlainPass) {
+  // Forty right matches in the turn back, well over 1.5x the plain pass's
+  // lucky fit, but fewer than the 50 inliers the plain pass had to reach: a
+  // turn is held to the same gate, so the plain pass stays.
+  const cv::Mat image1 = TurnQuarterTurns(UprightImage(), 1);
+  UprightOnlyMatcher matcher;
+  matcher.matches = 40;
+  RotationSearchOptions o;
+  o.below_inliers = 50;
+  std::vector<RotationSearchTry> tries;
+  const Matches m = MatchWithRotationSearch(matcher, UprightImage(), image1, o, &tries);
+  ASSERT_EQ(tries.size(), 4u);
+  EXPECT_EQ(tries[3].inliers, 40);
+  EXPECT_GT(tries[3].inliers, o.min_gain * tries[0].inliers);
+  EXPECT_EQ(m.quarter_turns, 0);
+  // With the gate at 40 the same turn passes and is kept.
+  o.below_inliers = 40;
+  EXPECT_EQ(MatchWithRotationSearch(matcher, UprightImage(), image1, o, &tries).quarter_turns, 3);
+}
+
 TEST(RotationSearch, BadOptionsAndEmptyImagesAreRefused) {
   RotationSearchOptions o;
   o.below_inliers = -1;
