@@ -31,12 +31,20 @@ rcm_cli_test(adapt_earlier_run 1 "rcm: error: .*used/adapt exists \\(an earlier 
 rcm_cli_test(adapt_wrong_variant 1 "rcm: error: .*holds? rcm weights, not rcm-lite"
              COMMAND adapt ${ad}/thin --map-images ${ad}/photos --method rcm-lite --force
                      --weights ${PROJECT_SOURCE_DIR}/models/rcm.safetensors)
-# No pair shares a point with a held-aside image: nothing is trained, the
-# shipped weights stay, and the report says so (--force: ctest may run it again).
+rcm_cli_test(adapt_bad_rule nonzero "--rule: votes not in"
+             COMMAND adapt ${ad}/thin --map-images ${ad}/photos --rule votes)
+# Six images hold two aside, fewer than the rule localises: nothing is
+# trained, the shipped weights stay, and the report says so (--force: ctest
+# may run it again).
+rcm_cli_test(adapt_too_few_held_images 0
+             "not adapted: 2 held-aside images, the rule needs 4.*report: .*thin/adapt/report\\.json"
+             FILES ${ad}/thin/adapt/report.json
+             COMMAND adapt ${ad}/thin --map-images ${ad}/photos --force)
+# The pairs rule: no pair shares a point with a held-aside image.
 rcm_cli_test(adapt_too_few_judging_pairs 0
              "not adapted: 0 judging pairs, the rule needs 10.*report: .*thin/adapt/report\\.json"
              FILES ${ad}/thin/adapt/report.json
-             COMMAND adapt ${ad}/thin --map-images ${ad}/photos --force)
+             COMMAND adapt ${ad}/thin --map-images ${ad}/photos --rule pairs --force)
 # rcm localize MAP takes the weights rcm adapt kept there, and says so, before
 # anything else (here the query list's error stops it: nothing is matched).
 file(MAKE_DIRECTORY ${ad}/kept/sparse)

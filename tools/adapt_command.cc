@@ -62,13 +62,18 @@ void AddAdaptCommand(CLI::App& app) {
   cmd->add_option("--alpha", o.alpha,
                   "share of the fine-tuned weights in the result, the rest the start's (WiSE-FT)")
       ->capture_default_str();
-  cmd->add_option("--max-judging-pairs", o.split.max_judging_pairs,
-                  "judging pairs at most, an equal share per held-aside image (0: all)")
+  cmd->add_option("--rule", o.rule,
+                  "what decides: localize (the held-aside images localised in the map of the "
+                  "others) or pairs (pose AUC on pairs with a held-aside image)")
+      ->check(CLI::IsMember({"localize", "pairs"}))
       ->capture_default_str();
-  cmd->add_option("--seeds", o.seeds, "RANSAC seeds of the judging (as rcm eval pose --seeds)")
+  cmd->add_option("--max-judging-pairs", o.split.max_judging_pairs,
+                  "--rule pairs: judging pairs at most, an equal share per held-aside image (0: all)")
+      ->capture_default_str();
+  cmd->add_option("--seeds", o.seeds, "RANSAC seeds of the judging pairs (--rule pairs; as rcm eval pose --seeds)")
       ->capture_default_str();
   cmd->add_option("--judge-long-side", o.judge_long_side,
-                  "judging pairs matched at most this long side, px (0: the photos' size; "
+                  "--rule pairs: judging pairs matched at most this long side, px (0: the photos' size; "
                   "the default is rcm localize's)")
       ->capture_default_str();
   cmd->add_flag("--freeze-norm-statistics", o.freeze_norm_statistics,

@@ -12,6 +12,8 @@
 #include "rcm/eval/report.h"
 #include "rcm/io/safetensors_metadata.h"
 #include "rcm/localization/localization_map.h"
+#include "rcm/localization/localizer.h"
+#include "rcm/localization/query_list.h"
 #include "rcm/model/extractor_base.h"
 #include "rcm/model/rcm_model.h"
 #include "rcm/packs/photo_folder_pack.h"
@@ -39,6 +41,16 @@ void AdaptOptions::Check() const {
   RCM_CHECK(std::isfinite(minutes) && minutes > 0, "rcm adapt: --minutes must be > 0, got ",
             minutes);
   RCM_CHECK(alpha > 0 && alpha <= 1, "rcm adapt: --alpha must be in (0, 1], got ", alpha);
+  RCM_CHECK(rule == "localize" || rule == "pairs", "rcm adapt: --rule must be localize or pairs, got '",
+            rule, "'");
+  RCM_CHECK(placed_spacings > 0 && std::isfinite(placed_spacings),
+            "rcm adapt: placed_spacings must be > 0, got ", placed_spacings);
+  RCM_CHECK(placed_degrees > 0 && std::isfinite(placed_degrees),
+            "rcm adapt: placed_degrees must be > 0, got ", placed_degrees);
+  RCM_CHECK(max_median_ratio > 0 && max_median_ratio <= 1,
+            "rcm adapt: max_median_ratio must be in (0, 1], got ", max_median_ratio);
+  RCM_CHECK(min_held_queries >= 1, "rcm adapt: min_held_queries must be >= 1, got ",
+            min_held_queries);
   RCM_CHECK(std::isfinite(min_auc10_gain), "rcm adapt: min_auc10_gain must be finite");
   RCM_CHECK(min_judging_pairs >= 1, "rcm adapt: min_judging_pairs must be >= 1, got ",
             min_judging_pairs);
@@ -134,6 +146,21 @@ std::string Figures(const PoseSummary& s) {
   return out.str();
 }
 
+// "7 of 13 placed, median position 0.31 spacings, 0.42 deg"
+std::string Figures(const LocalizationEvaluation& e, double spacing) {
+  std::ostringstream out;
+  const int placed = static_cast<int>(std::lround(e.recall.at(0) * e.queries));
+  out << placed << " of " << e.queries << " placed (" << e.localized << " localised), median "
+      << "position " << std::fixed << std::setprecision(2)
+      << e.position_error_median_m / spacing << " spacings, rotation " << e.rotation_error_median_deg
+      << " deg";
+  return out.str();
+}
+
+int Placed(const LocalizationEvaluation& e) {
+  return static_cast<int>(std::lround(e.recall.at(0) * e.queries));
+}
+
 }  // namespace
 
 AdaptResult AdaptToMap(const AdaptOptions& options) {
@@ -152,6 +179,8 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
   RCM_CHECK(fs::is_directory(images, ec), "map image folder ", images, " does not exist");
   const ColmapModel model = ReadColmapTextModel(model_dir);
   const MapSplit split = SplitMap(model, o.split);
+  const bool by_localization = o.rule == "localize";
+  const double spacing = by_localization ? MapCameraSpacing(model) : 0;
   for (const auto* names : {&split.supervising, &split.held}) {
     for (const std::string& name : *names) {
       RCM_CHECK(fs::exists(fs::path(images) / name, ec), "map image ", name, " is not in ",
@@ -179,14 +208,20 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
   r.supervising = split.supervising;
   r.held = split.held;
   r.judging_pairs = static_cast<int>(split.judging.size());
+  r.rule = o.rule;
+  r.spacing = spacing;
   r.report = work / "report.json";
   const fs::path judging_file = work / "judging_pairs.txt";
-  if (!split.judging.empty()) WritePosePairs(judging_file, split.judging);
+  if (!by_localization && !split.judging.empty()) WritePosePairs(judging_file, split.judging);
   if (log) {
     *log << "rcm adapt: " << model.images.size() << " map images: " << split.held.size()
-         << " held aside, " << split.supervising.size() << " to train on; "
-         << split.judging.size() << " judging pairs (" << judging_file.string() << ")"
-         << std::endl;
+         << " held aside, " << split.supervising.size() << " to train on; ";
+    if (by_localization) {
+      *log << "the rule localises the held-aside images in the map of the others";
+    } else {
+      *log << split.judging.size() << " judging pairs (" << judging_file.string() << ")";
+    }
+    *log << std::endl;
   }
   auto finish = [&]() {
     if (!r.kept && o.force && fs::exists(kept_path, ec)) {
@@ -196,7 +231,15 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
     WriteJsonFile(r.report, ToJson(r));
     return r;
   };
-  if (r.judging_pairs < o.min_judging_pairs) {
+  const int held = static_cast<int>(split.held.size());
+  if (by_localization && held < o.min_held_queries) {
+    std::ostringstream d;
+    d << "not adapted: " << held << " held-aside images, the rule needs " << o.min_held_queries
+      << " (a larger map, or a larger --held-share); " << o.weights << " stays the map's weights";
+    r.decision = d.str();
+    return finish();
+  }
+  if (!by_localization && r.judging_pairs < o.min_judging_pairs) {
     std::ostringstream d;
     d << "not adapted: " << r.judging_pairs << " judging pairs, the rule needs "
       << o.min_judging_pairs << " (a larger map, or more points shared with the held-aside "
@@ -295,40 +338,91 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
     *log << m.str() << std::endl;
   }
 
-  // 4. The rule, on the judging pairs.
-  int long_side = 0;
-  for (const auto& [id, c] : model.cameras) long_side = std::max({long_side, c.width, c.height});
-  auto judge = [&](const std::string& weights, const std::string& name) {
-    PoseEvaluationOptions e;
-    e.pairs = judging_file.string();
-    e.image_root = images;
-    e.resize_long_side =
-        o.judge_long_side > 0 && long_side > o.judge_long_side ? o.judge_long_side : 0;
-    e.common.methods = {o.method};
-    e.common.weights = {weights};
-    e.common.seeds = o.seeds;
-    e.common.json = (work / (name + "_eval.json")).string();
-    e.common.progress = log;
-    const EvaluationResult er = EvaluatePose(e);
-    return PoseSummaryFromJson(er.json.at(o.method));
-  };
-  r.start = judge(o.weights, "start");
-  r.adapted = judge(candidate.string(), "adapted");
-  r.kept = r.adapted.auc[1] >= r.start.auc[1] + o.min_auc10_gain &&
-           r.adapted.auc[0] >= r.start.auc[0];
+  // 4. The rule.
   std::ostringstream d;
-  d << std::fixed << std::setprecision(1) << (r.kept ? "kept" : "not kept") << ": AUC@10 "
-    << r.start.auc[1] << " -> " << r.adapted.auc[1] << " (the rule asks +" << o.min_auc10_gain
-    << "), AUC@5 " << r.start.auc[0] << " -> " << r.adapted.auc[0] << " (not lower)";
+  if (by_localization) {
+    // The held-aside images as queries with the map's cameras, localised in
+    // the map of the others, scored against their poses in the map.
+    const fs::path queries = work / "held_queries.txt", cameras = work / "held_cameras.txt";
+    std::vector<QueryCamera> list;
+    for (const std::string& name : split.held) {
+      const auto im = std::find_if(model.images.begin(), model.images.end(),
+                                   [&](const ColmapImage& i) { return i.name == name; });
+      list.push_back({name, model.cameras.at(im->camera_id)});
+    }
+    WriteQueryList(queries, list);
+    WriteCamerasFile(cameras, model, split.held);
+    auto judge = [&](const std::string& weights, const std::string& name) {
+      LocalizeOptions l;
+      l.map = o.map;
+      l.map_images = images;
+      l.queries = queries.string();
+      l.query_images = images;
+      l.method = o.method;
+      l.matcher.weights = weights;
+      l.exclude_map_images = split.held;
+      l.output = (work / (name + "_localize.txt")).string();
+      l.overwrite = true;
+      l.progress = log;
+      Localize(l);
+      LocalizationEvaluationOptions e;
+      e.thresholds = {{o.placed_spacings * spacing, o.placed_degrees}};
+      return EvaluateLocalization(l.output, cameras, e);
+    };
+    r.start_localization = judge(o.weights, "start");
+    r.adapted_localization = judge(candidate.string(), "adapted");
+    const int placed_start = Placed(r.start_localization);
+    const int placed_adapted = Placed(r.adapted_localization);
+    const double median_start = r.start_localization.position_error_median_m;
+    const double median_adapted = r.adapted_localization.position_error_median_m;
+    r.kept = placed_adapted >= placed_start &&
+             (placed_adapted > placed_start ||
+              (std::isfinite(median_adapted) && median_adapted <= o.max_median_ratio * median_start));
+    d << (r.kept ? "kept" : "not kept") << ": " << placed_start << " -> " << placed_adapted
+      << " of " << held << " held-aside images placed (within " << o.placed_spacings
+      << " spacings and " << o.placed_degrees << " deg), median position " << std::fixed
+      << std::setprecision(2) << median_start / spacing << " -> " << median_adapted / spacing
+      << " spacings (the rule asks as many placed and either more or a median at most "
+      << std::defaultfloat << o.max_median_ratio << "x)";
+    if (log) {
+      *log << "rcm adapt: start   " << Figures(r.start_localization, spacing)
+           << "\nrcm adapt: adapted " << Figures(r.adapted_localization, spacing) << std::endl;
+    }
+  } else {
+    int long_side = 0;
+    for (const auto& [id, c] : model.cameras) long_side = std::max({long_side, c.width, c.height});
+    auto judge = [&](const std::string& weights, const std::string& name) {
+      PoseEvaluationOptions e;
+      e.pairs = judging_file.string();
+      e.image_root = images;
+      e.resize_long_side =
+          o.judge_long_side > 0 && long_side > o.judge_long_side ? o.judge_long_side : 0;
+      e.common.methods = {o.method};
+      e.common.weights = {weights};
+      e.common.seeds = o.seeds;
+      e.common.json = (work / (name + "_eval.json")).string();
+      e.common.progress = log;
+      const EvaluationResult er = EvaluatePose(e);
+      return PoseSummaryFromJson(er.json.at(o.method));
+    };
+    r.start = judge(o.weights, "start");
+    r.adapted = judge(candidate.string(), "adapted");
+    r.kept = r.adapted.auc[1] >= r.start.auc[1] + o.min_auc10_gain &&
+             r.adapted.auc[0] >= r.start.auc[0];
+    d << std::fixed << std::setprecision(1) << (r.kept ? "kept" : "not kept") << ": AUC@10 "
+      << r.start.auc[1] << " -> " << r.adapted.auc[1] << " (the rule asks +" << o.min_auc10_gain
+      << "), AUC@5 " << r.start.auc[0] << " -> " << r.adapted.auc[0] << " (not lower)";
+    if (log) {
+      *log << "rcm adapt: start   " << Figures(r.start) << "\nrcm adapt: adapted "
+           << Figures(r.adapted) << std::endl;
+    }
+  }
   r.decision = d.str();
   if (r.kept) {
     fs::copy_file(candidate, kept_path, fs::copy_options::overwrite_existing);
     r.weights = kept_path;
   }
-  if (log) {
-    *log << "rcm adapt: start   " << Figures(r.start) << "\nrcm adapt: adapted " << Figures(r.adapted)
-         << "\nrcm adapt: " << r.decision << std::endl;
-  }
+  if (log) *log << "rcm adapt: " << r.decision << std::endl;
   return finish();
 }
 
@@ -344,7 +438,12 @@ nlohmann::ordered_json ToJson(const AdaptResult& r) {
   j["steps"] = r.steps;
   j["train_seconds"] = r.train_seconds;
   j["seconds"] = r.seconds;
-  if (r.trained) {
+  j["rule"] = r.rule;
+  if (r.trained && r.rule == "localize") {
+    j["spacing"] = r.spacing;
+    j["start"] = ToJson(r.start_localization);
+    j["adapted"] = ToJson(r.adapted_localization);
+  } else if (r.trained) {
     j["start"] = ToJson(r.start);
     j["adapted"] = ToJson(r.adapted);
   }

@@ -11,10 +11,17 @@
 //      recipe's settings, half of the pairs depth pairs, half synthetic
 //      homographies of the same photos), then halfway back to the start
 //      (WiSE-FT, as the shipped models are made);
-//   4. the rule: both weights through rcm eval pose on the judging pairs;
-//      the adapted ones are kept only when their AUC@10 is at least
-//      min_auc10_gain points higher and their AUC@5 not lower, and only with
-//      at least min_judging_pairs pairs (fewer: nothing is trained).
+//   4. the rule, "localize" (the default since 2026-12-25): the held-aside
+//      images localised by rcm localize (its defaults) in the map of the
+//      others, with both weights, against their own poses in the map; the
+//      adapted ones are kept only when they place at least as many within
+//      (placed_spacings camera spacings, placed_degrees) and either more or
+//      with a median position error at most max_median_ratio of the start's,
+//      and only with at least min_held_queries held-aside images (fewer:
+//      nothing is trained). "pairs", the first rule: both weights through
+//      rcm eval pose on the judging pairs, kept when AUC@10 is at least
+//      min_auc10_gain points higher and AUC@5 not lower, with at least
+//      min_judging_pairs pairs.
 // Kept weights go to AdaptedWeightsPath(MAP, method), which rcm localize
 // uses; the work (views, supervision, run, both evaluations, report.json)
 // stays in MAP/adapt/.
@@ -28,6 +35,7 @@
 
 #include "rcm/adapt/map_split.h"
 #include "rcm/eval/pose_benchmark.h"
+#include "rcm/localization/localization_evaluation.h"
 #include "rcm/localization/localizer.h"
 
 namespace rcm {
@@ -59,7 +67,19 @@ struct AdaptOptions {
   // freeze_norm_statistics). Off: on buddha's RCM map it was worse (AUC@10
   // 35.5 -> 31.9 against 36.7 without, in 158 steps instead of 242).
   bool freeze_norm_statistics = false;
-  // The rule (written before its first run, docs/localization.md).
+  // The rule (docs/localization.md, each written before its first run):
+  // "localize" (2026-12-25) or "pairs" (2026-12-24).
+  std::string rule = "localize";
+  // localize: a held-aside image is placed when its pose is within this many
+  // camera spacings (MapCameraSpacing: a reconstructed map has no metres)
+  // and this many degrees of its pose in the map; the median position error
+  // is over every held-aside image (one not localised counts as infinitely
+  // wrong).
+  double placed_spacings = 0.25;
+  double placed_degrees = 2.0;
+  double max_median_ratio = 0.9;
+  int min_held_queries = 4;
+  // pairs: the judging pairs' pose AUC.
   double min_auc10_gain = 2.0;
   int min_judging_pairs = 10;
   // RANSAC seeds of the judging evaluation (as rcm eval pose --seeds).
@@ -84,9 +104,16 @@ struct AdaptResult {
   double depth_coverage = 0;    // their mean share of pixels with depth
   int64_t steps = 0;            // fine-tuning updates
   double train_seconds = 0, seconds = 0;
-  // The judging figures (rcm eval pose's summary), start and adapted.
+  std::string rule;  // AdaptOptions::rule
+  // The localize rule's figures, start and adapted: the held-aside images
+  // localised in the map of the others (rcm eval localize's evaluation, in
+  // the map's units; its one threshold the placed bound), and the map's
+  // camera spacing that scales them.
+  double spacing = 0;
+  LocalizationEvaluation start_localization, adapted_localization;
+  // The pairs rule's figures (rcm eval pose's summary), start and adapted.
   PoseSummary start, adapted;
-  bool trained = false;  // false when the judging pairs were too few
+  bool trained = false;  // false when the held-aside images or judging pairs were too few
   bool kept = false;
   std::string decision;  // the rule's verdict, a sentence
   std::filesystem::path weights;  // AdaptedWeightsPath when kept, else empty

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iterator>
+#include <limits>
 #include <map>
 
 #include "rcm/reconstruction/reconstruction_pairs.h"
@@ -124,6 +125,29 @@ MapSplit SplitMap(const ColmapModel& model, const MapSplitOptions& options) {
   std::sort(split.judging.begin(), split.judging.end(),
             [](const PosePair& x, const PosePair& y) { return x.Name() < y.Name(); });
   return split;
+}
+
+double MapCameraSpacing(const ColmapModel& model) {
+  RCM_CHECK(model.images.size() >= 2, "a map of ", model.images.size(),
+            " images has no camera spacing");
+  std::vector<Vec3> centres;
+  for (const ColmapImage& im : model.images) centres.push_back(im.pose.Centre());
+  std::vector<double> nearest;
+  for (size_t i = 0; i < centres.size(); ++i) {
+    double best = std::numeric_limits<double>::infinity();
+    for (size_t j = 0; j < centres.size(); ++j) {
+      if (j == i) continue;
+      const double dx = centres[i][0] - centres[j][0], dy = centres[i][1] - centres[j][1],
+                   dz = centres[i][2] - centres[j][2];
+      best = std::min(best, std::sqrt(dx * dx + dy * dy + dz * dz));
+    }
+    nearest.push_back(best);
+  }
+  std::nth_element(nearest.begin(), nearest.begin() + nearest.size() / 2, nearest.end());
+  const double spacing = nearest[nearest.size() / 2];
+  RCM_CHECK(spacing > 0 && std::isfinite(spacing),
+            "the map's cameras have no spacing: most of its camera centres coincide");
+  return spacing;
 }
 
 }  // namespace rcm

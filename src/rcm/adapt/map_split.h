@@ -49,4 +49,11 @@ struct MapSplit {
 // with the distortion bound of ReconstructionPairOptions).
 MapSplit SplitMap(const ColmapModel& model, const MapSplitOptions& options = {});
 
+// The map's unit of position error: the median over its images of the
+// distance from a camera centre to the nearest other image's. A
+// reconstructed map's scale is its own (no metres), so rcm adapt's rule
+// measures the held-aside images' position errors in these spacings.
+// Throws rcm::Error for fewer than two images or all centres in one place.
+double MapCameraSpacing(const ColmapModel& model);
+
 }  // namespace rcm

@@ -110,5 +110,18 @@ TEST(SplitMap, RefusesSmallMapsAndDistortedCameras) {
   ExpectError([&] { SplitMap(Row(6), bad); }, "held_share must be in (0, 1)");
 }
 
+TEST(MapCameraSpacing, IsTheMedianDistanceToTheNearestCamera) {
+  // A row 0.5 apart: every camera's nearest is 0.5 away.
+  EXPECT_DOUBLE_EQ(MapCameraSpacing(Row(6)), 0.5);
+  // One camera far off does not move the median.
+  ColmapModel m = Row(5);
+  m.images[0].pose = At(100, 0, 0);
+  EXPECT_DOUBLE_EQ(MapCameraSpacing(m), 0.5);
+  ExpectError([] { MapCameraSpacing(Row(1)); }, "a map of 1 images has no camera spacing");
+  ColmapModel same = Row(3);
+  for (ColmapImage& im : same.images) im.pose = At(1, 2, 3);
+  ExpectError([&] { MapCameraSpacing(same); }, "most of its camera centres coincide");
+}
+
 }  // namespace
 }  // namespace rcm

@@ -4,7 +4,7 @@
 # it, rcm_cv's matchers and rcm_geometry's pose solver.
 rcm_add_library(rcm_localization)
 target_sources(rcm_localization PRIVATE query_list.cc localization_map.cc retrieval.cc
-                                        localizer.cc localization_results.cc
+                                        query_localizer.cc localizer.cc localization_results.cc
                                         localization_evaluation.cc
                                         retrieval_evaluation.cc)
 target_link_libraries(rcm_localization PUBLIC rcm_sfm)

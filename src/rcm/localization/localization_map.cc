@@ -97,6 +97,18 @@ int NearestPoint(const LocalizationMapImage& im, const Point2f& p, double radius
   return best;
 }
 
+void RemoveMapImages(LocalizationMap& map, const std::vector<std::string>& names) {
+  for (const std::string& name : names) {
+    const auto it = std::find_if(map.images.begin(), map.images.end(),
+                                 [&](const LocalizationMapImage& im) { return im.name == name; });
+    RCM_CHECK(it != map.images.end(), "map image ", name, " left out is not in the map ",
+              map.model_dir.string());
+    map.images.erase(it);
+  }
+  RCM_CHECK(!map.images.empty(), "leaving out ", names.size(), " images leaves no image in the map ",
+            map.model_dir.string());
+}
+
 std::filesystem::path AdaptedWeightsPath(const std::filesystem::path& map,
                                          const std::string& method) {
   return map / ("adapted_" + method + ".safetensors");

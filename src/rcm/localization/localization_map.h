@@ -46,6 +46,12 @@ struct LocalizationMap {
 LocalizationMap LoadLocalizationMap(const std::filesystem::path& map,
                                     const std::filesystem::path& images, double snap_radius);
 
+// Leaves the images named in `names` out of `map`: their photos are not
+// matched and their keypoints take no match, while the 3-D points they
+// helped triangulate stay, as the other images see them. Throws rcm::Error
+// naming a name the map lacks, or when no image would be left.
+void RemoveMapImages(LocalizationMap& map, const std::vector<std::string>& names);
+
 // Where `rcm adapt MAP` keeps the weights its rule chose for `method` (rcm
 // or rcm-lite; rcm/adapt/adapt.h): MAP/adapted_rcm.safetensors, which rcm
 // localize MAP uses when present.

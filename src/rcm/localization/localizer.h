@@ -18,7 +18,8 @@
 // camera); RESULTS.log.jsonl holds one record per query (retrieved images,
 // matches, correspondences, inliers, time, or the reason it failed) and is
 // what --resume continues from (both: localization_results.h). A query that fails (unreadable, no
-// intrinsics, too few inliers) fails alone.
+// intrinsics, too few inliers) fails alone. Steps 2-5 for one query are
+// query_localizer.h's; this runs them over the queries.
 #pragma once
 
 #include <filesystem>
@@ -58,6 +59,10 @@ struct LocalizeOptions {
   std::string camera;
   // hloc's pairs file ("query map-image" per line); empty: retrieval.
   std::string pairs;
+  // Map images left out by name (RemoveMapImages: not matched, their
+  // keypoints take no match; the 3-D points stay): rcm adapt localises its
+  // held-aside images in the map of the others (adapt/adapt.h).
+  std::vector<std::string> exclude_map_images;
   // Without pairs: match the K map images most similar to the query (0: all).
   // Each is an RCM pair (1.0-1.5 s at 640 px on this project's 2 cores):
   // three keep a query within the 8 s (with the full-size retries);

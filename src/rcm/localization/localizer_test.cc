@@ -75,6 +75,17 @@ TEST_F(LocalizationMapTest, KeepsTriangulatedKeypointsInRcmPixels) {
   EXPECT_FALSE(LoadLocalizationMap(Dir("map/sparse"), Dir("photos"), 3.0).poses_given);
 }
 
+TEST_F(LocalizationMapTest, ImagesLeftOutAreRemovedByName) {
+  WriteMap();
+  LocalizationMap m = LoadLocalizationMap(Dir("map"), Dir("photos"), 3.0);
+  RemoveMapImages(m, {"a.png"});
+  ASSERT_EQ(m.images.size(), 1u);
+  EXPECT_EQ(m.images[0].name, "b.png");
+  EXPECT_EQ(m.points, 2);  // the 3-D points stay
+  ExpectError([&] { RemoveMapImages(m, {"c.png"}); }, "map image c.png left out is not in the map");
+  ExpectError([&] { RemoveMapImages(m, {"b.png"}); }, "leaves no image in the map");
+}
+
 TEST_F(LocalizationMapTest, BadMapsAreRefused) {
   ExpectError([&] { LoadLocalizationMap(Dir("nothing"), Dir("photos"), 3); }, "is not a folder");
   fs::create_directories(Dir("empty"));

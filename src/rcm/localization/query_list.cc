@@ -9,6 +9,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "rcm/util/check.h"
+#include "rcm/util/text_file.h"
 
 namespace rcm {
 
@@ -124,6 +125,19 @@ std::vector<QueryCamera> ReadQueryList(const fs::path& path) {
   }
   RCM_CHECK(!queries.empty(), "query list ", path.string(), " lists no query");
   return queries;
+}
+
+void WriteQueryList(const fs::path& path, const std::vector<QueryCamera>& queries) {
+  std::ostringstream out;
+  out.precision(17);
+  for (const QueryCamera& q : queries) {
+    RCM_CHECK(!q.name.empty() && q.name.find_first_of(" \t\r\n") == std::string::npos,
+              "query name '", q.name, "' has white space (or is empty): a query list cannot hold it");
+    out << q.name << ' ' << q.camera.model << ' ' << q.camera.width << ' ' << q.camera.height;
+    for (const double p : q.camera.params) out << ' ' << p;
+    out << '\n';
+  }
+  WriteTextFileAtomically(path, out.str());
 }
 
 ColmapModelCamera PinholeCameraFromSpec(const std::string& spec, const cv::Size& size) {

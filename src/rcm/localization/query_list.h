@@ -36,6 +36,11 @@ QueryCamera ParseQueryCamera(const std::string& line);
 // a repeated name, or no query at all.
 std::vector<QueryCamera> ReadQueryList(const std::filesystem::path& path);
 
+// Writes `queries` as a query list that ReadQueryList reads back (full
+// precision), whole or not at all. Throws rcm::Error on a name with white
+// space (the list is split on it) or when it cannot write.
+void WriteQueryList(const std::filesystem::path& path, const std::vector<QueryCamera>& queries);
+
 // A pinhole camera from "f", "fx,fy" or "fx,fy,cx,cy" (rcm sfm's --camera,
 // principal point at the centre unless given) for an image of `size`.
 // Throws rcm::Error on anything else.

@@ -36,6 +36,26 @@ TEST_F(QueryListTest, ReadsHlocLines) {
   EXPECT_EQ(q[1].camera.params.size(), 4u);
 }
 
+TEST_F(QueryListTest, WrittenListsReadBackExactly) {
+  const std::vector<QueryCamera> q = {
+      {"views/a.jpg", {"SIMPLE_RADIAL", 1600, 1067, {1469.2000000000001, 800.5, 533.25, -0.035}}},
+      {"c.png", {"PINHOLE", 64, 48, {50, 51.5, 32, 24.125}}}};
+  WriteQueryList(Dir("written.txt"), q);
+  const std::vector<QueryCamera> back = ReadQueryList(Dir("written.txt"));
+  ASSERT_EQ(back.size(), 2u);
+  for (size_t i = 0; i < q.size(); ++i) {
+    EXPECT_EQ(back[i].name, q[i].name);
+    EXPECT_EQ(back[i].camera.model, q[i].camera.model);
+    EXPECT_EQ(back[i].camera.width, q[i].camera.width);
+    EXPECT_EQ(back[i].camera.height, q[i].camera.height);
+    EXPECT_EQ(back[i].camera.params, q[i].camera.params);
+  }
+  // The list is split on white space: a name with a space could not be read back.
+  ExpectError([&] { WriteQueryList(Dir("bad.txt"), {{"a b.jpg", q[1].camera}}); },
+              "query name 'a b.jpg' has white space");
+  EXPECT_FALSE(std::filesystem::exists(Dir("bad.txt")));
+}
+
 TEST_F(QueryListTest, BadLinesAreRefusedWithTheirNumber) {
   ExpectError([&] { ReadQueryList(Write("a.png PINHOLE 640 480 500 500 320\n")); },
               "line 1: PINHOLE takes 4 parameters, got 3");
