@@ -37,7 +37,7 @@ rcm_cli_test(adapt_bad_rule nonzero "--rule: votes not in"
 # trained, the shipped weights stay, and the report says so (--force: ctest
 # may run it again).
 rcm_cli_test(adapt_too_few_held_images 0
-             "not adapted: 2 held-aside images, the rule needs 4.*report: .*thin/adapt/report\\.json"
+             "not adapted: 2 held-aside images, the rule needs 5.*report: .*thin/adapt/report\\.json"
              FILES ${ad}/thin/adapt/report.json
              COMMAND adapt ${ad}/thin --map-images ${ad}/photos --force)
 # The pairs rule: no pair shares a point with a held-aside image.

@@ -43,12 +43,7 @@ void AdaptOptions::Check() const {
   RCM_CHECK(alpha > 0 && alpha <= 1, "rcm adapt: --alpha must be in (0, 1], got ", alpha);
   RCM_CHECK(rule == "localize" || rule == "pairs", "rcm adapt: --rule must be localize or pairs, got '",
             rule, "'");
-  RCM_CHECK(placed_spacings > 0 && std::isfinite(placed_spacings),
-            "rcm adapt: placed_spacings must be > 0, got ", placed_spacings);
-  RCM_CHECK(placed_degrees > 0 && std::isfinite(placed_degrees),
-            "rcm adapt: placed_degrees must be > 0, got ", placed_degrees);
-  RCM_CHECK(max_median_ratio > 0 && max_median_ratio <= 1,
-            "rcm adapt: max_median_ratio must be in (0, 1], got ", max_median_ratio);
+  localization_rule.Check();
   RCM_CHECK(min_held_queries >= 1, "rcm adapt: min_held_queries must be >= 1, got ",
             min_held_queries);
   RCM_CHECK(std::isfinite(min_auc10_gain), "rcm adapt: min_auc10_gain must be finite");
@@ -149,16 +144,10 @@ std::string Figures(const PoseSummary& s) {
 // "7 of 13 placed, median position 0.31 spacings, 0.42 deg"
 std::string Figures(const LocalizationEvaluation& e, double spacing) {
   std::ostringstream out;
-  const int placed = static_cast<int>(std::lround(e.recall.at(0) * e.queries));
-  out << placed << " of " << e.queries << " placed (" << e.localized << " localised), median "
-      << "position " << std::fixed << std::setprecision(2)
-      << e.position_error_median_m / spacing << " spacings, rotation " << e.rotation_error_median_deg
-      << " deg";
+  out << std::lround(e.recall.at(0) * e.queries) << " of " << e.queries << " placed (" << e.localized << " localised), median "
+      << "position " << std::setprecision(3) << e.position_error_median_m / spacing
+      << " spacings, rotation " << e.rotation_error_median_deg << " deg";
   return out.str();
-}
-
-int Placed(const LocalizationEvaluation& e) {
-  return static_cast<int>(std::lround(e.recall.at(0) * e.queries));
 }
 
 }  // namespace
@@ -217,7 +206,10 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
     *log << "rcm adapt: " << model.images.size() << " map images: " << split.held.size()
          << " held aside, " << split.supervising.size() << " to train on; ";
     if (by_localization) {
-      *log << "the rule localises the held-aside images in the map of the others";
+      std::ostringstream m;
+      m << "the rule localises the held-aside images in the map of the others (camera spacing "
+        << std::setprecision(3) << spacing << ")";
+      *log << m.str();
     } else {
       *log << split.judging.size() << " judging pairs (" << judging_file.string() << ")";
     }
@@ -353,6 +345,10 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
     WriteQueryList(queries, list);
     WriteCamerasFile(cameras, model, split.held);
     auto judge = [&](const std::string& weights, const std::string& name) {
+      if (log) {
+        *log << "rcm adapt: the " << held << " held-aside images localised with the " << name
+             << " weights (" << weights << ")" << std::endl;
+      }
       LocalizeOptions l;
       l.map = o.map;
       l.map_images = images;
@@ -366,24 +362,16 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
       l.progress = log;
       Localize(l);
       LocalizationEvaluationOptions e;
-      e.thresholds = {{o.placed_spacings * spacing, o.placed_degrees}};
+      e.thresholds = {{o.localization_rule.placed_spacings * spacing,
+                       o.localization_rule.placed_degrees}};
       return EvaluateLocalization(l.output, cameras, e);
     };
     r.start_localization = judge(o.weights, "start");
     r.adapted_localization = judge(candidate.string(), "adapted");
-    const int placed_start = Placed(r.start_localization);
-    const int placed_adapted = Placed(r.adapted_localization);
-    const double median_start = r.start_localization.position_error_median_m;
-    const double median_adapted = r.adapted_localization.position_error_median_m;
-    r.kept = placed_adapted >= placed_start &&
-             (placed_adapted > placed_start ||
-              (std::isfinite(median_adapted) && median_adapted <= o.max_median_ratio * median_start));
-    d << (r.kept ? "kept" : "not kept") << ": " << placed_start << " -> " << placed_adapted
-      << " of " << held << " held-aside images placed (within " << o.placed_spacings
-      << " spacings and " << o.placed_degrees << " deg), median position " << std::fixed
-      << std::setprecision(2) << median_start / spacing << " -> " << median_adapted / spacing
-      << " spacings (the rule asks as many placed and either more or a median at most "
-      << std::defaultfloat << o.max_median_ratio << "x)";
+    r.localization_verdict = JudgeByLocalization(r.start_localization, r.adapted_localization,
+                                                 spacing, o.localization_rule);
+    r.kept = r.localization_verdict.kept;
+    d << r.localization_verdict.decision;
     if (log) {
       *log << "rcm adapt: start   " << Figures(r.start_localization, spacing)
            << "\nrcm adapt: adapted " << Figures(r.adapted_localization, spacing) << std::endl;
@@ -443,6 +431,10 @@ nlohmann::ordered_json ToJson(const AdaptResult& r) {
     j["spacing"] = r.spacing;
     j["start"] = ToJson(r.start_localization);
     j["adapted"] = ToJson(r.adapted_localization);
+    const LocalizationVerdict& v = r.localization_verdict;
+    j["verdict"] = {{"placed_start", v.placed_start},   {"placed_adapted", v.placed_adapted},
+                    {"both_placed", v.both_placed},     {"closer", v.closer},
+                    {"sign_test_p", v.sign_test_p}};
   } else if (r.trained) {
     j["start"] = ToJson(r.start);
     j["adapted"] = ToJson(r.adapted);

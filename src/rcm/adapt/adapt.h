@@ -13,12 +13,11 @@
 //      (WiSE-FT, as the shipped models are made);
 //   4. the rule, "localize" (the default since 2026-12-25): the held-aside
 //      images localised by rcm localize (its defaults) in the map of the
-//      others, with both weights, against their own poses in the map; the
-//      adapted ones are kept only when they place at least as many within
-//      (placed_spacings camera spacings, placed_degrees) and either more or
-//      with a median position error at most max_median_ratio of the start's,
-//      and only with at least min_held_queries held-aside images (fewer:
-//      nothing is trained). "pairs", the first rule: both weights through
+//      others, with both weights, against their own poses in the map
+//      (localization_rule.h: kept when the adapted ones place at least as
+//      many and either two more or are closer by a sign test), and only with
+//      at least min_held_queries held-aside images (fewer: nothing is
+//      trained). "pairs", the first rule: both weights through
 //      rcm eval pose on the judging pairs, kept when AUC@10 is at least
 //      min_auc10_gain points higher and AUC@5 not lower, with at least
 //      min_judging_pairs pairs.
@@ -33,6 +32,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "rcm/adapt/localization_rule.h"
 #include "rcm/adapt/map_split.h"
 #include "rcm/eval/pose_benchmark.h"
 #include "rcm/localization/localization_evaluation.h"
@@ -70,15 +70,10 @@ struct AdaptOptions {
   // The rule (docs/localization.md, each written before its first run):
   // "localize" (2026-12-25) or "pairs" (2026-12-24).
   std::string rule = "localize";
-  // localize: a held-aside image is placed when its pose is within this many
-  // camera spacings (MapCameraSpacing: a reconstructed map has no metres)
-  // and this many degrees of its pose in the map; the median position error
-  // is over every held-aside image (one not localised counts as infinitely
-  // wrong).
-  double placed_spacings = 0.25;
-  double placed_degrees = 2.0;
-  double max_median_ratio = 0.9;
-  int min_held_queries = 4;
+  // localize: the verdict's bounds and test, and the held-aside images it
+  // needs (the sign test cannot pass on fewer than 5 both place).
+  LocalizationRuleOptions localization_rule;
+  int min_held_queries = 5;
   // pairs: the judging pairs' pose AUC.
   double min_auc10_gain = 2.0;
   int min_judging_pairs = 10;
@@ -111,6 +106,7 @@ struct AdaptResult {
   // camera spacing that scales them.
   double spacing = 0;
   LocalizationEvaluation start_localization, adapted_localization;
+  LocalizationVerdict localization_verdict;
   // The pairs rule's figures (rcm eval pose's summary), start and adapted.
   PoseSummary start, adapted;
   bool trained = false;  // false when the held-aside images or judging pairs were too few
