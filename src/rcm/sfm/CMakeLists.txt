@@ -6,7 +6,7 @@ find_package(SQLite3 REQUIRED)
 rcm_add_library(rcm_sfm)
 target_sources(rcm_sfm PRIVATE image_pairs.cc tracks.cc colmap_database.cc colmap_model.cc
                     colmap_runner.cc exif.cc sfm_evaluation.cc pair_matching.cc
-                    sfm_shards.cc reconstruction.cc hloc_export.cc image_folder.cc)
+                    sfm_shards.cc colmap_stages.cc reconstruction.cc hloc_export.cc image_folder.cc)
 target_link_libraries(rcm_sfm PUBLIC rcm_cv SQLite::SQLite3)
 # hloc's features.h5 / matches.h5 (rcm match --pairs --hloc): Debian's libhdf5-dev.
 # pkg-config, not FindHDF5: that one needs the C language enabled.

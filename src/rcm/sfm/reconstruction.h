@@ -145,7 +145,8 @@ struct SfmMatchingReport {
 // Steps 4–6 of RunSfm over the match files in OUTPUT/matches (all of the
 // plan's pairs, read in the plan's order) and the keypoint files in
 // OUTPUT/keypoints (an image without one has its keypoints computed here):
-// tracks, the database, COLMAP's verification and mapper. The database does
+// tracks, the database, COLMAP's verification and mapper (colmap_stages.h,
+// one function per stage). The database does
 // not depend on where or in which order the pairs were matched. Throws
 // rcm::Error when `matching` has errors (the first named, with their count),
 // when a pair has no complete match file, or as RunSfm.
