@@ -3,10 +3,11 @@
 # tools/ does. Built when pybind11 and Python's headers are found.
 # The package rcm/ (build/python/rcm): the extension rcm._rcm and the Python
 # files beside it (the Dask driver rcm.distributed, `python3 -m rcm`).
-pybind11_add_module(rcm_python MODULE rcm_module.cc matcher_binding.cc localize_binding.cc)
+pybind11_add_module(rcm_python MODULE rcm_module.cc matcher_binding.cc localize_binding.cc
+                    sfm_binding.cc adapt_binding.cc)
 set_target_properties(rcm_python PROPERTIES OUTPUT_NAME _rcm
                       LIBRARY_OUTPUT_DIRECTORY "${CMAKE_CURRENT_BINARY_DIR}/rcm")
-target_link_libraries(rcm_python PRIVATE rcm_localization rcm_core)  # rcm_core: the kernel-cache setting
+target_link_libraries(rcm_python PRIVATE rcm_localization rcm_adapt rcm_core)  # rcm_core: the kernel-cache setting
 add_dependencies(rcm_python rcm_learned)  # opened by rcm_cv for RCM and ALIKE
 target_include_directories(rcm_python PRIVATE ${PROJECT_SOURCE_DIR})  # python/binding_util.h
 target_compile_definitions(rcm_python PRIVATE RCM_VERSION="${PROJECT_VERSION}")

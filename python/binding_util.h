@@ -1,5 +1,6 @@
 // Helpers shared by the pybind11 sources of rcm._rcm (rcm_module.cc, matcher_binding.cc,
-// localize_binding.cc): rcm::Error as ValueError, missing files as
+// localize_binding.cc, sfm_binding.cc,
+// adapt_binding.cc): rcm::Error as ValueError, missing files as
 // FileNotFoundError, JSON as Python objects.
 #pragma once
 
@@ -46,5 +47,11 @@ void DefMatcherClasses(pybind11::module_& m);
 
 // Defines rcm.localize and rcm.eval_localize (localize_binding.cc).
 void DefLocalizeFunctions(pybind11::module_& m);
+
+// Defines rcm.sfm, rcm.distributed's steps of it and rcm.eval_sfm (sfm_binding.cc).
+void DefSfmFunctions(pybind11::module_& m);
+
+// Defines rcm.adapt (adapt_binding.cc).
+void DefAdaptFunction(pybind11::module_& m);
 
 }  // namespace rcm

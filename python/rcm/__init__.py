@@ -7,12 +7,13 @@
     python3 -m rcm sfm IMAGES --output DIR [--scheduler tcp://HOST:8786]
     rcm.localize(map, map_images=..., queries=..., output=...)   `rcm localize`
     rcm.eval_localize(results, ground_truth, map=None)   `rcm eval localize`
+    rcm.adapt(map, minutes=10)   `rcm adapt` (experimental)
 
 The engine is the extension module rcm._rcm; this package adds the Dask
 driver (rcm.distributed) and the command line (python3 -m rcm).
 """
 from . import _rcm
-from ._rcm import (Matcher, Matches, eval_homography, eval_localize, eval_pose, eval_sfm,
+from ._rcm import (Matcher, Matches, adapt, eval_homography, eval_localize, eval_pose, eval_sfm,
                    kernel_cache_capacity, localize, set_kernel_cache_capacity)
 
 __version__ = getattr(_rcm, "__version__", "unknown")

@@ -574,6 +574,36 @@ def test_localize_and_eval_localize_match_the_cli(tmp_path):
                      output=str(tmp_path / "y.txt"))
 
 
+
+def test_adapt_leaves_a_thin_map_as_it_is_and_says_why(tmp_path):
+    """rcm.adapt is `rcm adapt`: six images hold two aside, fewer than the rule
+    localises, so nothing is trained and the report says so; bad arguments
+    are ValueError, a missing map FileNotFoundError."""
+    sparse = tmp_path / "map" / "sparse"
+    sparse.mkdir(parents=True)
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    (sparse / "cameras.txt").write_text("1 PINHOLE 640 480 500 500 320 240\n")
+    (sparse / "images.txt").write_text(
+        "".join(f"{i} 1 0 0 0 {i} 0 0 1 v{i}.png\n1 1 -1\n" for i in range(1, 7)))
+    (sparse / "points3D.txt").write_text("")
+    for i in range(1, 7):
+        (photos / f"v{i}.png").write_bytes(b"")  # only their names are checked before training
+    r = rcm.adapt(str(tmp_path / "map"), map_images=str(photos))
+    assert not r["trained"] and not r["kept"] and r["rule"] == "localize"
+    assert r["held"] == ["v2.png", "v5.png"]
+    assert r["decision"].startswith("not adapted: 2 held-aside images, the rule needs 5")
+    assert json.loads((tmp_path / "map" / "adapt" / "report.json").read_text()) == r
+    assert not (tmp_path / "map" / "adapted_rcm.safetensors").exists()
+    with pytest.raises(RuntimeError, match="pass --force"):
+        rcm.adapt(str(tmp_path / "map"), map_images=str(photos))
+    with pytest.raises(ValueError, match="--rule must be localize or pairs"):
+        rcm.adapt(str(tmp_path / "map"), map_images=str(photos), rule="votes", force=True)
+    with pytest.raises(ValueError, match="--minutes must be > 0"):
+        rcm.adapt(str(tmp_path / "map"), map_images=str(photos), minutes=0, force=True)
+    with pytest.raises(FileNotFoundError):
+        rcm.adapt(str(tmp_path / "nomap"))
+
 @needs_samples
 def test_a_shard_is_matched_in_an_order_that_reuses_the_cache():
     """SfmShardMatcher (the Dask workers' matcher) orders a shard's pairs for its
