@@ -99,6 +99,14 @@ TrainerOptions RecipeOptions(Variant variant, const std::string& init, double se
   return t;
 }
 
+// The map's image called `name`; throws rcm::Error when it has none.
+const ColmapImage& ImageNamed(const ColmapModel& model, const std::string& name) {
+  const auto im = std::find_if(model.images.begin(), model.images.end(),
+                               [&](const ColmapImage& i) { return i.name == name; });
+  RCM_CHECK(im != model.images.end(), "image ", name, " is not in the map");
+  return *im;
+}
+
 // The cameras file (NAME W H FX FY CX CY QW QX QY QZ TX TY TZ, COLMAP's pixel
 // convention) of `names` in the map, for rcm sfm --poses.
 void WriteCamerasFile(const fs::path& path, const ColmapModel& model,
@@ -107,17 +115,15 @@ void WriteCamerasFile(const fs::path& path, const ColmapModel& model,
   out.precision(17);
   const ReconstructionPairOptions camera_checks;
   for (const std::string& name : names) {
-    const auto im = std::find_if(model.images.begin(), model.images.end(),
-                                 [&](const ColmapImage& i) { return i.name == name; });
-    RCM_CHECK(im != model.images.end(), "image ", name, " is not in the map");
+    const ColmapImage& im = ImageNamed(model, name);
     const PinholeCamera c =
-        PinholeFromColmap(im->camera_id, model.cameras.at(im->camera_id), camera_checks);
-    const std::array<double, 4> q = RotationToQuaternion(im->pose.R);
+        PinholeFromColmap(im.camera_id, model.cameras.at(im.camera_id), camera_checks);
+    const std::array<double, 4> q = RotationToQuaternion(im.pose.R);
     // PinholeFromColmap gives rcm's pixels (centre of the top-left pixel at 0).
     out << name << ' ' << c.width << ' ' << c.height << ' ' << c.fx << ' ' << c.fy << ' '
         << c.cx + 0.5 << ' ' << c.cy + 0.5;
     for (double v : q) out << ' ' << v;
-    for (double v : im->pose.t) out << ' ' << v;
+    for (double v : im.pose.t) out << ' ' << v;
     out << '\n';
   }
   WriteTextFileAtomically(path, out.str());
@@ -338,9 +344,7 @@ AdaptResult AdaptToMap(const AdaptOptions& options) {
     const fs::path queries = work / "held_queries.txt", cameras = work / "held_cameras.txt";
     std::vector<QueryCamera> list;
     for (const std::string& name : split.held) {
-      const auto im = std::find_if(model.images.begin(), model.images.end(),
-                                   [&](const ColmapImage& i) { return i.name == name; });
-      list.push_back({name, model.cameras.at(im->camera_id)});
+      list.push_back({name, model.cameras.at(ImageNamed(model, name).camera_id)});
     }
     WriteQueryList(queries, list);
     WriteCamerasFile(cameras, model, split.held);

@@ -136,10 +136,7 @@ double MapCameraSpacing(const ColmapModel& model) {
   for (size_t i = 0; i < centres.size(); ++i) {
     double best = std::numeric_limits<double>::infinity();
     for (size_t j = 0; j < centres.size(); ++j) {
-      if (j == i) continue;
-      const double dx = centres[i][0] - centres[j][0], dy = centres[i][1] - centres[j][1],
-                   dz = centres[i][2] - centres[j][2];
-      best = std::min(best, std::sqrt(dx * dx + dy * dy + dz * dz));
+      if (j != i) best = std::min(best, Distance(centres[i], centres[j]));
     }
     nearest.push_back(best);
   }

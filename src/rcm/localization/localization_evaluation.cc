@@ -94,11 +94,8 @@ LocalizationEvaluation EvaluateLocalization(const fs::path& results_path,
     const auto r = result_by_name.find(name);
     if (r != result_by_name.end()) {
       q.localized = true;
-      const Vec3 c = align.Apply(r->second->pose.Centre());
-      const Vec3 cg = g->second->pose.Centre();
       q.position_error_m =
-          std::sqrt((c[0] - cg[0]) * (c[0] - cg[0]) + (c[1] - cg[1]) * (c[1] - cg[1]) +
-                    (c[2] - cg[2]) * (c[2] - cg[2]));
+          Distance(align.Apply(r->second->pose.Centre()), g->second->pose.Centre());
       // World-to-camera rotation in the ground truth's frame: R·Raᵀ.
       q.rotation_error_deg = RotationError(ToMatx(g->second->pose.R), ToMatx(r->second->pose.R) * Ra.t());
     }

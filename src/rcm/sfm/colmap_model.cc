@@ -11,6 +11,11 @@ namespace rcm {
 
 namespace fs = std::filesystem;
 
+double Distance(const Vec3& a, const Vec3& b) {
+  return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                   (a[2] - b[2]) * (a[2] - b[2]));
+}
+
 Vec3 CameraPose::Centre() const {
   Vec3 c{};
   for (int i = 0; i < 3; ++i) {

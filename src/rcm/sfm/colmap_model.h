@@ -25,6 +25,9 @@ struct CameraPose {
   Vec3 Centre() const;  // −Rᵀ·t
 };
 
+// The Euclidean distance between two points (camera centres, 3-D points).
+double Distance(const Vec3& a, const Vec3& b);
+
 // Rotation matrix of a quaternion (qw, qx, qy, qz), normalised first.
 Mat3 QuaternionToRotation(double qw, double qx, double qy, double qz);
 // The unit quaternion (qw, qx, qy, qz), qw >= 0, of a rotation matrix.

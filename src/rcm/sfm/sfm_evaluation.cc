@@ -19,10 +19,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-double Distance(const Vec3& a, const Vec3& b) {
-  return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                   (a[2] - b[2]) * (a[2] - b[2]));
-}
 double RotationAngleDeg(const cv::Matx33d& a, const cv::Matx33d& b) {
   const cv::Matx33d d = a * b.t();
   const double c = std::clamp((cv::trace(d) - 1) / 2, -1.0, 1.0);
